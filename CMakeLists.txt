@@ -1,0 +1,37 @@
+# MOANA tracking service: top-level build.
+# One library target per folder, aliased moana::<name>. core/ never links gRPC,
+# protobuf or SQLite; storage/ sees core types only; server/ joins them.
+cmake_minimum_required(VERSION 3.25)
+project(moana VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
+endif()
+
+option(MOANA_BUILD_TESTS "Build the unit and integration tests" ON)
+option(MOANA_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
+option(MOANA_WERROR "Treat warnings as errors" OFF)
+
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(MoanaDependencies)
+include(MoanaModule)
+
+add_compile_options(-Wall -Wextra -Wpedantic -Wno-unused-parameter)
+if(MOANA_WERROR)
+  add_compile_options(-Werror)
+endif()
+
+add_subdirectory(core)
+add_subdirectory(storage)
+add_subdirectory(proto)
+add_subdirectory(server)
+add_subdirectory(client)
+
+if(MOANA_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

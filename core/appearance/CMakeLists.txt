@@ -1,0 +1,1 @@
+moana_module(appearance DEPS moana::common opencv::core opencv::imgproc)

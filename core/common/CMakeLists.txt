@@ -1,0 +1,1 @@
+moana_module(common DEPS absl::status absl::statusor absl::strings absl::str_format)

@@ -1,0 +1,1 @@
+moana_module(eval DEPS moana::mot moana::common)

@@ -1,0 +1,1 @@
+moana_module(geometry DEPS moana::common moana::mot Eigen3::Eigen opencv::core opencv::imgproc)

@@ -1,0 +1,1 @@
+moana_module(mot DEPS moana::common)

@@ -1,0 +1,1 @@
+moana_module(synth DEPS moana::mot moana::common Eigen3::Eigen opencv::imgcodecs)

@@ -1,0 +1,13 @@
+# Fails when a file under core/ includes or links gRPC, protobuf or SQLite.
+file(GLOB_RECURSE _files ${CORE_DIR}/*.h ${CORE_DIR}/*.cc ${CORE_DIR}/CMakeLists.txt)
+set(_bad "")
+foreach(_f ${_files})
+  file(STRINGS ${_f} _lines REGEX "(#include [<\"](grpc|grpcpp|google/protobuf|sqlite3)|gRPC::|protobuf::|SQLite::)")
+  if(_lines)
+    list(APPEND _bad "${_f}: ${_lines}")
+  endif()
+endforeach()
+if(_bad)
+  message(FATAL_ERROR "core/ must not depend on gRPC, protobuf or SQLite:\n${_bad}")
+endif()
+message(STATUS "core/ is free of gRPC, protobuf and SQLite (${CMAKE_ARGC} checked)")
