@@ -8,8 +8,16 @@ file(GLOB _core_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/core/*_test.
 foreach(_file ${_core_tests})
   get_filename_component(_name ${_file} NAME_WE)
   add_executable(${_name} ${_file})
-  target_link_libraries(${_name} PRIVATE moana::core moana::eval moana::synth
-                        opencv::imgcodecs GTest::gmock_main)
+  # Each test links what its area needs: the tracker core always, the
+  # instruments and the offline tool only where the test is about them.
+  set(_libs moana::core opencv::imgcodecs GTest::gmock_main)
+  if(_name MATCHES "^(eval|mot_io|golden|cli|track)")
+    list(APPEND _libs moana::eval moana::cli)
+  endif()
+  if(_name MATCHES "^(synth|golden|cli|track|tracker)")
+    list(APPEND _libs moana::synth)
+  endif()
+  target_link_libraries(${_name} PRIVATE ${_libs})
   target_include_directories(${_name} PRIVATE ${PROJECT_SOURCE_DIR})
   target_compile_definitions(${_name} PRIVATE
     MOANA_DATA_DIR="${MOANA_DATA_DIR}"

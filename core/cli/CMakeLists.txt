@@ -1,3 +1,6 @@
-# The offline tool: moana track | eval | synth | calibrate.
+# The offline tool: moana track | eval | synth.
+add_library(moana_cli STATIC track_command.cc)
+target_link_libraries(moana_cli PUBLIC moana::core opencv::imgcodecs)
+add_library(moana::cli ALIAS moana_cli)
 add_executable(moana moana_main.cc)
-target_link_libraries(moana PRIVATE moana::core moana::eval moana::synth opencv::imgcodecs)
+target_link_libraries(moana PRIVATE moana::cli moana::eval moana::synth)

@@ -1,12 +1,37 @@
-// The offline `moana` tool. Subcommands are filled in by their modules.
+// The offline `moana` tool: track | eval | synth | calibrate.
 #include <cstdio>
 #include <cstring>
+#include <string>
+
+#include "core/cli/track_command.h"
+#include "core/eval/eval_command.h"
+#include "core/synth/synth_command.h"
+
+namespace {
+
+void Usage() {
+  std::fprintf(stderr,
+               "usage: moana <command> [args]\n"
+               "  track SEQ_DIR -o RESULT.txt [options]   track a MOTChallenge sequence offline\n"
+               "  eval GT_DIR RESULT [--ground] [--json]  score a result (CLEAR MOT, IDF1, HOTA)\n"
+               "  synth OUT_DIR --preset NAME             render a synthetic sequence\n"
+               "run 'moana <command> --help' for its options\n");
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
-  if (argc < 2 || std::strcmp(argv[1], "--help") == 0) {
-    std::fprintf(stderr, "usage: moana <track|eval|synth|calibrate> ...\n");
+  if (argc < 2 || std::strcmp(argv[1], "--help") == 0 || std::strcmp(argv[1], "help") == 0) {
+    Usage();
     return argc < 2 ? 2 : 0;
   }
-  std::fprintf(stderr, "moana: unknown command '%s'\n", argv[1]);
+  const std::string command = argv[1];
+  const int sub_argc = argc - 2;
+  const char* const* sub_argv = argv + 2;
+  if (command == "track") return moana::cli::RunTrackCommand(sub_argc, sub_argv);
+  if (command == "eval") return moana::core::eval::RunEvalCommand(sub_argc, sub_argv);
+  if (command == "synth") return moana::core::RunSynthCommand(sub_argc, sub_argv);
+  std::fprintf(stderr, "moana: unknown command '%s'\n", command.c_str());
+  Usage();
   return 2;
 }

@@ -1,0 +1,277 @@
+#include "core/cli/track_command.h"
+
+#include <sys/stat.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
+#include "core/common/logging.h"
+#include "core/common/progress.h"
+#include "core/common/status_macros.h"
+#include "opencv2/imgcodecs.hpp"
+
+namespace moana::cli {
+namespace {
+
+namespace fs = std::filesystem;
+
+using Clock = std::chrono::steady_clock;
+
+double Seconds(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
+}
+
+}  // namespace
+
+std::string TrackerFlagsHelp() {
+  return "  --mode M         full (default) | motion (motion-only: no appearance) | baseline\n"
+         "                   | no-cross | no-reid | no-adaptive | no-spatial | rpt\n"
+         "  --features F     comma list of rgb, lbp, grad (default rgb,lbp)\n"
+         "  --hist           histogram representation instead of pixel templates\n"
+         "  --tau-p M        association distance tau_P in metres (2.0)\n"
+         "  --tau-s S        re-identification threshold tau_s (0.30)\n"
+         "  --tau-f T        feature distance threshold tau_f for all groups (30)\n"
+         "  --n-seconds S    appearance memory n in seconds (3)\n"
+         "  --eta-d X        depth step eta_D (1/30)   --c-d X  constant c_D (1)\n"
+         "  --min-score X    ignore detections scoring lower (no limit)\n"
+         "  --confirm K      observations before a new target is confirmed (3)\n"
+         "  --max-lost S     seconds a lost target waits for re-identification (6)\n"
+         "  --visibility V   serious-occlusion threshold on visible fraction (0.5)\n"
+         "  --reid-min-gap S floor of the time term of eq. 12 (1.0)\n"
+         "  --seed N         random seed of the appearance updates (1)\n";
+}
+
+absl::Status ApplyTrackerFlags(common::Args& args, core::TrackerOptions& o) {
+  const std::string mode = args.GetString("mode", "full");
+  if (mode == "full") {
+  } else if (mode == "motion" || mode == "baseline") {
+    o.use_appearance = false;
+  } else if (mode == "no-cross") {
+    o.cross_matching = false;
+  } else if (mode == "no-reid") {
+    o.reidentification = false;
+  } else if (mode == "no-adaptive") {
+    o.appearance.adaptive_update = false;
+  } else if (mode == "no-spatial") {
+    o.appearance.spatial_weighting = false;
+  } else if (mode == "rpt") {
+    o.appearance.raw_pixel_template = true;
+  } else {
+    return absl::InvalidArgumentError(absl::StrCat("flag --mode: unknown mode '", mode, "'"));
+  }
+  if (args.Has("features")) {
+    o.appearance.use_rgb = o.appearance.use_lbp = o.appearance.use_gradient = false;
+    for (absl::string_view f : absl::StrSplit(args.GetString("features", ""), ',')) {
+      if (f == "rgb") o.appearance.use_rgb = true;
+      else if (f == "lbp") o.appearance.use_lbp = true;
+      else if (f == "grad") o.appearance.use_gradient = true;
+      else return absl::InvalidArgumentError(absl::StrCat("flag --features: unknown feature '", std::string(f), "'"));
+    }
+  }
+  if (args.GetBool("hist")) {
+    o.appearance.representation = core::AppearanceOptions::Representation::kHistogram;
+  }
+  MOANA_ASSIGN_OR_RETURN(o.tau_p_m, args.GetDouble("tau-p", o.tau_p_m));
+  MOANA_ASSIGN_OR_RETURN(o.tau_s, args.GetDouble("tau-s", o.tau_s));
+  MOANA_ASSIGN_OR_RETURN(double tau_f, args.GetDouble("tau-f", o.appearance.tau_color));
+  o.appearance.tau_color = o.appearance.tau_lbp = o.appearance.tau_gradient = tau_f;
+  MOANA_ASSIGN_OR_RETURN(o.appearance_seconds, args.GetDouble("n-seconds", o.appearance_seconds));
+  MOANA_ASSIGN_OR_RETURN(o.eta_d, args.GetDouble("eta-d", o.eta_d));
+  MOANA_ASSIGN_OR_RETURN(o.c_d, args.GetDouble("c-d", o.c_d));
+  MOANA_ASSIGN_OR_RETURN(o.min_score, args.GetDouble("min-score", o.min_score));
+  MOANA_ASSIGN_OR_RETURN(int64_t confirm, args.GetInt("confirm", o.confirm_hits));
+  o.confirm_hits = static_cast<int>(confirm);
+  MOANA_ASSIGN_OR_RETURN(o.max_lost_s, args.GetDouble("max-lost", o.max_lost_s));
+  MOANA_ASSIGN_OR_RETURN(o.visibility_threshold, args.GetDouble("visibility", o.visibility_threshold));
+  MOANA_ASSIGN_OR_RETURN(o.reid_min_gap_s, args.GetDouble("reid-min-gap", o.reid_min_gap_s));
+  MOANA_ASSIGN_OR_RETURN(int64_t seed, args.GetInt("seed", static_cast<int64_t>(o.seed)));
+  o.seed = static_cast<uint64_t>(seed);
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::shared_ptr<const core::Camera>> ChooseCamera(const core::Sequence& seq,
+                                                                 const std::string& calib_flag,
+                                                                 std::string* how) {
+  if (calib_flag == "none") {
+    *how = "none (2D mode, --calib none)";
+    return std::shared_ptr<const core::Camera>();
+  }
+  std::string path = calib_flag;
+  if (path.empty()) {
+    const fs::path dir = fs::path(seq.dir) / "calib";
+    std::error_code ec;
+    if (fs::is_directory(dir, ec)) {
+      std::vector<std::string> files;
+      for (const auto& e : fs::directory_iterator(dir, ec)) {
+        if (e.is_regular_file()) files.push_back(e.path().string());
+      }
+      std::sort(files.begin(), files.end());
+      if (files.size() == 1) path = files[0];
+    }
+  }
+  if (!path.empty() && path != "det") {
+    MOANA_ASSIGN_OR_RETURN(std::unique_ptr<core::Camera> cam, core::LoadCamera(path));
+    *how = absl::StrCat("file ", path, " (", cam->Describe(), ")");
+    return std::shared_ptr<const core::Camera>(std::move(cam));
+  }
+  std::vector<Eigen::Vector2d> px, world;
+  for (const core::MotRow& r : seq.detections) {
+    if (r.world_x && r.world_y) {
+      px.emplace_back(r.box.foot_x(), r.box.foot_y());
+      world.emplace_back(*r.world_x, *r.world_y);
+    }
+  }
+  if (px.size() >= 8) {
+    MOANA_ASSIGN_OR_RETURN(std::unique_ptr<core::Camera> cam,
+                           core::FitCameraFromGroundPoints(px, world, seq.info.im_width,
+                                                           seq.info.im_height));
+    *how = absl::StrCat("ground homography fitted to ", px.size(),
+                        " world points of det.txt (", cam->Describe(), ")");
+    return std::shared_ptr<const core::Camera>(std::move(cam));
+  }
+  if (path == "det") {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--calib det: ", seq.dir, "/det/det.txt has no world columns"));
+  }
+  *how = "none (2D mode: no calibration file and no world columns in det.txt)";
+  return std::shared_ptr<const core::Camera>();
+}
+
+absl::StatusOr<OfflineRun> TrackSequence(const core::Sequence& seq,
+                                         const core::TrackerOptions& options,
+                                         std::shared_ptr<const core::Camera> camera,
+                                         bool use_images, bool progress) {
+  MOANA_ASSIGN_OR_RETURN(std::unique_ptr<core::Tracker> tracker,
+                         core::Tracker::Create(options, camera));
+  const std::map<int, std::vector<core::MotRow>> by_frame = core::GroupByFrame(seq.detections);
+  OfflineRun run;
+  std::vector<core::TrackPoint> points;
+  common::Progress bar(absl::StrCat("track ", seq.info.name), seq.info.seq_length, progress);
+  cv::Mat image;
+  for (int f = 1; f <= seq.info.seq_length; ++f) {
+    core::FrameInput in;
+    in.frame_index = f;
+    in.timestamp_s = (f - 1) / seq.info.frame_rate;
+    auto it = by_frame.find(f);
+    if (it != by_frame.end()) {
+      for (const core::MotRow& r : it->second) {
+        in.detections.push_back({r.box, r.conf, r.class_id});
+      }
+    }
+    if (use_images) {
+      const auto t0 = Clock::now();
+      const std::string path = core::FramePath(seq, f);
+      try {
+        image = cv::imread(path, cv::IMREAD_COLOR);
+      } catch (const cv::Exception& e) {
+        return absl::InvalidArgumentError(absl::StrCat(path, ": cannot decode: ", e.what()));
+      }
+      if (image.empty()) {
+        return absl::NotFoundError(absl::StrCat(path, ": missing or unreadable frame ", f));
+      }
+      run.decode_seconds += Seconds(t0, Clock::now());
+      in.image = &image;
+    }
+    const auto t0 = Clock::now();
+    absl::StatusOr<core::StepResult> r = tracker->Step(in);
+    run.track_seconds += Seconds(t0, Clock::now());
+    if (!r.ok()) {
+      return absl::Status(r.status().code(),
+                          absl::StrCat(seq.dir, " frame ", f, ": ", r.status().message()));
+    }
+    points.insert(points.end(), r->points.begin(), r->points.end());
+    bar.Advance();
+  }
+  tracker->Finish();
+  bar.Finish();
+  run.frames = seq.info.seq_length;
+  run.stats = tracker->Stats();
+  std::sort(points.begin(), points.end(), [](const core::TrackPoint& a, const core::TrackPoint& b) {
+    return a.frame_index != b.frame_index ? a.frame_index < b.frame_index : a.track_id < b.track_id;
+  });
+  for (const core::TrackPoint& p : points) {
+    core::MotRow row;
+    row.frame = static_cast<int>(p.frame_index);
+    row.id = static_cast<int>(p.track_id);
+    row.box = p.box;
+    row.conf = p.confidence;
+    if (camera != nullptr) {
+      row.world_x = p.ground_m.x();
+      row.world_y = p.ground_m.y();
+      row.world_z = 0.0;
+    }
+    run.rows.push_back(row);
+  }
+  return run;
+}
+
+int RunTrackCommand(int argc, const char* const* argv) {
+  common::Args args;
+  absl::Status st = args.Parse(argc, argv, {"hist", "no-images", "quiet", "help"});
+  if (args.GetBool("help") || (st.ok() && args.positionals().size() != 1)) {
+    std::fprintf(stderr,
+                 "usage: moana track SEQ_DIR -o RESULT.txt [--calib FILE|det|none] [options]\n"
+                 "  --no-images      motion-only from det.txt alone (automatic without img1/)\n"
+                 "  --quiet          no progress display\n%s",
+                 TrackerFlagsHelp().c_str());
+    return args.GetBool("help") ? 0 : 2;
+  }
+  core::TrackerOptions options;
+  std::string calib, output;
+  bool no_images = false, quiet = false;
+  if (st.ok()) st = ApplyTrackerFlags(args, options);
+  if (st.ok()) {
+    calib = args.GetString("calib", "");
+    output = args.GetString("output", "");
+    no_images = args.GetBool("no-images");
+    quiet = args.GetBool("quiet");
+    st = args.CheckAllUsed();
+  }
+  if (st.ok() && output.empty()) st = absl::InvalidArgumentError("missing -o RESULT.txt");
+  absl::StatusOr<core::Sequence> seq =
+      st.ok() ? core::LoadSequence(args.positionals()[0]) : absl::StatusOr<core::Sequence>(st);
+  if (!seq.ok()) {
+    std::fprintf(stderr, "moana track: %s\n", std::string(seq.status().message()).c_str());
+    return 2;
+  }
+  options.frame_rate_hz = seq->info.frame_rate;
+  std::string how;
+  absl::StatusOr<std::shared_ptr<const core::Camera>> camera = ChooseCamera(*seq, calib, &how);
+  if (!camera.ok()) {
+    std::fprintf(stderr, "moana track: %s\n", std::string(camera.status().message()).c_str());
+    return 2;
+  }
+  bool use_images = options.use_appearance && !no_images;
+  if (use_images && !seq->has_images) {
+    std::fprintf(stderr, "moana track: %s has no img1/: running motion-only\n", seq->dir.c_str());
+    use_images = false;
+    options.use_appearance = false;
+  }
+  if (!use_images) options.use_appearance = false;
+  std::fprintf(stderr, "moana track: %s, %d frames at %g fps, camera: %s, mode: %s\n",
+               seq->info.name.c_str(), seq->info.seq_length, seq->info.frame_rate, how.c_str(),
+               options.use_appearance ? "appearance" : "motion-only");
+  absl::StatusOr<OfflineRun> run = TrackSequence(*seq, options, *camera, use_images, !quiet);
+  if (!run.ok()) {
+    std::fprintf(stderr, "moana track: %s\n", std::string(run.status().message()).c_str());
+    return 1;
+  }
+  st = core::WriteMotFile(output, run->rows);
+  if (!st.ok()) {
+    std::fprintf(stderr, "moana track: %s\n", std::string(st.message()).c_str());
+    return 1;
+  }
+  std::fprintf(stderr,
+               "moana track: wrote %zu rows (%lld tracks) to %s; tracker %.1f fps (%.3f s), "
+               "image decoding %.3f s\n",
+               run->rows.size(), static_cast<long long>(run->stats.confirmed_total),
+               output.c_str(), run->frames / std::max(run->track_seconds, 1e-9),
+               run->track_seconds, run->decode_seconds);
+  return 0;
+}
+
+}  // namespace moana::cli

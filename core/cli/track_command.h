@@ -1,0 +1,49 @@
+// `moana track SEQ_DIR -o RESULT.txt [--calib FILE] [options]`: runs the
+// tracker offline over a MOTChallenge sequence folder and writes the result
+// file (with ground-plane coordinates when the tracker has a camera).
+#ifndef MOANA_CORE_CLI_TRACK_COMMAND_H_
+#define MOANA_CORE_CLI_TRACK_COMMAND_H_
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "core/common/args.h"
+#include "core/geometry/camera.h"
+#include "core/mot/mot_io.h"
+#include "core/tracker/tracker.h"
+
+namespace moana::cli {
+
+// Exit code of the command; argv excludes the program name and "track".
+int RunTrackCommand(int argc, const char* const* argv);
+
+// Applies the tracker flags (--mode, --tau-p, ...) to `options`.
+absl::Status ApplyTrackerFlags(common::Args& args, core::TrackerOptions& options);
+std::string TrackerFlagsHelp();
+
+// Chooses the camera of a sequence: --calib FILE, else SEQ/calib/<one file>,
+// else a ground homography fitted to det.txt's world columns, else none (2D).
+// `how` says which.
+absl::StatusOr<std::shared_ptr<const core::Camera>> ChooseCamera(const core::Sequence& seq,
+                                                                 const std::string& calib_flag,
+                                                                 std::string* how);
+
+struct OfflineRun {
+  std::vector<core::MotRow> rows;  // sorted by frame, then track id
+  double track_seconds = 0;        // tracker only
+  double decode_seconds = 0;       // image reading and decoding
+  int frames = 0;
+  core::TrackerStats stats;
+};
+
+// Tracks a whole loaded sequence. With `use_images` false no image is read.
+absl::StatusOr<OfflineRun> TrackSequence(const core::Sequence& seq,
+                                         const core::TrackerOptions& options,
+                                         std::shared_ptr<const core::Camera> camera,
+                                         bool use_images, bool progress);
+
+}  // namespace moana::cli
+
+#endif  // MOANA_CORE_CLI_TRACK_COMMAND_H_

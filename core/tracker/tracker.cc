@@ -1,0 +1,589 @@
+#include "core/tracker/tracker.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <optional>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "core/common/random.h"
+#include "core/common/status_macros.h"
+#include "core/tracker/hungarian.h"
+
+namespace moana::core {
+
+absl::Status TrackerOptions::Validate() const {
+  auto positive = [](const char* name, double v) -> absl::Status {
+    if (!(v > 0) || !std::isfinite(v)) {
+      return absl::InvalidArgumentError(absl::StrCat("tracker.", name, " must be > 0, got ", v));
+    }
+    return absl::OkStatus();
+  };
+  MOANA_RETURN_IF_ERROR(positive("frame_rate_hz", frame_rate_hz));
+  MOANA_RETURN_IF_ERROR(positive("tau_p_m", tau_p_m));
+  MOANA_RETURN_IF_ERROR(positive("appearance_seconds", appearance_seconds));
+  MOANA_RETURN_IF_ERROR(positive("max_lost_s", max_lost_s));
+  MOANA_RETURN_IF_ERROR(positive("position_sigma_m", position_sigma_m));
+  MOANA_RETURN_IF_ERROR(positive("assumed_person_height_m", assumed_person_height_m));
+  if (!(eta_d >= 0) || !std::isfinite(eta_d)) {
+    return absl::InvalidArgumentError(absl::StrCat("tracker.eta_d must be >= 0, got ", eta_d));
+  }
+  if (!(c_d > 0) || !std::isfinite(c_d)) {
+    return absl::InvalidArgumentError(absl::StrCat("tracker.c_d must be > 0, got ", c_d));
+  }
+  if (!(tau_s >= 0) || !std::isfinite(tau_s)) {
+    return absl::InvalidArgumentError(absl::StrCat("tracker.tau_s must be >= 0, got ", tau_s));
+  }
+  if (!(visibility_threshold >= 0 && visibility_threshold <= 1)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "tracker.visibility_threshold must be in [0, 1], got ", visibility_threshold));
+  }
+  if (!(reid_min_gap_s >= 0) || !std::isfinite(reid_min_gap_s)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("tracker.reid_min_gap_s must be >= 0, got ", reid_min_gap_s));
+  }
+  if (confirm_hits < 1 || confirm_hits > 100) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("tracker.confirm_hits must be in [1, 100], got ", confirm_hits));
+  }
+  if (max_targets < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("tracker.max_targets must be >= 1, got ", max_targets));
+  }
+  if (std::isnan(min_score)) return absl::InvalidArgumentError("tracker.min_score is NaN");
+  MOANA_RETURN_IF_ERROR(kalman.Validate());
+  if (use_appearance) {
+    AppearanceOptions a = appearance;
+    a.samples = SamplesPerCell();
+    MOANA_RETURN_IF_ERROR(a.Validate());
+  }
+  return absl::OkStatus();
+}
+
+int TrackerOptions::SamplesPerCell() const {
+  const double n = std::round(appearance_seconds * frame_rate_hz);
+  return static_cast<int>(std::clamp(n, 1.0, 255.0));
+}
+
+namespace {
+
+constexpr double kMinDistanceM = 0.05;  // keeps 1/distance finite
+constexpr double kSimilarityFloor = 1e-3;
+
+enum class TargetState { kTentative, kActive, kLost };
+
+struct Target {
+  int64_t id = 0;  // 0 while tentative
+  TargetState state = TargetState::kTentative;
+  GroundKalmanFilter kf;
+  std::optional<AppearanceModel> model;
+  int hits = 0;
+  int64_t last_frame = 0;
+  double last_t = 0;
+  Box last_box;
+  Eigen::Vector2d last_ground = Eigen::Vector2d::Zero();
+  double last_conf = 0;
+  std::vector<TrackPoint> pending;  // points of a tentative target
+};
+
+// Per-detection working data of one step.
+struct Obs {
+  bool valid = false;
+  Eigen::Vector2d p = Eigen::Vector2d::Zero();
+  double depth = 0, width = 0, height = 0;
+  double wd = 1;
+  double visible = 1;
+  std::vector<Box> occluders;
+  int observation_state = 0;  // 0 not extracted, 1 ready, 2 unavailable
+  Observation observation;
+};
+
+class MoanaTracker final : public Tracker {
+ public:
+  MoanaTracker(const TrackerOptions& options, std::shared_ptr<const Camera> camera)
+      : options_(options), camera_(std::move(camera)), rng_(options.seed) {
+    appearance_options_ = options_.appearance;
+    appearance_options_.samples = options_.SamplesPerCell();
+    if (options_.use_appearance) extractor_.emplace(appearance_options_);
+  }
+
+  absl::StatusOr<StepResult> Step(const FrameInput& frame) override;
+  StepResult Finish() override;
+  TrackerStats Stats() const override;
+  const TrackerOptions& options() const override { return options_; }
+
+ private:
+  absl::Status ValidateFrame(const FrameInput& frame) const;
+  void Measure(const FrameInput& frame, std::vector<Obs>& obs);
+  void ComputeVisibility(const FrameInput& frame, std::vector<Obs>& obs) const;
+  const Observation* GetObservation(const FrameInput& frame, int j, std::vector<Obs>& obs);
+  double Similarity(Target& t, const FrameInput& frame, int j, std::vector<Obs>& obs);
+  void Associate(const FrameInput& frame, std::vector<Obs>& obs, std::vector<int>& match_of_obs);
+  void Observe(Target& t, const FrameInput& frame, int j, std::vector<Obs>& obs,
+               bool kalman_mode, StepResult& result);
+  TrackPoint MakePoint(const Target& t, const FrameInput& frame, const Detection& det) const;
+  void EmitOrHold(Target& t, TrackPoint point, StepResult& result);
+
+  TrackerOptions options_;
+  AppearanceOptions appearance_options_;
+  std::shared_ptr<const Camera> camera_;
+  std::optional<FeatureExtractor> extractor_;
+  common::Rng rng_;
+  PropertyModel properties_;
+  std::vector<Target> targets_;
+  int64_t next_id_ = 1;
+  int64_t last_frame_ = std::numeric_limits<int64_t>::min();
+  double last_t_ = 0;
+  bool started_ = false;
+  double pixel_scale_ = 0;  // 2D mode: pseudo-metres per pixel
+  TrackerStats stats_;
+};
+
+absl::Status MoanaTracker::ValidateFrame(const FrameInput& frame) const {
+  if (started_ && frame.frame_index <= last_frame_) {
+    return absl::InvalidArgumentError(absl::StrCat("frame_index ", frame.frame_index,
+                                                   " does not follow ", last_frame_));
+  }
+  if (!std::isfinite(frame.timestamp_s)) {
+    return absl::InvalidArgumentError("timestamp is not finite");
+  }
+  if (started_ && frame.timestamp_s < last_t_) {
+    return absl::InvalidArgumentError(absl::StrCat("timestamp ", frame.timestamp_s,
+                                                   " s goes backwards (last ", last_t_, " s)"));
+  }
+  if (frame.image != nullptr && !frame.image->empty() && frame.image->type() != CV_8UC3) {
+    return absl::InvalidArgumentError("image must be 8-bit 3-channel BGR");
+  }
+  for (size_t j = 0; j < frame.detections.size(); ++j) {
+    const Detection& d = frame.detections[j];
+    const Box& b = d.box;
+    if (!std::isfinite(b.left) || !std::isfinite(b.top) || !std::isfinite(b.width) ||
+        !std::isfinite(b.height)) {
+      return absl::InvalidArgumentError(absl::StrCat("detections[", j, "].box is not finite"));
+    }
+    if (!(b.width > 0) || !(b.height > 0)) {
+      return absl::InvalidArgumentError(absl::StrCat("detections[", j, "].box has size ",
+                                                     b.width, " x ", b.height, ": must be > 0"));
+    }
+    if (!std::isfinite(d.score)) {
+      return absl::InvalidArgumentError(absl::StrCat("detections[", j, "].score is not finite"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+void MoanaTracker::Measure(const FrameInput& frame, std::vector<Obs>& obs) {
+  if (camera_ == nullptr && pixel_scale_ == 0 && !frame.detections.empty()) {
+    std::vector<double> heights;
+    for (const Detection& d : frame.detections) heights.push_back(d.box.height);
+    std::nth_element(heights.begin(), heights.begin() + heights.size() / 2, heights.end());
+    pixel_scale_ = options_.assumed_person_height_m / heights[heights.size() / 2];
+  }
+  for (size_t j = 0; j < frame.detections.size(); ++j) {
+    const Detection& d = frame.detections[j];
+    Obs& o = obs[j];
+    if (d.score < options_.min_score) continue;
+    if (camera_ != nullptr) {
+      absl::StatusOr<BoxGeometry> g = MeasureBox(*camera_, d.box);
+      if (!g.ok() || !std::isfinite(g->height_m) || g->height_m <= 0) continue;
+      o.p = g->foot_m;
+      o.depth = g->depth_m;
+      o.width = g->width_m;
+      o.height = g->height_m;
+    } else {
+      o.p = Eigen::Vector2d(d.box.foot_x(), d.box.foot_y()) * pixel_scale_;
+      o.depth = 10.0;
+      o.width = d.box.width * pixel_scale_;
+      o.height = d.box.height * pixel_scale_;
+    }
+    if (options_.property_model && !properties_.AcceptsSize(o.width, o.height)) continue;
+    o.wd = o.depth * options_.eta_d + options_.c_d;  // eq. 6
+    o.valid = true;
+  }
+}
+
+void MoanaTracker::ComputeVisibility(const FrameInput& frame, std::vector<Obs>& obs) const {
+  // A detection is occluded by the valid detections closer to the camera
+  // (foot point lower in the image). Visibility is measured on a grid over
+  // the box's inscribed ellipse.
+  constexpr int kGrid = 16;
+  const size_t n = obs.size();
+  for (size_t j = 0; j < n; ++j) {
+    if (!obs[j].valid) continue;
+    const Box& bj = frame.detections[j].box;
+    for (size_t k = 0; k < n; ++k) {
+      if (k == j || !obs[k].valid) continue;
+      const Box& bk = frame.detections[k].box;
+      const bool closer = bk.bottom() > bj.bottom() || (bk.bottom() == bj.bottom() && k < j);
+      if (closer && IntersectionArea(bj, bk) > 0) obs[j].occluders.push_back(bk);
+    }
+    if (obs[j].occluders.empty()) continue;
+    int inside = 0, visible = 0;
+    for (int gy = 0; gy < kGrid; ++gy) {
+      for (int gx = 0; gx < kGrid; ++gx) {
+        const double ux = (gx + 0.5) / kGrid * 2 - 1, uy = (gy + 0.5) / kGrid * 2 - 1;
+        if (ux * ux + uy * uy > 1) continue;
+        ++inside;
+        const double x = bj.left + (gx + 0.5) / kGrid * bj.width;
+        const double y = bj.top + (gy + 0.5) / kGrid * bj.height;
+        bool covered = false;
+        for (const Box& c : obs[j].occluders) {
+          if (x >= c.left && x < c.right() && y >= c.top && y < c.bottom()) {
+            covered = true;
+            break;
+          }
+        }
+        if (!covered) ++visible;
+      }
+    }
+    obs[j].visible = inside > 0 ? static_cast<double>(visible) / inside : 0.0;
+  }
+}
+
+const Observation* MoanaTracker::GetObservation(const FrameInput& frame, int j,
+                                                std::vector<Obs>& obs) {
+  Obs& o = obs[j];
+  if (o.observation_state == 0) {
+    o.observation_state = 2;
+    if (extractor_ && frame.image != nullptr && !frame.image->empty()) {
+      absl::StatusOr<Observation> r =
+          extractor_->Extract(*frame.image, frame.detections[j].box, o.occluders);
+      if (r.ok() && !r->empty()) {
+        o.observation = *std::move(r);
+        o.observation_state = 1;
+      }
+    }
+  }
+  return o.observation_state == 1 ? &o.observation : nullptr;
+}
+
+double MoanaTracker::Similarity(Target& t, const FrameInput& frame, int j, std::vector<Obs>& obs) {
+  if (!t.model || t.model->empty()) return 0.0;
+  const Observation* observation = GetObservation(frame, j, obs);
+  if (observation == nullptr) return 0.0;
+  ++stats_.similarity_evaluations;
+  return t.model->Similarity(*observation);
+}
+
+TrackPoint MoanaTracker::MakePoint(const Target& t, const FrameInput& frame,
+                                   const Detection& det) const {
+  TrackPoint p;
+  p.track_id = t.id;
+  p.frame_index = frame.frame_index;
+  p.timestamp_s = frame.timestamp_s;
+  p.box = det.box;
+  p.ground_m = t.kf.state().head<2>();
+  p.confidence = det.score;
+  return p;
+}
+
+void MoanaTracker::EmitOrHold(Target& t, TrackPoint point, StepResult& result) {
+  if (t.id == 0) {
+    t.pending.push_back(point);
+  } else {
+    result.points.push_back(point);
+  }
+}
+
+void MoanaTracker::Observe(Target& t, const FrameInput& frame, int j, std::vector<Obs>& obs,
+                           bool kalman_mode, StepResult& result) {
+  const Obs& o = obs[j];
+  const Detection& det = frame.detections[j];
+  KalmanMeasurement z;
+  z << o.p.x(), o.p.y(), o.width, o.height;
+  const double sigma = options_.position_sigma_m * o.wd;
+  if (t.hits == 0) {
+    t.kf = GroundKalmanFilter(options_.kalman);
+    t.kf.Initialize(z, sigma);
+  } else {
+    t.kf.Update(z, sigma);
+  }
+  ++t.hits;
+  if (kalman_mode && options_.property_model && t.hits > 2) {
+    properties_.Learn(t.kf.state().segment<2>(2).norm(), o.width, o.height);
+  }
+  if (options_.use_appearance && o.visible >= options_.visibility_threshold) {
+    const Observation* observation = GetObservation(frame, j, obs);
+    if (observation != nullptr) {
+      if (!t.model) t.model.emplace(appearance_options_);
+      t.model->Update(*observation, rng_);
+    }
+  }
+  TrackPoint point = MakePoint(t, frame, det);
+  EmitOrHold(t, point, result);
+  t.last_frame = frame.frame_index;
+  t.last_t = frame.timestamp_s;
+  t.last_box = det.box;
+  t.last_ground = point.ground_m;
+  t.last_conf = det.score;
+  if (t.state == TargetState::kTentative && t.hits >= options_.confirm_hits) {
+    t.state = TargetState::kActive;
+    t.id = next_id_++;
+    ++stats_.confirmed_total;
+    for (TrackPoint& p : t.pending) {
+      p.track_id = t.id;
+      result.points.push_back(p);
+    }
+    t.pending.clear();
+    result.events.push_back({TrackEventType::kConfirmed, t.id, frame.frame_index,
+                             frame.timestamp_s});
+  }
+}
+
+absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
+  MOANA_RETURN_IF_ERROR(ValidateFrame(frame));
+  const double dt = started_ ? frame.timestamp_s - last_t_ : 0.0;
+  started_ = true;
+  last_frame_ = frame.frame_index;
+  last_t_ = frame.timestamp_s;
+  ++stats_.frames;
+
+  StepResult result;
+  const int num_obs = static_cast<int>(frame.detections.size());
+  result.detections.assign(num_obs, DetectionOutcome{});
+  for (Target& t : targets_) t.kf.Predict(dt);
+
+  std::vector<Obs> obs(num_obs);
+  Measure(frame, obs);
+  ComputeVisibility(frame, obs);
+
+  // --- Association of live (active and tentative) targets -----------------
+  std::vector<int> live;
+  for (int i = 0; i < static_cast<int>(targets_.size()); ++i) {
+    if (targets_[i].state != TargetState::kLost) live.push_back(i);
+  }
+  const int num_live = static_cast<int>(live.size());
+  Eigen::MatrixXd dist(num_live, num_obs);
+  std::vector<std::vector<int>> cand(num_obs);      // live index per observation
+  std::vector<int> times_candidate(num_live, 0);
+  for (int a = 0; a < num_live; ++a) {
+    const Eigen::Vector2d pred = targets_[live[a]].kf.state().head<2>();
+    for (int j = 0; j < num_obs; ++j) {
+      dist(a, j) = obs[j].valid ? (pred - obs[j].p).norm() : kForbidden;
+      if (obs[j].valid && dist(a, j) / obs[j].wd < options_.tau_p_m) {  // eq. 5
+        cand[j].push_back(a);
+        ++times_candidate[a];
+      }
+    }
+  }
+  std::vector<int> obs_target(num_obs, -1);  // live index matched to each observation
+  std::vector<int> target_obs(num_live, -1);
+  // Stage 1: ambiguous pairs (an observation near several predictions, or a
+  // prediction near several observations) by cross-matching, eq. 11.
+  {
+    Eigen::MatrixXd cost = Eigen::MatrixXd::Constant(num_live, num_obs, kForbidden);
+    bool any = false;
+    for (int j = 0; j < num_obs; ++j) {
+      for (int a : cand[j]) {
+        if (cand[j].size() < 2 && times_candidate[a] < 2) continue;
+        any = true;
+        const double d = std::max(dist(a, j), kMinDistanceM);
+        if (options_.cross_matching && options_.use_appearance) {
+          const double s = std::max(Similarity(targets_[live[a]], frame, j, obs), kSimilarityFloor);
+          cost(a, j) = -s * obs[j].wd / d;
+        } else {
+          cost(a, j) = d / obs[j].wd;
+        }
+      }
+    }
+    if (any) {
+      const std::vector<int> m = SolveAssignment(cost);
+      for (int a = 0; a < num_live; ++a) {
+        if (m[a] >= 0) {
+          target_obs[a] = m[a];
+          obs_target[m[a]] = a;
+        }
+      }
+    }
+  }
+  // Stage 2: the rest by distance (free observations take the nearest
+  // prediction).
+  {
+    Eigen::MatrixXd cost = Eigen::MatrixXd::Constant(num_live, num_obs, kForbidden);
+    bool any = false;
+    for (int j = 0; j < num_obs; ++j) {
+      if (obs_target[j] >= 0) continue;
+      for (int a : cand[j]) {
+        if (target_obs[a] >= 0) continue;
+        cost(a, j) = dist(a, j) / obs[j].wd;
+        any = true;
+      }
+    }
+    if (any) {
+      const std::vector<int> m = SolveAssignment(cost);
+      for (int a = 0; a < num_live; ++a) {
+        if (m[a] >= 0) {
+          target_obs[a] = m[a];
+          obs_target[m[a]] = a;
+        }
+      }
+    }
+  }
+
+  std::vector<bool> remove(targets_.size(), false);
+  for (int a = 0; a < num_live; ++a) {
+    Target& t = targets_[live[a]];
+    const int j = target_obs[a];
+    if (j >= 0 && obs[j].visible >= options_.visibility_threshold) {
+      const bool kalman_mode = cand[j].size() == 1 && times_candidate[a] == 1;
+      Observe(t, frame, j, obs, kalman_mode, result);
+      result.detections[j] = {t.id, t.id > 0 ? DetectionStatus::kTracked
+                                             : DetectionStatus::kTentative};
+      continue;
+    }
+    if (j >= 0) result.detections[j] = {0, DetectionStatus::kOccluded};
+    // Missed or seriously occluded: a tentative target is dropped, an active
+    // one leaves the active set with its model frozen (section III-D).
+    if (t.state == TargetState::kTentative) {
+      remove[live[a]] = true;
+    } else {
+      t.state = TargetState::kLost;
+      result.events.push_back({TrackEventType::kLost, t.id, frame.frame_index, frame.timestamp_s});
+    }
+  }
+
+  // --- Re-identification of lost targets (eq. 12, Algorithm 2) ------------
+  std::vector<int> entering;
+  for (int j = 0; j < num_obs; ++j) {
+    if (!obs[j].valid) {
+      result.detections[j] = {0, DetectionStatus::kRejected};
+    } else if (obs_target[j] < 0 && obs[j].visible >= options_.visibility_threshold) {
+      entering.push_back(j);
+    } else if (obs_target[j] < 0) {
+      result.detections[j] = {0, DetectionStatus::kOccluded};
+    }
+  }
+  std::vector<int> lost;
+  for (int i = 0; i < static_cast<int>(targets_.size()); ++i) {
+    // Targets that became lost in this very frame are not candidates.
+    if (targets_[i].state == TargetState::kLost && targets_[i].last_frame != frame.frame_index &&
+        !remove[i] && targets_[i].last_t < frame.timestamp_s) {
+      lost.push_back(i);
+    }
+  }
+  std::vector<bool> taken(entering.size(), false);
+  if (options_.reidentification && !lost.empty() && !entering.empty()) {
+    Eigen::MatrixXd cost = Eigen::MatrixXd::Constant(lost.size(), entering.size(), kForbidden);
+    bool any = false;
+    for (size_t l = 0; l < lost.size(); ++l) {
+      Target& t = targets_[lost[l]];
+      const Eigen::Vector2d pred = t.kf.state().head<2>();
+      const double gap = std::max(frame.timestamp_s - t.last_t, options_.reid_min_gap_s);
+      for (size_t e = 0; e < entering.size(); ++e) {
+        const int j = entering[e];
+        const double d = std::max((pred - obs[j].p).norm(), kMinDistanceM);
+        if (d / (gap * obs[j].wd) >= options_.tau_p_m) continue;
+        const double s = options_.use_appearance ? Similarity(t, frame, j, obs) : 1.0;
+        const double sr = s * gap * obs[j].wd / d;
+        if (sr > options_.tau_s) {
+          cost(l, e) = -sr;
+          any = true;
+        }
+      }
+    }
+    if (any) {
+      const std::vector<int> m = SolveAssignment(cost);
+      for (size_t l = 0; l < lost.size(); ++l) {
+        if (m[l] < 0) continue;
+        Target& t = targets_[lost[l]];
+        const int j = entering[m[l]];
+        taken[m[l]] = true;
+        // Linear interpolation of the gap (frames strictly between).
+        if (options_.interpolate_gaps) {
+          const int64_t f0 = t.last_frame, f1 = frame.frame_index;
+          for (int64_t f = f0 + 1; f < f1; ++f) {
+            const double r = static_cast<double>(f - f0) / static_cast<double>(f1 - f0);
+            const Box& b0 = t.last_box;
+            const Box& b1 = frame.detections[j].box;
+            TrackPoint p;
+            p.track_id = t.id;
+            p.frame_index = f;
+            p.timestamp_s = t.last_t + r * (frame.timestamp_s - t.last_t);
+            p.box = {b0.left + r * (b1.left - b0.left), b0.top + r * (b1.top - b0.top),
+                     b0.width + r * (b1.width - b0.width), b0.height + r * (b1.height - b0.height)};
+            p.ground_m = t.last_ground + r * (obs[j].p - t.last_ground);
+            p.confidence = t.last_conf;
+            p.interpolated = true;
+            result.points.push_back(p);
+          }
+        }
+        t.state = TargetState::kActive;
+        ++stats_.reidentifications;
+        Observe(t, frame, j, obs, /*kalman_mode=*/false, result);
+        result.detections[j] = {t.id, DetectionStatus::kTracked};
+        result.events.push_back(
+            {TrackEventType::kReidentified, t.id, frame.frame_index, frame.timestamp_s});
+      }
+    }
+  }
+
+  // --- Births -------------------------------------------------------------
+  for (size_t e = 0; e < entering.size(); ++e) {
+    if (taken[e]) continue;
+    const int j = entering[e];
+    if (static_cast<int>(targets_.size()) >= options_.max_targets) {
+      return absl::ResourceExhaustedError(
+          absl::StrCat("stream has ", targets_.size(), " targets, the limit (max_targets)"));
+    }
+    targets_.emplace_back();
+    remove.push_back(false);
+    Target& t = targets_.back();
+    Observe(t, frame, j, obs, /*kalman_mode=*/false, result);
+    result.detections[j] = {t.id, t.id > 0 ? DetectionStatus::kTracked
+                                           : DetectionStatus::kTentative};
+  }
+
+  // --- Deletion -----------------------------------------------------------
+  for (size_t i = 0; i < targets_.size(); ++i) {
+    Target& t = targets_[i];
+    if (t.state == TargetState::kLost && frame.timestamp_s - t.last_t > options_.max_lost_s) {
+      remove[i] = true;
+      result.events.push_back({TrackEventType::kDeleted, t.id, frame.frame_index,
+                               frame.timestamp_s});
+    }
+  }
+  size_t w = 0;
+  for (size_t i = 0; i < targets_.size(); ++i) {
+    if (!remove[i]) {
+      if (w != i) targets_[w] = std::move(targets_[i]);
+      ++w;
+    }
+  }
+  targets_.resize(w);
+  return result;
+}
+
+StepResult MoanaTracker::Finish() {
+  StepResult result;
+  for (const Target& t : targets_) {
+    if (t.id > 0) {
+      result.events.push_back({TrackEventType::kDeleted, t.id, last_frame_, last_t_});
+    }
+  }
+  targets_.clear();
+  return result;
+}
+
+TrackerStats MoanaTracker::Stats() const {
+  TrackerStats s = stats_;
+  s.active_targets = s.lost_targets = s.tentative_targets = 0;
+  s.appearance_bytes = 0;
+  for (const Target& t : targets_) {
+    if (t.state == TargetState::kActive) ++s.active_targets;
+    if (t.state == TargetState::kLost) ++s.lost_targets;
+    if (t.state == TargetState::kTentative) ++s.tentative_targets;
+    if (t.model) s.appearance_bytes += t.model->MemoryBytes();
+  }
+  return s;
+}
+
+}  // namespace
+
+absl::StatusOr<std::unique_ptr<Tracker>> Tracker::Create(const TrackerOptions& options,
+                                                         std::shared_ptr<const Camera> camera) {
+  MOANA_RETURN_IF_ERROR(options.Validate());
+  return std::unique_ptr<Tracker>(new MoanaTracker(options, std::move(camera)));
+}
+
+}  // namespace moana::core

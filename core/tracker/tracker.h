@@ -1,0 +1,177 @@
+// The MOANA online multi-object tracker (paper section III): 3D Kalman
+// tracking on the ground plane, the online property model, the adaptive
+// appearance model, cross-matching of grouped observations (eq. 11,
+// Algorithm 1), re-identification of lost targets (eq. 12, Algorithm 2) and
+// linear interpolation of re-identified gaps.
+//
+// One Tracker follows one camera stream. Frames go in strictly in order; each
+// Step returns, in the order of the input detections, the track ID given to
+// each detection, plus the trajectory points and events of the step (points
+// may lie in the past: the back-filled start of a newly confirmed track, and
+// the interpolated gap of a re-identified one).
+//
+//   TrackerOptions options;
+//   options.frame_rate_hz = 7;
+//   MOANA_ASSIGN_OR_RETURN(std::unique_ptr<Tracker> tracker,
+//                          Tracker::Create(options, camera));  // camera may be null: 2D mode
+//   for (each frame) {
+//     MOANA_ASSIGN_OR_RETURN(StepResult r, tracker->Step({frame, t, &image, dets}));
+//   }
+//   StepResult last = tracker->Finish();
+//
+// Determinism: the same options (seed included), camera and inputs give the
+// same outputs, bit for bit. Thread-compatible: one thread at a time.
+#ifndef MOANA_CORE_TRACKER_TRACKER_H_
+#define MOANA_CORE_TRACKER_TRACKER_H_
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "Eigen/Core"
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "core/appearance/appearance_model.h"
+#include "core/common/types.h"
+#include "core/geometry/camera.h"
+#include "core/tracker/kalman_filter.h"
+#include "core/tracker/property_model.h"
+#include "opencv2/core.hpp"
+
+namespace moana::core {
+
+struct TrackerOptions {
+  // Frame rate of the stream (Hz), > 0. Converts the appearance memory from
+  // seconds to samples.
+  double frame_rate_hz = 0;
+
+  // Paper parameters (section IV), with the paper's defaults.
+  double tau_p_m = 2.0;           // association distance threshold tau_P
+  double eta_d = 1.0 / 30.0;      // depth step size eta_D of eq. 6
+  double c_d = 1.0;               // constant c_D of eq. 6
+  double tau_s = 0.30;            // re-identification threshold tau_s
+  double appearance_seconds = 3;  // n in seconds (n = round(s x rate), 1..255)
+
+  // Components (the ablations of Table IV). All off but Kalman = baseline.
+  bool use_appearance = true;     // false: motion-only (no image work at all)
+  bool cross_matching = true;     // false: grouped observations go to the nearest
+  bool reidentification = true;   // false: a lost target never comes back
+  bool property_model = true;     // false: no three-sigma rejection
+  bool interpolate_gaps = true;   // fill re-identified gaps linearly
+
+  AppearanceOptions appearance;   // samples is overwritten from appearance_seconds
+  KalmanOptions kalman;
+  PropertyModelOptions properties;
+
+  // Our choices where the paper is silent.
+  // An observation with less visible area than this is seriously occluded
+  // (section III-D): its target leaves the active set, frozen.
+  double visibility_threshold = 0.5;
+  // How long a lost target waits for re-identification before it is deleted.
+  double max_lost_s = 6.0;
+  // A new target is tentative until it has been observed this many times in
+  // a row; tentative targets that miss a frame are dropped as false positives.
+  int confirm_hits = 3;
+  // Detections with a lower score are ignored (ACF scores run 0..120).
+  double min_score = -1e300;
+  // Ground-position measurement noise at w_D = 1 (m); scales with w_D.
+  double position_sigma_m = 0.15;
+  // Floor on the time term (t_j - t_i') of eq. 12, so that a target lost for
+  // one frame can be re-identified within a sensible radius.
+  double reid_min_gap_s = 1.0;
+  // Person height assumed by the 2D mode (no camera) to turn pixels into
+  // pseudo-metres.
+  double assumed_person_height_m = 1.7;
+  // Limit on live targets (active + lost); RESOURCE_EXHAUSTED beyond it.
+  int max_targets = 5000;
+  // Seed of the stream's random generator (appearance updates).
+  uint64_t seed = 1;
+
+  // INVALID_ARGUMENT naming the field when a value is out of range.
+  absl::Status Validate() const;
+  // n for this frame rate.
+  int SamplesPerCell() const;
+};
+
+// One frame of a stream.
+struct FrameInput {
+  int64_t frame_index = 0;        // increasing (MOTChallenge: 1-based)
+  double timestamp_s = 0;         // non-decreasing
+  const cv::Mat* image = nullptr; // BGR 8-bit; null or empty: no appearance work this frame
+  std::vector<Detection> detections;
+};
+
+enum class DetectionStatus {
+  kTracked,    // given the ID of a confirmed target
+  kTentative,  // belongs to a new target not yet confirmed (track_id 0)
+  kOccluded,   // seriously occluded: not used this frame (track_id 0)
+  kRejected,   // false positive: low score, implausible size, above the horizon
+};
+
+struct DetectionOutcome {
+  int64_t track_id = 0;  // > 0 when kTracked
+  DetectionStatus status = DetectionStatus::kRejected;
+};
+
+struct TrackPoint {
+  int64_t track_id = 0;
+  int64_t frame_index = 0;
+  double timestamp_s = 0;
+  Box box;
+  Eigen::Vector2d ground_m = Eigen::Vector2d::Zero();
+  double confidence = 0;
+  bool interpolated = false;
+};
+
+enum class TrackEventType { kConfirmed, kLost, kReidentified, kDeleted };
+
+struct TrackEvent {
+  TrackEventType type = TrackEventType::kConfirmed;
+  int64_t track_id = 0;
+  int64_t frame_index = 0;
+  double timestamp_s = 0;
+};
+
+struct StepResult {
+  std::vector<DetectionOutcome> detections;  // one per input detection, same order
+  std::vector<TrackPoint> points;            // new trajectory points (some in the past)
+  std::vector<TrackEvent> events;
+};
+
+struct TrackerStats {
+  int64_t frames = 0;
+  int64_t active_targets = 0;
+  int64_t lost_targets = 0;
+  int64_t tentative_targets = 0;
+  int64_t confirmed_total = 0;
+  int64_t reidentifications = 0;
+  int64_t similarity_evaluations = 0;
+  size_t appearance_bytes = 0;
+};
+
+class Tracker {
+ public:
+  // `camera` may be null: the tracker then works in 2D (pseudo-metres from
+  // the image plane). INVALID_ARGUMENT when the options are invalid.
+  static absl::StatusOr<std::unique_ptr<Tracker>> Create(const TrackerOptions& options,
+                                                         std::shared_ptr<const Camera> camera);
+  virtual ~Tracker() = default;
+
+  // Processes one frame. INVALID_ARGUMENT (naming the field and detection
+  // index) for a frame index that does not increase, a timestamp that goes
+  // backwards, a non-finite box or score, a box of non-positive size, or an
+  // image that is not 8-bit BGR; the tracker state is unchanged then.
+  // RESOURCE_EXHAUSTED when max_targets would be exceeded.
+  virtual absl::StatusOr<StepResult> Step(const FrameInput& frame) = 0;
+
+  // Ends the stream: deletes every target (kDeleted events). No points.
+  virtual StepResult Finish() = 0;
+
+  virtual TrackerStats Stats() const = 0;
+  virtual const TrackerOptions& options() const = 0;
+};
+
+}  // namespace moana::core
+
+#endif  // MOANA_CORE_TRACKER_TRACKER_H_
