@@ -26,6 +26,27 @@ foreach(_file ${_core_tests})
   gtest_discover_tests(${_name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endforeach()
 
+# Storage and service tests: tests/storage/*_test.cc, tests/server/*_test.cc.
+foreach(_area storage server)
+  file(GLOB _area_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${_area}/*_test.cc)
+  foreach(_file ${_area_tests})
+    get_filename_component(_name ${_file} NAME_WE)
+    add_executable(${_name} ${_file})
+    if(_area STREQUAL "storage")
+      target_link_libraries(${_name} PRIVATE moana::storage moana::core GTest::gmock_main)
+    else()
+      target_link_libraries(${_name} PRIVATE moana::server moana::client moana::cli moana::synth
+                            moana::core GTest::gmock_main)
+    endif()
+    target_include_directories(${_name} PRIVATE ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
+    target_compile_definitions(${_name} PRIVATE
+      MOANA_DATA_DIR="${MOANA_DATA_DIR}"
+      MOANA_TEST_TMPDIR="${CMAKE_CURRENT_BINARY_DIR}/tmp"
+      MOANA_BINARY_DIR="${PROJECT_BINARY_DIR}")
+    gtest_discover_tests(${_name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+  endforeach()
+endforeach()
+
 # core/ must not see gRPC, protobuf or SQLite.
 add_test(NAME CoreDependsOnNoServiceLibraries
          COMMAND ${CMAKE_COMMAND} -DCORE_DIR=${PROJECT_SOURCE_DIR}/core
