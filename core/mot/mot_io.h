@@ -71,6 +71,11 @@ struct MotRow {
 // result ids < 1, the same id twice in one frame (results and gt).
 // Rows are returned in file order.
 absl::StatusOr<std::vector<MotRow>> ReadMotFile(const std::string& path, MotFileKind kind);
+// As above, and also rejects (OUT_OF_RANGE, naming file and line) a row whose
+// frame is beyond `max_frame` (the sequence's seqLength); max_frame <= 0
+// disables the check.
+absl::StatusOr<std::vector<MotRow>> ReadMotFile(const std::string& path, MotFileKind kind,
+                                                int max_frame);
 
 // Writes rows in the benchmark's 10-column format with fixed precision, so the
 // same rows always give the same bytes:
