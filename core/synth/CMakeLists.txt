@@ -1,1 +1,1 @@
-moana_module(synth DEPS moana::mot moana::common Eigen3::Eigen opencv::imgcodecs)
+moana_module(synth DEPS moana::common Eigen3::Eigen opencv::core opencv::imgproc opencv::imgcodecs)

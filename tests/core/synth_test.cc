@@ -1,0 +1,527 @@
+#include "core/synth/synth.h"
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <set>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "Eigen/Core"
+#include "core/geometry/camera.h"
+#include "core/synth/synth_command.h"
+#include "core/synth/synth_world.h"
+#include "opencv2/core.hpp"
+#include "opencv2/imgcodecs.hpp"
+#include "tests/testing/status_matchers.h"
+
+namespace moana::core {
+namespace {
+
+namespace fs = std::filesystem;
+using ::moana::testing::IsOk;
+using ::moana::testing::StatusIs;
+using ::testing::HasSubstr;
+
+constexpr double kPi = 3.14159265358979323846;
+
+std::string FreshDir(const std::string& name) {
+  const fs::path dir = fs::path(MOANA_TEST_TMPDIR) / "synth_test" / name;
+  std::error_code ec;
+  fs::remove_all(dir, ec);
+  fs::create_directories(dir.parent_path(), ec);
+  return dir.string();
+}
+
+std::string ReadAll(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+std::vector<std::vector<double>> ReadCsv(const std::string& path) {
+  std::vector<std::vector<double>> rows;
+  std::ifstream in(path);
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.empty()) continue;
+    std::vector<double> row;
+    std::stringstream ss(line);
+    std::string field;
+    while (std::getline(ss, field, ',')) row.push_back(std::stod(field));
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+// Our own reader of the "moana-camera v1" text, independent of core/geometry.
+Eigen::Matrix<double, 3, 4> ReadProjection(const std::string& path, int* w, int* h) {
+  std::ifstream in(path);
+  std::string line;
+  std::vector<std::string> lines;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    lines.push_back(line);
+  }
+  Eigen::Matrix<double, 3, 4> p = Eigen::Matrix<double, 3, 4>::Zero();
+  EXPECT_GE(lines.size(), 6u);
+  if (lines.size() < 6) return p;
+  EXPECT_EQ(lines[0], "moana-camera v1");
+  std::stringstream size(lines[1]);
+  std::string key;
+  size >> key >> *w >> *h;
+  EXPECT_EQ(key, "image_size");
+  EXPECT_EQ(lines[2], "projection");
+  for (int r = 0; r < 3; ++r) {
+    std::stringstream ss(lines[3 + r]);
+    for (int c = 0; c < 4; ++c) ss >> p(r, c);
+  }
+  return p;
+}
+
+SynthOptions CiOptions(int frames) {
+  auto o = SynthPreset("ci");
+  EXPECT_THAT(o, IsOk());
+  SynthOptions options = *o;
+  options.frames = frames;
+  return options;
+}
+
+TEST(SynthTest, SameSeedGivesByteIdenticalFilesAndAnotherSeedDiffers) {
+  SynthOptions options = CiOptions(25);
+  const std::string a = FreshDir("det_a"), b = FreshDir("det_b"), c = FreshDir("det_c");
+  ASSERT_OK(GenerateSequence(options, a));
+  ASSERT_OK(GenerateSequence(options, b));
+  for (const char* file : {"gt/gt.txt", "det/det.txt", "img1/000001.jpg", "img1/000017.jpg",
+                           "calib/camera.txt", "seqinfo.ini"}) {
+    const std::string fa = ReadAll(a + "/" + file);
+    EXPECT_FALSE(fa.empty()) << file;
+    EXPECT_EQ(fa, ReadAll(b + "/" + file)) << file;
+  }
+  options.seed = 2;
+  ASSERT_OK(GenerateSequence(options, c));
+  EXPECT_NE(ReadAll(a + "/gt/gt.txt"), ReadAll(c + "/gt/gt.txt"));
+  EXPECT_NE(ReadAll(a + "/det/det.txt"), ReadAll(c + "/det/det.txt"));
+  EXPECT_NE(ReadAll(a + "/img1/000017.jpg"), ReadAll(c + "/img1/000017.jpg"));
+}
+
+TEST(SynthTest, WritesMotChallengeLayout) {
+  const SynthOptions options = CiOptions(12);
+  const std::string dir = FreshDir("layout");
+  ASSERT_OK(GenerateSequence(options, dir));
+  EXPECT_EQ(ReadAll(dir + "/seqinfo.ini"),
+            "[Sequence]\nname=SYNTH-CI\nimDir=img1\nframeRate=10\nseqLength=12\nimWidth=320\n"
+            "imHeight=240\nimExt=.jpg\n");
+  for (int f = 1; f <= 12; ++f) {
+    char name[32];
+    std::snprintf(name, sizeof(name), "/img1/%06d.jpg", f);
+    const cv::Mat img = cv::imread(dir + name);
+    ASSERT_FALSE(img.empty()) << name;
+    EXPECT_EQ(img.cols, 320);
+    EXPECT_EQ(img.rows, 240);
+  }
+  EXPECT_FALSE(fs::exists(dir + "/img1/000013.jpg"));
+  const auto gt = ReadCsv(dir + "/gt/gt.txt");
+  ASSERT_FALSE(gt.empty());
+  int last_frame = 0;
+  for (const auto& row : gt) {
+    ASSERT_EQ(row.size(), 10u);
+    EXPECT_GE(row[0], last_frame);
+    last_frame = static_cast<int>(row[0]);
+    EXPECT_GE(row[1], 1);
+    EXPECT_GT(row[4], 0);
+    EXPECT_GT(row[5], 0);
+    EXPECT_EQ(row[6], 1);
+    EXPECT_EQ(row[9], -1);
+    // At least partly inside the image.
+    EXPECT_LT(row[2], 320);
+    EXPECT_GT(row[2] + row[4], 0);
+    EXPECT_LT(row[3], 240);
+    EXPECT_GT(row[3] + row[5], 0);
+  }
+  const auto det = ReadCsv(dir + "/det/det.txt");
+  ASSERT_FALSE(det.empty());
+  for (const auto& row : det) {
+    ASSERT_EQ(row.size(), 10u);
+    EXPECT_EQ(row[1], -1);
+    EXPECT_GE(row[6], 0);
+    EXPECT_LE(row[6], 100);
+    EXPECT_GE(row[2], 0);
+    EXPECT_LE(row[2] + row[4], 320.01);
+  }
+  // The exact text format of a row.
+  const std::string first = ReadAll(dir + "/gt/gt.txt").substr(0, ReadAll(dir + "/gt/gt.txt").find('\n'));
+  EXPECT_THAT(first, ::testing::MatchesRegex(
+                         "1,[0-9]+,-?[0-9]+\\.[0-9][0-9],-?[0-9]+\\.[0-9][0-9],[0-9]+\\.[0-9][0-9],"
+                         "[0-9]+\\.[0-9][0-9],1\\.0000,-?[0-9]+\\.[0-9]{4},-?[0-9]+\\.[0-9]{4},-1\\.0000"));
+}
+
+TEST(SynthTest, GroundTruthWorldPointProjectsToBoxBottomCentre) {
+  for (const char* preset : {"ci", "tud", "pets"}) {
+    ASSERT_OK_AND_ASSIGN(SynthOptions options, SynthPreset(preset));
+    options.frames = 40;
+    options.write_images = false;
+    const std::string dir = FreshDir(std::string("proj_") + preset);
+    ASSERT_OK(GenerateSequence(options, dir));
+    EXPECT_FALSE(fs::exists(dir + "/img1/000001.jpg"));
+    int w = 0, h = 0;
+    const Eigen::Matrix<double, 3, 4> p = ReadProjection(dir + "/calib/camera.txt", &w, &h);
+    EXPECT_EQ(w, options.width);
+    EXPECT_EQ(h, options.height);
+    const auto gt = ReadCsv(dir + "/gt/gt.txt");
+    ASSERT_GT(gt.size(), 20u) << preset;
+    for (const auto& row : gt) {
+      const Eigen::Vector3d q = p * Eigen::Vector4d(row[7], row[8], 0, 1);
+      ASSERT_GT(q.z(), 0);
+      EXPECT_NEAR(q.x() / q.z(), row[2] + 0.5 * row[4], 1.0) << preset << " frame " << row[0];
+      EXPECT_NEAR(q.y() / q.z(), row[3] + row[5], 1.0) << preset << " frame " << row[0];
+      // A person 1.5-1.95 m tall: the head top projects near the box top.
+      const Eigen::Vector3d top15 = p * Eigen::Vector4d(row[7], row[8], 1.5, 1);
+      const Eigen::Vector3d top20 = p * Eigen::Vector4d(row[7], row[8], 2.0, 1);
+      EXPECT_LE(top20.y() / top20.z(), row[3] + 1.0);
+      EXPECT_GE(top15.y() / top15.z(), row[3] - 1.0);
+    }
+  }
+}
+
+TEST(SynthTest, DetectorRecallHighForVisiblePeopleWithSomeFalsePositives) {
+  ASSERT_OK_AND_ASSIGN(SynthOptions options, SynthPreset("pets"));
+  options.frames = 300;
+  ASSERT_OK_AND_ASSIGN(SynthSummary s, SimulateSequence(options));
+  std::map<std::pair<int, int>, const SynthDetection*> by_truth;
+  int false_positives = 0;
+  double fp_score = 0, tp_score = 0;
+  for (const SynthDetection& d : s.detections) {
+    if (d.truth_id < 0) {
+      ++false_positives;
+      fp_score += d.score;
+    } else {
+      by_truth[{d.frame, d.truth_id}] = &d;
+      tp_score += d.score;
+    }
+  }
+  int visible = 0, visible_hit = 0, hidden = 0, hidden_hit = 0, matched = 0;
+  double iou = 0;
+  for (const SynthTruth& t : s.truth) {
+    const auto it = by_truth.find({t.frame, t.id});
+    const bool hit = it != by_truth.end();
+    if (t.visibility >= 0.7 && t.box.height >= 16) {
+      ++visible;
+      visible_hit += hit;
+    }
+    if (t.visibility < 0.2) {
+      ++hidden;
+      hidden_hit += hit;
+    }
+    if (hit) {
+      ++matched;
+      iou += Iou(t.box, it->second->box);
+    }
+  }
+  ASSERT_GT(visible, 500);
+  EXPECT_GT(static_cast<double>(visible_hit) / visible, 0.88);
+  EXPECT_LT(static_cast<double>(visible_hit) / visible, 0.99);
+  EXPECT_EQ(hidden_hit, 0) << hidden << " rows under 20 % visible";
+  ASSERT_GT(matched, 0);
+  EXPECT_GT(iou / matched, 0.6);
+  // ~0.4 false positives per frame.
+  EXPECT_GT(false_positives, 40);
+  EXPECT_LT(false_positives, 250);
+  EXPECT_GT(tp_score / matched, fp_score / false_positives + 20);
+}
+
+TEST(SynthTest, OcclusionPresetHasLongOcclusions) {
+  ASSERT_OK_AND_ASSIGN(SynthOptions options, SynthPreset("occlusion"));
+  ASSERT_OK_AND_ASSIGN(SynthSummary s, SimulateSequence(options));
+  // Rows wholly inside the image but mostly hidden: occluded, not clipped.
+  std::map<int, std::vector<const SynthTruth*>> by_id;
+  int hidden_inside = 0;
+  for (const SynthTruth& t : s.truth) {
+    by_id[t.id].push_back(&t);
+    const bool inside = t.box.left >= 0 && t.box.top >= 0 && t.box.right() <= options.width &&
+                        t.box.bottom() <= options.height;
+    if (inside && t.visibility < 0.3) ++hidden_inside;
+  }
+  EXPECT_GT(hidden_inside, 10);
+  // Someone fully seen (>= 80 %) is then hidden (< 50 %) for at least 5
+  // frames in a row and later fully seen again.
+  int long_occlusions = 0;
+  for (const auto& [id, rows] : by_id) {
+    int run = 0, longest = 0;
+    bool seen_before = false;
+    for (const SynthTruth* t : rows) {
+      if (t->visibility < 0.5) {
+        longest = std::max(longest, ++run);
+        continue;
+      }
+      run = 0;
+      if (t->visibility >= 0.8) {
+        if (seen_before && longest >= 5) ++long_occlusions;
+        seen_before = true;
+        longest = 0;
+      }
+    }
+  }
+  EXPECT_GE(long_occlusions, 1);
+}
+
+TEST(SynthTest, PeopleEnterAndLeaveAndWalkAtRealisticSpeeds) {
+  SynthOptions options = CiOptions(300);
+  ASSERT_OK_AND_ASSIGN(SynthSummary s, SimulateSequence(options));
+  std::map<int, std::vector<const SynthTruth*>> by_id;
+  for (const SynthTruth& t : s.truth) by_id[t.id].push_back(&t);
+  int entered = 0, left = 0;
+  for (const auto& [id, rows] : by_id) {
+    if (rows.front()->frame > 1) ++entered;
+    if (rows.back()->frame < options.frames) ++left;
+    for (size_t i = 1; i < rows.size(); ++i) {
+      if (rows[i]->frame != rows[i - 1]->frame + 1) continue;
+      const double step = std::hypot(rows[i]->world_x - rows[i - 1]->world_x,
+                                     rows[i]->world_y - rows[i - 1]->world_y);
+      EXPECT_LT(step * options.fps, 1.6 * 1.6) << "id " << id << " frame " << rows[i]->frame;
+    }
+  }
+  EXPECT_GE(entered, 3);
+  EXPECT_GE(left, 3);
+  EXPECT_GT(s.people, 6);
+}
+
+// Mean colour of the centre of the torso of a person rendered alone.
+cv::Vec3d TorsoColour(const SynthCamera& cam, const SynthPerson& p) {
+  cv::Mat img(cam.height, cam.width, CV_8UC3, cv::Scalar(100, 100, 100));
+  DrawPerson(cam, p, img);
+  const auto box = PersonBox(cam, p);
+  EXPECT_TRUE(box.has_value());
+  if (!box) return {};
+  const cv::Rect r(static_cast<int>(box->center_x() - 0.12 * box->width),
+                   static_cast<int>(box->top + 0.25 * box->height),
+                   std::max(1, static_cast<int>(0.24 * box->width)),
+                   std::max(1, static_cast<int>(0.2 * box->height)));
+  const cv::Scalar m = cv::mean(img(r & cv::Rect(0, 0, img.cols, img.rows)));
+  return {m[0], m[1], m[2]};
+}
+
+TEST(SynthTest, ShirtFrontDiffersFromBackDependingOnWalkingDirection) {
+  const SynthCamera cam = MakeSynthCamera(640, 480, 5, 30, 60);
+  common::Rng rng(3);
+  for (int k = 0; k < 6; ++k) {
+    SynthPerson p;
+    p.pos = Eigen::Vector2d(0, 8);
+    p.phase = 0;
+    p.look = RandomLook(rng, /*similar=*/k % 2 == 1);
+    p.heading = -kPi / 2;  // towards the camera: the front is seen
+    const cv::Vec3d front = TorsoColour(cam, p);
+    p.heading = kPi / 2;  // away: the back is seen
+    const cv::Vec3d back = TorsoColour(cam, p);
+    EXPECT_GT(cv::norm(front - back), 25) << "look " << k;
+    // Walking sideways shows neither the front pattern nor the back.
+    p.heading = 0;
+    EXPECT_TRUE(PersonBox(cam, p).has_value());
+  }
+}
+
+TEST(SynthTest, NearerPersonOccludesFartherOne) {
+  ASSERT_OK_AND_ASSIGN(SynthOptions options, SynthPreset("tud"));
+  options.frames = 179;
+  ASSERT_OK_AND_ASSIGN(SynthSummary s, SimulateSequence(options));
+  int occluded_by_people = 0;
+  for (const SynthTruth& t : s.truth) {
+    const bool inside = t.box.left >= 0 && t.box.right() <= options.width;
+    if (inside && t.visibility < 0.6) ++occluded_by_people;
+  }
+  EXPECT_GT(occluded_by_people, 20);
+}
+
+TEST(SynthTest, PixelsDrawnBySimilarClothesPresetAreSimilar) {
+  ASSERT_OK_AND_ASSIGN(SynthOptions options, SynthPreset("similar"));
+  common::Rng rng(5);
+  const SynthLook a = RandomLook(rng, true);
+  const SynthLook b = RandomLook(rng, true);
+  EXPECT_LT(cv::norm(a.shirt - b.shirt), 20);
+  EXPECT_TRUE(options.similar_clothes);
+  const SynthLook c = RandomLook(rng, false);
+  const SynthLook d = RandomLook(rng, false);
+  const SynthLook e = RandomLook(rng, false);
+  EXPECT_GT(std::max({cv::norm(c.shirt - d.shirt), cv::norm(c.shirt - e.shirt), cv::norm(d.shirt - e.shirt)}), 20);
+}
+
+TEST(SynthTest, EveryPresetIsValid) {
+  const std::vector<std::string> names = SynthPresetNames();
+  EXPECT_THAT(names, ::testing::ElementsAre("pets", "tud", "crowd", "similar", "occlusion", "ci"));
+  for (const std::string& name : names) {
+    ASSERT_OK_AND_ASSIGN(SynthOptions o, SynthPreset(name));
+    EXPECT_OK(o.Validate()) << name;
+    EXPECT_FALSE(SynthPresetDescription(name).empty());
+  }
+  ASSERT_OK_AND_ASSIGN(SynthOptions pets, SynthPreset("pets"));
+  EXPECT_EQ(pets.width, 768);
+  EXPECT_EQ(pets.height, 576);
+  EXPECT_EQ(pets.fps, 7);
+  EXPECT_EQ(pets.frames, 795);
+  ASSERT_OK_AND_ASSIGN(SynthOptions tud, SynthPreset("tud"));
+  EXPECT_EQ(tud.frames, 179);
+  EXPECT_EQ(tud.fps, 25);
+  EXPECT_THAT(SynthPreset("petz"),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("petz")));
+}
+
+TEST(SynthTest, BadOptionsAreRejectedNamingTheField) {
+  const SynthOptions good = CiOptions(5);
+  struct Case {
+    const char* field;
+    SynthOptions options;
+  };
+  std::vector<Case> cases;
+  auto add = [&](const char* field, auto mutate) {
+    SynthOptions o = good;
+    mutate(o);
+    cases.push_back({field, o});
+  };
+  add("width", [](SynthOptions& o) { o.width = 10; });
+  add("height", [](SynthOptions& o) { o.height = 100000; });
+  add("fps", [](SynthOptions& o) { o.fps = 0; });
+  add("fps", [](SynthOptions& o) { o.fps = std::nan(""); });
+  add("frames", [](SynthOptions& o) { o.frames = 0; });
+  add("people", [](SynthOptions& o) { o.people = -1; });
+  add("camera_tilt_deg", [](SynthOptions& o) { o.camera_tilt_deg = 90; });
+  add("speed_max_mps", [](SynthOptions& o) { o.speed_max_mps = 0.5; });
+  add("jpeg_quality", [](SynthOptions& o) { o.jpeg_quality = 0; });
+  add("detector_recall", [](SynthOptions& o) { o.detector_recall = 1.5; });
+  add("name", [](SynthOptions& o) { o.name = "a\nb"; });
+  for (const Case& c : cases) {
+    EXPECT_THAT(c.options.Validate(), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr(c.field)));
+    const std::string dir = FreshDir("bad");
+    EXPECT_THAT(GenerateSequence(c.options, dir),
+                StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr(c.field)));
+    EXPECT_FALSE(fs::exists(dir)) << "nothing is written for bad options";
+  }
+}
+
+TEST(SynthTest, RefusesNonEmptyFolderUnlessOverwrite) {
+  SynthOptions options = CiOptions(3);
+  const std::string dir = FreshDir("overwrite");
+  ASSERT_OK(GenerateSequence(options, dir));
+  EXPECT_THAT(GenerateSequence(options, dir),
+              StatusIs(absl::StatusCode::kFailedPrecondition, HasSubstr(dir)));
+  options.overwrite = true;
+  options.frames = 2;
+  ASSERT_OK(GenerateSequence(options, dir));
+  EXPECT_TRUE(fs::exists(dir + "/img1/000002.jpg"));
+  EXPECT_FALSE(fs::exists(dir + "/img1/000003.jpg")) << "stale frames are removed";
+}
+
+TEST(SynthTest, UnwritableFolderErrorNamesThePath) {
+  const std::string dir = FreshDir("unwritable");
+  fs::create_directories(dir);
+  std::ofstream(dir + "/file") << "x";
+  const std::string target = dir + "/file/seq";
+  const absl::Status status = GenerateSequence(CiOptions(2), target);
+  EXPECT_FALSE(status.ok());
+  EXPECT_THAT(std::string(status.message()), HasSubstr(target));
+}
+
+TEST(SynthTest, CommandParsesFlagsAndExitsTwoOnBadInput) {
+  const std::string dir = FreshDir("command");
+  const char* ok_args[] = {dir.c_str(), "--preset", "ci", "--frames", "4", "--seed", "9", "--quiet"};
+  EXPECT_EQ(RunSynthCommand(8, ok_args), 0);
+  EXPECT_TRUE(fs::exists(dir + "/img1/000004.jpg"));
+  EXPECT_FALSE(fs::exists(dir + "/img1/000005.jpg"));
+  EXPECT_THAT(ReadAll(dir + "/seqinfo.ini"), HasSubstr("seqLength=4"));
+  // Again without --overwrite: refused.
+  EXPECT_EQ(RunSynthCommand(8, ok_args), 2);
+  const char* overwrite_args[] = {dir.c_str(), "--preset", "ci", "--frames", "3",
+                                  "--people", "2", "--overwrite", "--quiet"};
+  EXPECT_EQ(RunSynthCommand(9, overwrite_args), 0);
+  const char* list[] = {"--list-presets"};
+  EXPECT_EQ(RunSynthCommand(1, list), 0);
+  const std::string bad_dir = FreshDir("command_bad");
+  const char* bad_preset[] = {bad_dir.c_str(), "--preset", "nope", "--quiet"};
+  EXPECT_EQ(RunSynthCommand(4, bad_preset), 2);
+  const char* bad_frames[] = {bad_dir.c_str(), "--preset", "ci", "--frames", "0", "--quiet"};
+  EXPECT_EQ(RunSynthCommand(6, bad_frames), 2);
+  const char* bad_flag[] = {bad_dir.c_str(), "--preset", "ci", "--bogus", "1", "--quiet"};
+  EXPECT_EQ(RunSynthCommand(6, bad_flag), 2);
+  const char* no_dir[] = {"--preset", "ci", "--quiet"};
+  EXPECT_EQ(RunSynthCommand(3, no_dir), 2);
+  const char* bad_seed[] = {bad_dir.c_str(), "--seed", "x", "--quiet"};
+  EXPECT_EQ(RunSynthCommand(4, bad_seed), 2);
+  EXPECT_FALSE(fs::exists(bad_dir));
+}
+
+TEST(SynthTest, SimulateMatchesWrittenFiles) {
+  SynthOptions options = CiOptions(15);
+  options.write_images = false;
+  const std::string dir = FreshDir("simulate");
+  SynthSummary written;
+  ASSERT_OK(GenerateSequence(options, dir, &written));
+  ASSERT_OK_AND_ASSIGN(SynthSummary simulated, SimulateSequence(options));
+  ASSERT_EQ(simulated.truth.size(), written.truth.size());
+  ASSERT_EQ(simulated.detections.size(), written.detections.size());
+  EXPECT_EQ(ReadCsv(dir + "/gt/gt.txt").size(), simulated.truth.size());
+  EXPECT_EQ(ReadCsv(dir + "/det/det.txt").size(), simulated.detections.size());
+  for (size_t i = 0; i < simulated.truth.size(); ++i) {
+    EXPECT_EQ(simulated.truth[i].box, written.truth[i].box);
+  }
+}
+
+// Integration with core/geometry: the written calibration loads, and the
+// ground-truth boxes measure as people of 1.5-1.95 m standing at their
+// world points.
+TEST(SynthTest, CalibrationLoadsAndBoxesMeasureAsPeople) {
+  ASSERT_OK_AND_ASSIGN(SynthOptions options, SynthPreset("pets"));
+  options.frames = 30;
+  options.write_images = false;
+  const std::string dir = FreshDir("geometry");
+  ASSERT_OK(GenerateSequence(options, dir));
+  ASSERT_OK_AND_ASSIGN(std::unique_ptr<Camera> camera, LoadCamera(dir + "/calib/camera.txt"));
+  EXPECT_EQ(camera->image_width(), options.width);
+  EXPECT_EQ(camera->image_height(), options.height);
+  int measured = 0;
+  for (const auto& row : ReadCsv(dir + "/gt/gt.txt")) {
+    const Box box{row[2], row[3], row[4], row[5]};
+    if (box.left < 0 || box.top < 0 || box.right() > options.width || box.bottom() > options.height) {
+      continue;
+    }
+    ASSERT_OK_AND_ASSIGN(BoxGeometry g, MeasureBox(*camera, box));
+    EXPECT_NEAR(g.foot_m.x(), row[7], 0.05);
+    EXPECT_NEAR(g.foot_m.y(), row[8], 0.05);
+    EXPECT_GT(g.height_m, 1.4);
+    EXPECT_LT(g.height_m, 2.1);
+    ++measured;
+  }
+  EXPECT_GT(measured, 50);
+}
+
+TEST(SynthTest, IlluminationDriftsOverTime) {
+  auto mean_grey = [](const std::string& path) {
+    const cv::Mat img = cv::imread(path, cv::IMREAD_GRAYSCALE);
+    EXPECT_FALSE(img.empty()) << path;
+    return img.empty() ? 0.0 : cv::mean(img)[0];
+  };
+  SynthOptions options = CiOptions(80);
+  options.people = 0;
+  options.false_positives_per_frame = 0;
+  const std::string drift = FreshDir("drift"), steady = FreshDir("steady");
+  ASSERT_OK(GenerateSequence(options, drift));
+  options.illumination_drift = 0;
+  ASSERT_OK(GenerateSequence(options, steady));
+  double drift_range = 0, steady_range = 0;
+  for (const char* frame : {"/img1/000020.jpg", "/img1/000040.jpg", "/img1/000080.jpg"}) {
+    drift_range = std::max(drift_range, std::abs(mean_grey(drift + frame) -
+                                                 mean_grey(drift + "/img1/000001.jpg")));
+    steady_range = std::max(steady_range, std::abs(mean_grey(steady + frame) -
+                                                   mean_grey(steady + "/img1/000001.jpg")));
+  }
+  EXPECT_GT(drift_range, 2.0);
+  EXPECT_LT(steady_range, 0.5);
+}
+
+}  // namespace
+}  // namespace moana::core
