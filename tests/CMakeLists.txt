@@ -57,7 +57,7 @@ if(MOANA_BUILD_BENCHMARKS)
   foreach(_file ${_benches})
     get_filename_component(_name ${_file} NAME_WE)
     add_executable(${_name} ${_file})
-    target_link_libraries(${_name} PRIVATE moana::core moana::eval moana::synth
+    target_link_libraries(${_name} PRIVATE moana::cli moana::core moana::eval moana::synth
                           opencv::imgcodecs benchmark::benchmark)
     target_include_directories(${_name} PRIVATE ${PROJECT_SOURCE_DIR})
     target_compile_definitions(${_name} PRIVATE MOANA_DATA_DIR="${MOANA_DATA_DIR}")

@@ -38,10 +38,15 @@ std::string TrackerFlagsHelp() {
          "  --n-seconds S    appearance memory n in seconds (3)\n"
          "  --eta-d X        depth step eta_D (1/30)   --c-d X  constant c_D (1)\n"
          "  --min-score X    ignore detections scoring lower (no limit)\n"
+         "  --birth-score X  only detections scoring at least X start targets (no limit)\n"
          "  --confirm K      observations before a new target is confirmed (3)\n"
          "  --max-lost S     seconds a lost target waits for re-identification (6)\n"
          "  --visibility V   serious-occlusion threshold on visible fraction (0.5)\n"
          "  --reid-min-gap S floor of the time term of eq. 12 (1.0)\n"
+         "  --reid-max-gap S ceiling of the time term of eq. 12 (none)\n"
+         "  --nms IOU        drop detections overlapping a better one by more (1 = off)\n"
+         "  --occlusion P    lose (paper: occluded targets wait for re-id) | coast\n"
+         "  --coast S        seconds a missed target stays active before it is lost (0)\n"
          "  --seed N         random seed of the appearance updates (1)\n";
 }
 
@@ -83,11 +88,24 @@ absl::Status ApplyTrackerFlags(common::Args& args, core::TrackerOptions& o) {
   MOANA_ASSIGN_OR_RETURN(o.eta_d, args.GetDouble("eta-d", o.eta_d));
   MOANA_ASSIGN_OR_RETURN(o.c_d, args.GetDouble("c-d", o.c_d));
   MOANA_ASSIGN_OR_RETURN(o.min_score, args.GetDouble("min-score", o.min_score));
+  MOANA_ASSIGN_OR_RETURN(o.birth_min_score, args.GetDouble("birth-score", o.birth_min_score));
   MOANA_ASSIGN_OR_RETURN(int64_t confirm, args.GetInt("confirm", o.confirm_hits));
   o.confirm_hits = static_cast<int>(confirm);
   MOANA_ASSIGN_OR_RETURN(o.max_lost_s, args.GetDouble("max-lost", o.max_lost_s));
   MOANA_ASSIGN_OR_RETURN(o.visibility_threshold, args.GetDouble("visibility", o.visibility_threshold));
   MOANA_ASSIGN_OR_RETURN(o.reid_min_gap_s, args.GetDouble("reid-min-gap", o.reid_min_gap_s));
+  MOANA_ASSIGN_OR_RETURN(o.reid_max_gap_s, args.GetDouble("reid-max-gap", o.reid_max_gap_s));
+  MOANA_ASSIGN_OR_RETURN(o.nms_iou, args.GetDouble("nms", o.nms_iou));
+  MOANA_ASSIGN_OR_RETURN(o.coast_s, args.GetDouble("coast", o.coast_s));
+  const std::string occlusion = args.GetString("occlusion", "lose");
+  if (occlusion == "lose") {
+    o.occlusion_policy = core::TrackerOptions::OcclusionPolicy::kLose;
+  } else if (occlusion == "coast") {
+    o.occlusion_policy = core::TrackerOptions::OcclusionPolicy::kCoast;
+  } else {
+    return absl::InvalidArgumentError(
+        absl::StrCat("flag --occlusion: '", occlusion, "' is not lose or coast"));
+  }
   MOANA_ASSIGN_OR_RETURN(int64_t seed, args.GetInt("seed", static_cast<int64_t>(o.seed)));
   o.seed = static_cast<uint64_t>(seed);
   return absl::OkStatus();
@@ -141,17 +159,38 @@ absl::StatusOr<std::shared_ptr<const core::Camera>> ChooseCamera(const core::Seq
   return std::shared_ptr<const core::Camera>();
 }
 
-absl::StatusOr<OfflineRun> TrackSequence(const core::Sequence& seq,
-                                         const core::TrackerOptions& options,
-                                         std::shared_ptr<const core::Camera> camera,
-                                         bool use_images, bool progress) {
+std::vector<core::MotRow> PointsToRows(std::vector<core::TrackPoint> points, bool with_ground) {
+  std::sort(points.begin(), points.end(), [](const core::TrackPoint& a, const core::TrackPoint& b) {
+    return a.frame_index != b.frame_index ? a.frame_index < b.frame_index : a.track_id < b.track_id;
+  });
+  std::vector<core::MotRow> rows;
+  rows.reserve(points.size());
+  for (const core::TrackPoint& p : points) {
+    core::MotRow row;
+    row.frame = static_cast<int>(p.frame_index);
+    row.id = static_cast<int>(p.track_id);
+    row.box = p.box;
+    row.conf = p.confidence;
+    if (with_ground) {
+      row.world_x = p.ground_m.x();
+      row.world_y = p.ground_m.y();
+      row.world_z = 0.0;
+    }
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+absl::StatusOr<OfflineRun> TrackFrames(const core::Sequence& seq,
+                                       const core::TrackerOptions& options,
+                                       std::shared_ptr<const core::Camera> camera,
+                                       const FrameSource& frames, bool progress) {
   MOANA_ASSIGN_OR_RETURN(std::unique_ptr<core::Tracker> tracker,
                          core::Tracker::Create(options, camera));
   const std::map<int, std::vector<core::MotRow>> by_frame = core::GroupByFrame(seq.detections);
   OfflineRun run;
   std::vector<core::TrackPoint> points;
   common::Progress bar(absl::StrCat("track ", seq.info.name), seq.info.seq_length, progress);
-  cv::Mat image;
   for (int f = 1; f <= seq.info.seq_length; ++f) {
     core::FrameInput in;
     in.frame_index = f;
@@ -162,19 +201,10 @@ absl::StatusOr<OfflineRun> TrackSequence(const core::Sequence& seq,
         in.detections.push_back({r.box, r.conf, r.class_id});
       }
     }
-    if (use_images) {
+    if (frames) {
       const auto t0 = Clock::now();
-      const std::string path = core::FramePath(seq, f);
-      try {
-        image = cv::imread(path, cv::IMREAD_COLOR);
-      } catch (const cv::Exception& e) {
-        return absl::InvalidArgumentError(absl::StrCat(path, ": cannot decode: ", e.what()));
-      }
-      if (image.empty()) {
-        return absl::NotFoundError(absl::StrCat(path, ": missing or unreadable frame ", f));
-      }
+      MOANA_ASSIGN_OR_RETURN(in.image, frames(f));
       run.decode_seconds += Seconds(t0, Clock::now());
-      in.image = &image;
     }
     const auto t0 = Clock::now();
     absl::StatusOr<core::StepResult> r = tracker->Step(in);
@@ -184,29 +214,41 @@ absl::StatusOr<OfflineRun> TrackSequence(const core::Sequence& seq,
                           absl::StrCat(seq.dir, " frame ", f, ": ", r.status().message()));
     }
     points.insert(points.end(), r->points.begin(), r->points.end());
+    const core::TrackerStats s = tracker->Stats();
+    run.peak_targets =
+        std::max(run.peak_targets, s.active_targets + s.lost_targets + s.tentative_targets);
+    run.peak_appearance_bytes = std::max(run.peak_appearance_bytes, s.appearance_bytes);
     bar.Advance();
   }
+  run.stats = tracker->Stats();
   tracker->Finish();
   bar.Finish();
   run.frames = seq.info.seq_length;
-  run.stats = tracker->Stats();
-  std::sort(points.begin(), points.end(), [](const core::TrackPoint& a, const core::TrackPoint& b) {
-    return a.frame_index != b.frame_index ? a.frame_index < b.frame_index : a.track_id < b.track_id;
-  });
-  for (const core::TrackPoint& p : points) {
-    core::MotRow row;
-    row.frame = static_cast<int>(p.frame_index);
-    row.id = static_cast<int>(p.track_id);
-    row.box = p.box;
-    row.conf = p.confidence;
-    if (camera != nullptr) {
-      row.world_x = p.ground_m.x();
-      row.world_y = p.ground_m.y();
-      row.world_z = 0.0;
-    }
-    run.rows.push_back(row);
-  }
+  run.rows = PointsToRows(std::move(points), camera != nullptr);
   return run;
+}
+
+absl::StatusOr<OfflineRun> TrackSequence(const core::Sequence& seq,
+                                         const core::TrackerOptions& options,
+                                         std::shared_ptr<const core::Camera> camera,
+                                         bool use_images, bool progress) {
+  cv::Mat image;
+  FrameSource source;
+  if (use_images) {
+    source = [&seq, &image](int f) -> absl::StatusOr<const cv::Mat*> {
+      const std::string path = core::FramePath(seq, f);
+      try {
+        image = cv::imread(path, cv::IMREAD_COLOR);
+      } catch (const cv::Exception& e) {
+        return absl::InvalidArgumentError(absl::StrCat(path, ": cannot decode: ", e.what()));
+      }
+      if (image.empty()) {
+        return absl::NotFoundError(absl::StrCat(path, ": missing or unreadable frame ", f));
+      }
+      return &image;
+    };
+  }
+  return TrackFrames(seq, options, std::move(camera), source, progress);
 }
 
 int RunTrackCommand(int argc, const char* const* argv) {

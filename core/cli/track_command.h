@@ -4,6 +4,7 @@
 #ifndef MOANA_CORE_CLI_TRACK_COMMAND_H_
 #define MOANA_CORE_CLI_TRACK_COMMAND_H_
 
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -35,8 +36,25 @@ struct OfflineRun {
   double track_seconds = 0;        // tracker only
   double decode_seconds = 0;       // image reading and decoding
   int frames = 0;
-  core::TrackerStats stats;
+  core::TrackerStats stats;        // at the end of the sequence, before Finish
+  int64_t peak_targets = 0;        // most live targets (active + lost + tentative)
+  size_t peak_appearance_bytes = 0;
 };
+
+// Gives the decoded frame `f` (1-based), or null for none (motion-only), or
+// an error (missing or undecodable image).
+using FrameSource = std::function<absl::StatusOr<const cv::Mat*>(int frame)>;
+
+// Tracks a whole loaded sequence with frames from `frames` (may be empty:
+// motion-only).
+absl::StatusOr<OfflineRun> TrackFrames(const core::Sequence& seq,
+                                       const core::TrackerOptions& options,
+                                       std::shared_ptr<const core::Camera> camera,
+                                       const FrameSource& frames, bool progress);
+
+// Converts trajectory points to MOTChallenge rows sorted by frame, then id
+// (ground coordinates only when `with_ground`).
+std::vector<core::MotRow> PointsToRows(std::vector<core::TrackPoint> points, bool with_ground);
 
 // Tracks a whole loaded sequence. With `use_images` false no image is read.
 absl::StatusOr<OfflineRun> TrackSequence(const core::Sequence& seq,

@@ -43,6 +43,16 @@ absl::Status TrackerOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrCat("tracker.reid_min_gap_s must be >= 0, got ", reid_min_gap_s));
   }
+  if (!(reid_max_gap_s >= reid_min_gap_s)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "tracker.reid_max_gap_s must be >= reid_min_gap_s, got ", reid_max_gap_s));
+  }
+  if (!(nms_iou > 0 && nms_iou <= 1)) {
+    return absl::InvalidArgumentError(absl::StrCat("tracker.nms_iou must be in (0, 1], got ", nms_iou));
+  }
+  if (!(coast_s >= 0) || !std::isfinite(coast_s)) {
+    return absl::InvalidArgumentError(absl::StrCat("tracker.coast_s must be >= 0, got ", coast_s));
+  }
   if (confirm_hits < 1 || confirm_hits > 100) {
     return absl::InvalidArgumentError(
         absl::StrCat("tracker.confirm_hits must be in [1, 100], got ", confirm_hits));
@@ -201,11 +211,30 @@ void MoanaTracker::Measure(const FrameInput& frame, std::vector<Obs>& obs) {
     o.wd = o.depth * options_.eta_d + options_.c_d;  // eq. 6
     o.valid = true;
   }
+  if (options_.nms_iou < 1.0) {
+    // Greedy NMS by score (ties: input order), over the valid detections.
+    std::vector<int> order;
+    for (int j = 0; j < static_cast<int>(obs.size()); ++j) {
+      if (obs[j].valid) order.push_back(j);
+    }
+    std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
+      return frame.detections[a].score > frame.detections[b].score;
+    });
+    for (size_t a = 0; a < order.size(); ++a) {
+      if (!obs[order[a]].valid) continue;
+      for (size_t b = a + 1; b < order.size(); ++b) {
+        if (obs[order[b]].valid && Iou(frame.detections[order[a]].box,
+                                       frame.detections[order[b]].box) > options_.nms_iou) {
+          obs[order[b]].valid = false;
+        }
+      }
+    }
+  }
 }
 
 void MoanaTracker::ComputeVisibility(const FrameInput& frame, std::vector<Obs>& obs) const {
   // A detection is occluded by the valid detections closer to the camera
-  // (foot point lower in the image). Visibility is measured on a grid over
+  // (foot point lower in the image) that could start a target themselves. Visibility is measured on a grid over
   // the box's inscribed ellipse.
   constexpr int kGrid = 16;
   const size_t n = obs.size();
@@ -213,7 +242,9 @@ void MoanaTracker::ComputeVisibility(const FrameInput& frame, std::vector<Obs>& 
     if (!obs[j].valid) continue;
     const Box& bj = frame.detections[j].box;
     for (size_t k = 0; k < n; ++k) {
-      if (k == j || !obs[k].valid) continue;
+      // Weak detections (below the birth score) do not hide others: they are
+      // often a second, shifted box of the same person.
+      if (k == j || !obs[k].valid || frame.detections[k].score < options_.birth_min_score) continue;
       const Box& bk = frame.detections[k].box;
       const bool closer = bk.bottom() > bj.bottom() || (bk.bottom() == bj.bottom() && k < j);
       if (closer && IntersectionArea(bj, bk) > 0) obs[j].occluders.push_back(bk);
@@ -348,31 +379,52 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
   Measure(frame, obs);
   ComputeVisibility(frame, obs);
 
-  // --- Association of live (active and tentative) targets -----------------
+  // --- Association of live targets: confirmed ones first, then tentative
+  // ones on the observations left (a duplicate detection's young track must
+  // not take a confirmed target's observation).
   std::vector<int> live;
   for (int i = 0; i < static_cast<int>(targets_.size()); ++i) {
-    if (targets_[i].state != TargetState::kLost) live.push_back(i);
+    if (targets_[i].state == TargetState::kActive) live.push_back(i);
+  }
+  const int num_active = static_cast<int>(live.size());
+  for (int i = 0; i < static_cast<int>(targets_.size()); ++i) {
+    if (targets_[i].state == TargetState::kTentative) live.push_back(i);
   }
   const int num_live = static_cast<int>(live.size());
   Eigen::MatrixXd dist(num_live, num_obs);
-  std::vector<std::vector<int>> cand(num_obs);      // live index per observation
-  std::vector<int> times_candidate(num_live, 0);
   for (int a = 0; a < num_live; ++a) {
     const Eigen::Vector2d pred = targets_[live[a]].kf.state().head<2>();
     for (int j = 0; j < num_obs; ++j) {
       dist(a, j) = obs[j].valid ? (pred - obs[j].p).norm() : kForbidden;
-      if (obs[j].valid && dist(a, j) / obs[j].wd < options_.tau_p_m) {  // eq. 5
-        cand[j].push_back(a);
-        ++times_candidate[a];
-      }
     }
   }
   std::vector<int> obs_target(num_obs, -1);  // live index matched to each observation
   std::vector<int> target_obs(num_live, -1);
-  // Stage 1: ambiguous pairs (an observation near several predictions, or a
-  // prediction near several observations) by cross-matching, eq. 11.
-  {
-    Eigen::MatrixXd cost = Eigen::MatrixXd::Constant(num_live, num_obs, kForbidden);
+  std::vector<bool> kalman_mode(num_live, false);
+  auto match_group = [&](int begin, int end) {
+    // Candidates by eq. 5 among the group's targets and the free observations.
+    std::vector<std::vector<int>> cand(num_obs);
+    std::vector<int> times_candidate(num_live, 0);
+    for (int a = begin; a < end; ++a) {
+      for (int j = 0; j < num_obs; ++j) {
+        if (obs_target[j] < 0 && obs[j].valid && dist(a, j) / obs[j].wd < options_.tau_p_m) {
+          cand[j].push_back(a);
+          ++times_candidate[a];
+        }
+      }
+    }
+    auto solve = [&](const Eigen::MatrixXd& cost) {
+      const std::vector<int> m = SolveAssignment(cost);
+      for (int a = begin; a < end; ++a) {
+        if (m[a - begin] >= 0) {
+          target_obs[a] = m[a - begin];
+          obs_target[m[a - begin]] = a;
+        }
+      }
+    };
+    // Stage 1: ambiguous pairs (an observation near several predictions, or
+    // a prediction near several observations) by cross-matching, eq. 11.
+    Eigen::MatrixXd cost = Eigen::MatrixXd::Constant(end - begin, num_obs, kForbidden);
     bool any = false;
     for (int j = 0; j < num_obs; ++j) {
       for (int a : cand[j]) {
@@ -380,61 +432,54 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
         any = true;
         const double d = std::max(dist(a, j), kMinDistanceM);
         if (options_.cross_matching && options_.use_appearance) {
-          const double s = std::max(Similarity(targets_[live[a]], frame, j, obs), kSimilarityFloor);
-          cost(a, j) = -s * obs[j].wd / d;
+          const double sim = Similarity(targets_[live[a]], frame, j, obs);
+          cost(a - begin, j) = -std::max(sim, kSimilarityFloor) * obs[j].wd / d;
         } else {
-          cost(a, j) = d / obs[j].wd;
+          cost(a - begin, j) = d / obs[j].wd;
         }
       }
     }
-    if (any) {
-      const std::vector<int> m = SolveAssignment(cost);
-      for (int a = 0; a < num_live; ++a) {
-        if (m[a] >= 0) {
-          target_obs[a] = m[a];
-          obs_target[m[a]] = a;
-        }
-      }
-    }
-  }
-  // Stage 2: the rest by distance (free observations take the nearest
-  // prediction).
-  {
-    Eigen::MatrixXd cost = Eigen::MatrixXd::Constant(num_live, num_obs, kForbidden);
-    bool any = false;
+    if (any) solve(cost);
+    // Stage 2: the rest by distance (a free observation takes its only
+    // nearby prediction: Kalman mode).
+    cost.setConstant(kForbidden);
+    any = false;
     for (int j = 0; j < num_obs; ++j) {
       if (obs_target[j] >= 0) continue;
       for (int a : cand[j]) {
         if (target_obs[a] >= 0) continue;
-        cost(a, j) = dist(a, j) / obs[j].wd;
+        cost(a - begin, j) = dist(a, j) / obs[j].wd;
         any = true;
       }
     }
-    if (any) {
-      const std::vector<int> m = SolveAssignment(cost);
-      for (int a = 0; a < num_live; ++a) {
-        if (m[a] >= 0) {
-          target_obs[a] = m[a];
-          obs_target[m[a]] = a;
-        }
-      }
+    if (any) solve(cost);
+    for (int a = begin; a < end; ++a) {
+      const int j = target_obs[a];
+      if (j >= 0) kalman_mode[a] = cand[j].size() == 1 && times_candidate[a] == 1;
     }
-  }
+  };
+  match_group(0, num_active);
+  match_group(num_active, num_live);
 
   std::vector<bool> remove(targets_.size(), false);
   for (int a = 0; a < num_live; ++a) {
     Target& t = targets_[live[a]];
     const int j = target_obs[a];
     if (j >= 0 && obs[j].visible >= options_.visibility_threshold) {
-      const bool kalman_mode = cand[j].size() == 1 && times_candidate[a] == 1;
-      Observe(t, frame, j, obs, kalman_mode, result);
+      Observe(t, frame, j, obs, kalman_mode[a], result);
       result.detections[j] = {t.id, t.id > 0 ? DetectionStatus::kTracked
                                              : DetectionStatus::kTentative};
       continue;
     }
     if (j >= 0) result.detections[j] = {0, DetectionStatus::kOccluded};
     // Missed or seriously occluded: a tentative target is dropped, an active
-    // one leaves the active set with its model frozen (section III-D).
+    // one leaves the active set with its model frozen (section III-D), unless
+    // the options let it coast.
+    const bool coast =
+        t.state == TargetState::kActive &&
+        ((j >= 0 && options_.occlusion_policy == TrackerOptions::OcclusionPolicy::kCoast) ||
+         frame.timestamp_s - t.last_t <= options_.coast_s);
+    if (coast) continue;
     if (t.state == TargetState::kTentative) {
       remove[live[a]] = true;
     } else {
@@ -469,7 +514,8 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
     for (size_t l = 0; l < lost.size(); ++l) {
       Target& t = targets_[lost[l]];
       const Eigen::Vector2d pred = t.kf.state().head<2>();
-      const double gap = std::max(frame.timestamp_s - t.last_t, options_.reid_min_gap_s);
+      const double gap = std::clamp(frame.timestamp_s - t.last_t, options_.reid_min_gap_s,
+                                    options_.reid_max_gap_s);
       for (size_t e = 0; e < entering.size(); ++e) {
         const int j = entering[e];
         const double d = std::max((pred - obs[j].p).norm(), kMinDistanceM);
@@ -522,6 +568,10 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
   for (size_t e = 0; e < entering.size(); ++e) {
     if (taken[e]) continue;
     const int j = entering[e];
+    if (frame.detections[j].score < options_.birth_min_score) {
+      result.detections[j] = {0, DetectionStatus::kRejected};
+      continue;
+    }
     if (static_cast<int>(targets_.size()) >= options_.max_targets) {
       return absl::ResourceExhaustedError(
           absl::StrCat("stream has ", targets_.size(), " targets, the limit (max_targets)"));

@@ -75,11 +75,29 @@ struct TrackerOptions {
   int confirm_hits = 3;
   // Detections with a lower score are ignored (ACF scores run 0..120).
   double min_score = -1e300;
+  // Only detections scoring at least this start a new target; weaker ones
+  // can only continue existing targets.
+  double birth_min_score = -1e300;
   // Ground-position measurement noise at w_D = 1 (m); scales with w_D.
   double position_sigma_m = 0.15;
-  // Floor on the time term (t_j - t_i') of eq. 12, so that a target lost for
-  // one frame can be re-identified within a sensible radius.
+  // Bounds on the time term (t_j - t_i') of eq. 12: the floor lets a target
+  // lost for one frame be re-identified within a sensible radius; the ceiling
+  // stops the search radius from growing without end.
   double reid_min_gap_s = 1.0;
+  double reid_max_gap_s = 1e9;
+  // Non-maximum suppression of the input: a detection overlapping a
+  // higher-scoring one by more than this IoU is a duplicate and is rejected
+  // (public detectors give several boxes per person). 1 disables it.
+  double nms_iou = 1.0;
+  // What happens to a target whose observation is seriously occluded:
+  // kLose (paper, section III-D): it leaves the active set, model frozen, and
+  // comes back only by re-identification; kCoast: it stays active for
+  // association by eq. 5 but is neither updated nor output this frame.
+  enum class OcclusionPolicy { kLose, kCoast };
+  OcclusionPolicy occlusion_policy = OcclusionPolicy::kLose;
+  // A confirmed target that misses its observation stays active (predicted,
+  // not output) for this long before it is lost. 0 = the paper: lost at once.
+  double coast_s = 0.0;
   // Person height assumed by the 2D mode (no camera) to turn pixels into
   // pseudo-metres.
   double assumed_person_height_m = 1.7;
