@@ -38,7 +38,12 @@ namespace moana::core {
 struct AppearanceOptions {
   enum class Representation {
     kPixelTemplate,  // per-cell features of the w x h template (paper default)
-    kHistogram,      // per-bin values of feature histograms over the mask
+    kHistogram,      // per-bin values of feature histograms over the mask:
+                     // 8 bins per colour channel (24), 16 LBP bins (code >> 4),
+                     // 16 gradient-angle bins weighted by magnitude; each bin
+                     // holds round(255 x sqrt(its fraction of the group's
+                     // mass)) (Hellinger scale). No
+                     // spatial weighting (eq. 9 is for pixel features).
   };
   // Template size w x h (paper: 64 x 64).
   int template_width = 64;
@@ -48,17 +53,31 @@ struct AppearanceOptions {
   bool use_lbp = true;
   bool use_gradient = false;
   Representation representation = Representation::kPixelTemplate;
-  // Distance threshold tau_f of each group (paper: 30 for colour and LBP).
+  // Distance threshold tau_f of each group (paper: 30 for colour and LBP),
+  // in (0, 255]. Colour: Euclidean RGB distance; LBP: |difference of the
+  // 8-bit codes|; gradient: Euclidean (magnitude, angle) distance, both
+  // scaled to 0..255. Histogram mode: |difference of a bin's value| (bins
+  // scaled to 0..255, see Representation) against its group's tau.
   double tau_color = 30;
   double tau_lbp = 30;
   double tau_gradient = 30;
   // Samples per cell n. The tracker sets it from seconds x frame rate
-  // (paper: 3 s). 1..255.
+  // (paper: 3 s). 1..255. Ignored (taken as 1) with raw_pixel_template.
   int samples = 21;
   // Table IV ablations.
   bool adaptive_update = true;     // false: learning rate 1 instead of eq. 8
   bool spatial_weighting = true;   // false: eq. 8 without eq. 9's Gaussian
   bool raw_pixel_template = false; // RPT: one template, replaced on every update
+  // Which way eq. 8's learning rate runs. false (default): the printed
+  // equation, alpha = G / (1 + exp(min_k d - tau)): features close to the
+  // model are learnt, outliers rarely. true: the prose reading ("new features
+  // that vary from the past are more likely to be updated"),
+  // alpha = G / (1 + exp(tau - min_k d)).
+  bool learn_novel = false;
+  // Resampling of the box onto the template when shrinking: false (default)
+  // cv::INTER_LINEAR; true cv::INTER_AREA (less aliasing, several times
+  // slower). Enlarging always uses INTER_LINEAR.
+  bool area_resize = false;
 
   // INVALID_ARGUMENT naming the field when a value is out of range or no
   // feature group is on.
@@ -80,9 +99,15 @@ class Observation {
   friend class AppearanceModel;
   double visible_fraction_ = 0;
   int visible_cells_ = 0;
-  // Implementation-defined feature planes and mask.
+  // Feature planes: channel c of unit u (template cell or histogram bin) at
+  // data_[c * stride_ + u]; mask_[u] is 0xFF for a visible unit, else 0;
+  // both zero-padded to stride_ (a multiple of 64) units.
   std::vector<uint8_t> data_;
   std::vector<uint8_t> mask_;
+  int units_ = 0;
+  int stride_ = 0;
+  int visible_units_ = 0;
+  // Centre of mass u_c of the visible cells, in cell indices (eq. 9).
   float centroid_x_ = 0, centroid_y_ = 0;
 };
 
@@ -93,16 +118,23 @@ class FeatureExtractor {
 
   // Extracts the features of `box` in `bgr` (CV_8UC3). The box may extend
   // outside the image: outside cells are masked out. `occluders` are the boxes
-  // of observations closer to the camera; the parts of the ellipse they cover
-  // are masked out. A box that is tiny (under 2 x 2 px inside the image)
-  // or entirely outside gives an empty Observation, not an error.
-  // INVALID_ARGUMENT when `bgr` is not an 8-bit 3-channel image or the box has
-  // a non-finite coordinate.
+  // of observations closer to the camera; the cells of the ellipse whose
+  // centres they cover are masked out. A box that is tiny (under 2 x 2 px
+  // inside the image), has no positive size, lies entirely outside, or whose
+  // ellipse is fully covered gives an empty Observation, not an error.
+  // Features per cell: R, G, B; LBP (8-neighbour code of the grey template,
+  // bit set when neighbour >= centre, borders replicated); gradient magnitude
+  // (|central difference| / sqrt(2), saturated) and angle (atan2 mapped onto
+  // 0..255). INVALID_ARGUMENT when `bgr` is not a non-empty 8-bit 3-channel
+  // image or the box or an occluder has a non-finite coordinate; INTERNAL if
+  // OpenCV fails.
   absl::StatusOr<Observation> Extract(const cv::Mat& bgr, const Box& box,
                                       absl::Span<const Box> occluders) const;
 
  private:
   AppearanceOptions options_;
+  std::vector<uint8_t> ellipse_;  // w * h, 1 inside the maximum ellipse
+  int ellipse_cells_ = 0;
 };
 
 class AppearanceModel {
@@ -114,13 +146,24 @@ class AppearanceModel {
   bool empty() const;
 
   // Eq. 10: over the observation's visible cells, the number of stored
-  // samples within every group's threshold, divided by (visible cells x n).
-  // 0 for an empty observation or an empty model.
+  // samples within every group's threshold, divided by (visible cells x n)
+  // (histogram mode: over all bins, divided by (bins x n)). A model holding
+  // k copies of an observation per cell scores k / n against it. 0 for an
+  // empty observation, an empty model or an observation made with other
+  // options. Kernel (scalar/AVX2/AVX-512) chosen at run time; exact on all.
   double Similarity(const Observation& observation) const;
 
   // Eqs. 8-9: for each visible cell, with probability alpha(u) add the
   // observed feature (while fewer than n are stored) or replace a random
-  // stored one. Draws from `rng` in a fixed order.
+  // stored one. Draws from `rng` in a fixed order: for each visible unit in
+  // index order one Uniform(), then Below(n) when it replaces a sample.
+  // alpha(u) = G(u) * t(u), G as eq. 9 (1 without spatial weighting or in
+  // histogram mode), t = 1 / (1 + exp(e)) with e = min_k max_groups
+  // (d_g - tau_g) (e negated with learn_novel). A unit with no stored sample,
+  // or any unit with adaptive_update off, has t = 1 (the first sample is
+  // always learnt with probability G). Distances saturate at sqrt(65535)
+  // (t there is below 1e-90). raw_pixel_template: every visible cell's single
+  // sample is overwritten; no draws. An empty observation changes nothing.
   void Update(const Observation& observation, common::Rng& rng);
 
   // Bytes held by this model's sample storage.
@@ -134,10 +177,21 @@ class AppearanceModel {
                                                      const AppearanceOptions& options);
 
  private:
+  // Whether `observation` has this model's layout.
+  bool Compatible(const Observation& observation) const;
+  void GrowTo(int samples);
+
   AppearanceOptions options_;
-  // Implementation-defined sample storage.
+  int n_ = 1;             // samples per unit (1 with raw_pixel_template)
+  int units_ = 0;         // template cells or histogram bins
+  int channels_ = 0;      // bytes per feature vector
+  int stride_ = 0;        // units padded to a multiple of 64
+  size_t plane_stride_ = 0;  // stride_ + 64: planes never 4 KiB apart
+  int max_count_ = 0;     // max over units of counts_
+  // Sample k, channel c, unit u at samples_[(k * channels_ + c) *
+  // plane_stride_ + u]; allocated for max_count_ samples only.
   std::vector<uint8_t> samples_;
-  std::vector<uint8_t> counts_;
+  std::vector<uint8_t> counts_;  // stride_ entries, 0 beyond units_
 };
 
 }  // namespace moana::core

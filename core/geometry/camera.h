@@ -17,6 +17,11 @@
 // World coordinates are those of the MOTChallenge world columns (metres), so
 // the tracker's ground-plane output can be scored against gt.txt directly.
 //
+// The models and fits behind these functions have their own headers:
+// tsai_camera.h (PETS 2009 XML), towncentre_camera.h (.ci, Brown
+// distortion), ground_homography.h (FitGroundCamera with fit statistics),
+// self_calibration.h. The file format is documented in camera_format.md.
+//
 // Thread-safety: all methods are const and thread-compatible.
 #ifndef MOANA_CORE_GEOMETRY_CAMERA_H_
 #define MOANA_CORE_GEOMETRY_CAMERA_H_
@@ -86,6 +91,10 @@ absl::StatusOr<std::unique_ptr<Camera>> ParseCamera(const std::string& text,
                                                     const std::string& source_name);
 
 // A pinhole camera from a 3x4 projection matrix (world metres -> pixels).
+// The scale and sign of P are free: the sign is fixed so that the camera
+// looks down (P(2,2) < 0, a point below the camera centre is in front);
+// cameras whose optical axis points above the horizontal are not supported.
+// INVALID_ARGUMENT for a non-finite or singular (rank < 3 left block) P.
 absl::StatusOr<std::unique_ptr<Camera>> MakeProjectionCamera(
     const Eigen::Matrix<double, 3, 4>& projection, int image_width, int image_height);
 

@@ -1,0 +1,772 @@
+#include "core/appearance/appearance_model.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "core/appearance/appearance_kernels.h"
+#include "opencv2/imgproc.hpp"
+
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
+namespace moana::core {
+namespace {
+
+namespace ai = appearance_internal;
+using Representation = AppearanceOptions::Representation;
+
+constexpr int kColorBins = 8;  // per channel
+constexpr int kLbpBins = 16;
+constexpr int kGradBins = 16;
+
+int PadUnits(int units) { return (units + ai::kUnitBlock - 1) / ai::kUnitBlock * ai::kUnitBlock; }
+
+// Where each group lives in a feature vector (pixel template) or in the bin
+// sequence (histogram).
+struct Layout {
+  int units = 0;
+  int channels = 0;
+  int stride = 0;
+  int color = -1, lbp = -1, grad = -1;  // channel index (template) or first bin (histogram)
+};
+
+Layout MakeLayout(const AppearanceOptions& o) {
+  Layout l;
+  int next = 0;
+  const bool hist = o.representation == Representation::kHistogram;
+  if (o.use_rgb) { l.color = next; next += hist ? 3 * kColorBins : 3; }
+  if (o.use_lbp) { l.lbp = next; next += hist ? kLbpBins : 1; }
+  if (o.use_gradient) { l.grad = next; next += hist ? kGradBins : 2; }
+  if (hist) {
+    l.units = next;
+    l.channels = 1;
+  } else {
+    l.units = o.template_width * o.template_height;
+    l.channels = next;
+  }
+  l.stride = PadUnits(l.units);
+  return l;
+}
+
+// d2 < Threshold(tau) <=> d < tau for an integer squared distance d2.
+uint32_t Threshold(double tau) {
+  return static_cast<uint32_t>(std::ceil(tau * tau));
+}
+
+ai::MatchSpec MakeSpec(const AppearanceOptions& o, const Layout& l) {
+  ai::MatchSpec s;
+  s.color = o.use_rgb ? l.color : -1;
+  s.lbp = o.use_lbp ? l.lbp : -1;
+  s.grad = o.use_gradient ? l.grad : -1;
+  s.color_t = Threshold(o.tau_color);
+  s.lbp_t = Threshold(o.tau_lbp);
+  s.grad_t = Threshold(o.tau_gradient);
+  uint32_t limit = 0;
+  while (limit * limit < s.lbp_t) ++limit;
+  s.lbp_limit = limit;
+  return s;
+}
+
+
+// Gradient magnitude and angle bytes for central differences gx, gy in
+// [-255, 255], tabulated once (atan2 per cell would dominate extraction).
+const uint16_t* GradientTable() {
+  static const std::vector<uint16_t>* table = [] {
+    auto* t = new std::vector<uint16_t>(511 * 511);
+    for (int gx = -255; gx <= 255; ++gx) {
+      for (int gy = -255; gy <= 255; ++gy) {
+        const double mag = std::sqrt(static_cast<double>(gx * gx + gy * gy)) / std::sqrt(2.0);
+        const int m = std::min(255, static_cast<int>(std::lround(mag)));
+        const double ang = std::atan2(static_cast<double>(gy), static_cast<double>(gx));
+        const int a = static_cast<int>(std::lround((ang + M_PI) / (2 * M_PI) * 256.0)) & 255;
+        (*t)[(gx + 255) * 511 + (gy + 255)] = static_cast<uint16_t>(m | (a << 8));
+      }
+    }
+    return t;
+  }();
+  return table->data();
+}
+
+// Small loops kept apart (and __restrict) so that the compiler vectorises
+// them.
+void GreyRow(const uint8_t* __restrict r, const uint8_t* __restrict g, const uint8_t* __restrict b,
+             uint8_t* __restrict out, int w) {
+  int x = 0;
+#if defined(__SSE2__)
+  const __m128i zero = _mm_setzero_si128();
+  const __m128i kr = _mm_set1_epi16(77), kg = _mm_set1_epi16(150), kb = _mm_set1_epi16(29),
+                half = _mm_set1_epi16(128);
+  auto grey8 = [&](__m128i r16, __m128i g16, __m128i b16) {
+    const __m128i sum = _mm_add_epi16(
+        _mm_add_epi16(_mm_mullo_epi16(r16, kr), _mm_mullo_epi16(g16, kg)),
+        _mm_add_epi16(_mm_mullo_epi16(b16, kb), half));
+    return _mm_srli_epi16(sum, 8);
+  };
+  for (; x + 16 <= w; x += 16) {
+    const __m128i r8 = _mm_loadu_si128(reinterpret_cast<const __m128i*>(r + x));
+    const __m128i g8 = _mm_loadu_si128(reinterpret_cast<const __m128i*>(g + x));
+    const __m128i b8 = _mm_loadu_si128(reinterpret_cast<const __m128i*>(b + x));
+    const __m128i lo = grey8(_mm_unpacklo_epi8(r8, zero), _mm_unpacklo_epi8(g8, zero),
+                             _mm_unpacklo_epi8(b8, zero));
+    const __m128i hi = grey8(_mm_unpackhi_epi8(r8, zero), _mm_unpackhi_epi8(g8, zero),
+                             _mm_unpackhi_epi8(b8, zero));
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(out + x), _mm_packus_epi16(lo, hi));
+  }
+#endif
+  for (; x < w; ++x) {
+    out[x] = static_cast<uint8_t>(static_cast<uint16_t>(77 * r[x] + 150 * g[x] + 29 * b[x] + 128) >> 8);
+  }
+}
+
+// Adds a 0/1 row into per-column counts; returns the row's sum.
+int32_t AccumulateRow(const uint8_t* __restrict row, int32_t* __restrict columns, int w) {
+  int32_t sum = 0;
+  int x = 0;
+#if defined(__SSE2__)
+  const __m128i zero = _mm_setzero_si128();
+  __m128i acc = zero;
+  for (; x + 16 <= w; x += 16) {
+    const __m128i v = _mm_loadu_si128(reinterpret_cast<const __m128i*>(row + x));
+    acc = _mm_add_epi64(acc, _mm_sad_epu8(v, zero));
+    const __m128i lo = _mm_unpacklo_epi8(v, zero), hi = _mm_unpackhi_epi8(v, zero);
+    const __m128i parts[4] = {_mm_unpacklo_epi16(lo, zero), _mm_unpackhi_epi16(lo, zero),
+                              _mm_unpacklo_epi16(hi, zero), _mm_unpackhi_epi16(hi, zero)};
+    for (int i = 0; i < 4; ++i) {
+      __m128i* col = reinterpret_cast<__m128i*>(columns + x + 4 * i);
+      _mm_storeu_si128(col, _mm_add_epi32(_mm_loadu_si128(col), parts[i]));
+    }
+  }
+  sum = _mm_cvtsi128_si32(acc) + _mm_cvtsi128_si32(_mm_srli_si128(acc, 8));
+#endif
+  for (; x < w; ++x) {
+    sum += row[x];
+    columns[x] += row[x];
+  }
+  return sum;
+}
+
+bool Finite(const Box& b) {
+  return std::isfinite(b.left) && std::isfinite(b.top) && std::isfinite(b.width) &&
+         std::isfinite(b.height);
+}
+
+std::string BoxString(const Box& b) {
+  return absl::StrCat("(left=", b.left, ", top=", b.top, ", width=", b.width, ", height=", b.height,
+                      ")");
+}
+
+// Cells [first, last) of a template axis of `cells` cells whose centres lie in
+// the template interval [lo, hi).
+std::pair<int, int> CoveredCells(double lo, double hi, int cells) {
+  lo = std::clamp(lo, -1.0, cells + 1.0);  // far-away occluders: no int overflow
+  hi = std::clamp(hi, -1.0, cells + 1.0);
+  const int first = std::clamp(static_cast<int>(std::ceil(lo - 0.5)), 0, cells);
+  const int last = std::clamp(static_cast<int>(std::ceil(hi - 0.5)), first, cells);
+  return {first, last};
+}
+
+// A histogram bin's byte: round(255 * sqrt(part / whole)), 0 when whole is
+// 0. The square root (Hellinger scale) spreads the small fractions of a
+// many-bin histogram over the byte range, so that tau ~ 30 discriminates.
+uint8_t Scaled(uint64_t part, uint64_t whole) {
+  if (whole == 0) return 0;
+  const double v = 255.0 * std::sqrt(static_cast<double>(part) / static_cast<double>(whole));
+  return static_cast<uint8_t>(std::min(255L, std::lround(v)));
+}
+
+// The learning term t(e) = 1 / (1 + exp(e)), tabulated on a grid of step
+// 1/4 over [-kGridLimit, kGridLimit] so that most decisions r < g * t(e)
+// need no exp(): t falls with e, so t(e_{i+1}) <= t(e) <= t(e_i) between grid
+// points (up to an ulp of exp), and only an r between the two bounds
+// computes t(e) itself. Same decisions as always calling exp().
+constexpr double kGridLimit = 256;
+constexpr int kGridSteps = 4;
+
+double LearnTerm(double e) { return 1.0 / (1.0 + std::exp(e)); }
+
+const double* LearnGrid() {
+  static const std::vector<double>* grid = [] {
+    auto* g = new std::vector<double>(static_cast<size_t>(2 * kGridLimit * kGridSteps) + 2);
+    for (size_t i = 0; i < g->size(); ++i) {
+      (*g)[i] = LearnTerm(-kGridLimit + static_cast<double>(i) / kGridSteps);
+    }
+    return g;
+  }();
+  return grid->data();
+}
+
+// r < g * t(e), computed exactly.
+bool LearnDecision(double r, double g, double e) {
+  // Most cells are far from e = 0 (t within 2e-9 of 1 or of 0): decide
+  // those without touching the grid.
+  static const double t_lo = LearnTerm(-20), t_hi = LearnTerm(20);
+  if (e <= -20 && r < g * t_lo) return true;
+  if (e >= 20 && r >= g * t_hi) return false;
+  if (e > -kGridLimit && e < kGridLimit) {
+    const double* grid = LearnGrid();
+    const size_t i = static_cast<size_t>((e + kGridLimit) * kGridSteps);
+    if (r < g * grid[i + 1]) return true;
+    if (r >= g * grid[i]) return false;
+  }
+  return r < g * LearnTerm(e);
+}
+
+constexpr char kMagic[4] = {'M', 'O', 'A', 'M'};
+constexpr uint16_t kVersion = 1;
+
+void PutU16(std::string& out, uint16_t v) {
+  out.push_back(static_cast<char>(v & 0xFF));
+  out.push_back(static_cast<char>(v >> 8));
+}
+void PutU32(std::string& out, uint32_t v) {
+  for (int i = 0; i < 4; ++i) out.push_back(static_cast<char>((v >> (8 * i)) & 0xFF));
+}
+void PutU64(std::string& out, uint64_t v) {
+  for (int i = 0; i < 8; ++i) out.push_back(static_cast<char>((v >> (8 * i)) & 0xFF));
+}
+uint64_t GetLE(const unsigned char* p, int bytes) {
+  uint64_t v = 0;
+  for (int i = 0; i < bytes; ++i) v |= static_cast<uint64_t>(p[i]) << (8 * i);
+  return v;
+}
+uint64_t Fnv1a(const unsigned char* p, size_t n) {
+  uint64_t h = 0xcbf29ce484222325ULL;
+  for (size_t i = 0; i < n; ++i) h = (h ^ p[i]) * 0x100000001b3ULL;
+  return h;
+}
+uint8_t GroupBits(const AppearanceOptions& o) {
+  return static_cast<uint8_t>((o.use_rgb ? 1 : 0) | (o.use_lbp ? 2 : 0) | (o.use_gradient ? 4 : 0));
+}
+
+}  // namespace
+
+// ------------------------------------------------------------------ options
+
+absl::Status AppearanceOptions::Validate() const {
+  auto bad = [](absl::string_view field, absl::string_view range, double value) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("AppearanceOptions.", field, " must be in ", range, ", got ", value));
+  };
+  if (template_width < 2 || template_width > 1024) return bad("template_width", "[2, 1024]", template_width);
+  if (template_height < 2 || template_height > 1024) return bad("template_height", "[2, 1024]", template_height);
+  if (!use_rgb && !use_lbp && !use_gradient) {
+    return absl::InvalidArgumentError(
+        "AppearanceOptions.use_rgb/use_lbp/use_gradient: at least one feature group must be on");
+  }
+  if (representation != Representation::kPixelTemplate && representation != Representation::kHistogram) {
+    return bad("representation", "{kPixelTemplate, kHistogram}", static_cast<int>(representation));
+  }
+  if (!(tau_color > 0 && tau_color <= 255)) return bad("tau_color", "(0, 255]", tau_color);
+  if (!(tau_lbp > 0 && tau_lbp <= 255)) return bad("tau_lbp", "(0, 255]", tau_lbp);
+  if (!(tau_gradient > 0 && tau_gradient <= 255)) return bad("tau_gradient", "(0, 255]", tau_gradient);
+  if (samples < 1 || samples > 255) return bad("samples", "[1, 255]", samples);
+  return absl::OkStatus();
+}
+
+// ------------------------------------------------------------------ extractor
+
+FeatureExtractor::FeatureExtractor(const AppearanceOptions& options) : options_(options) {
+  const int w = options_.template_width, h = options_.template_height;
+  ellipse_.assign(static_cast<size_t>(w) * h, 0);
+  const double ax = 0.5 * w, ay = 0.5 * h;
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      const double dx = (x + 0.5 - ax) / ax, dy = (y + 0.5 - ay) / ay;
+      if (dx * dx + dy * dy <= 1.0) {
+        ellipse_[static_cast<size_t>(y) * w + x] = 1;
+        ++ellipse_cells_;
+      }
+    }
+  }
+}
+
+absl::StatusOr<Observation> FeatureExtractor::Extract(const cv::Mat& bgr, const Box& box,
+                                                      absl::Span<const Box> occluders) const {
+  if (bgr.empty() || bgr.type() != CV_8UC3) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "FeatureExtractor::Extract: image must be a non-empty CV_8UC3 matrix, got type ", bgr.type(),
+        " size ", bgr.cols, "x", bgr.rows));
+  }
+  if (!Finite(box)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("FeatureExtractor::Extract: box has a non-finite coordinate ", BoxString(box)));
+  }
+  for (size_t i = 0; i < occluders.size(); ++i) {
+    if (!Finite(occluders[i])) {
+      return absl::InvalidArgumentError(absl::StrCat("FeatureExtractor::Extract: occluders[", i,
+                                                     "] has a non-finite coordinate ",
+                                                     BoxString(occluders[i])));
+    }
+  }
+  Observation obs;
+  if (!(box.width > 0 && box.height > 0)) return obs;
+  const int w = options_.template_width, h = options_.template_height;
+  const double img_w = bgr.cols, img_h = bgr.rows;
+  const double cl = std::max(box.left, 0.0), cr = std::min(box.right(), img_w);
+  const double ct = std::max(box.top, 0.0), cb = std::min(box.bottom(), img_h);
+  if (cr - cl < 2 || cb - ct < 2) return obs;
+
+  // Pixel ROI covering the visible part, and the template cells it maps to.
+  const int x0 = std::clamp(static_cast<int>(std::floor(cl)), 0, bgr.cols - 1);
+  const int x1 = std::clamp(static_cast<int>(std::ceil(cr)), x0 + 1, bgr.cols);
+  const int y0 = std::clamp(static_cast<int>(std::floor(ct)), 0, bgr.rows - 1);
+  const int y1 = std::clamp(static_cast<int>(std::ceil(cb)), y0 + 1, bgr.rows);
+  const double sx = w / box.width, sy = h / box.height;
+  const int tx0 = std::clamp(static_cast<int>(std::lround((x0 - box.left) * sx)), 0, w);
+  const int tx1 = std::clamp(static_cast<int>(std::lround((x1 - box.left) * sx)), tx0, w);
+  const int ty0 = std::clamp(static_cast<int>(std::lround((y0 - box.top) * sy)), 0, h);
+  const int ty1 = std::clamp(static_cast<int>(std::lround((y1 - box.top) * sy)), ty0, h);
+  if (tx1 <= tx0 || ty1 <= ty0) return obs;
+
+  // Visibility: ellipse, inside the image, not under an occluder.
+  const size_t cells = static_cast<size_t>(w) * h;
+  std::vector<uint8_t> visible(cells, 0);
+  for (int y = ty0; y < ty1; ++y) {
+    for (int x = tx0; x < tx1; ++x) visible[static_cast<size_t>(y) * w + x] = ellipse_[static_cast<size_t>(y) * w + x];
+  }
+  for (const Box& o : occluders) {
+    if (!(o.width > 0 && o.height > 0)) continue;
+    const auto [ox0, ox1] = CoveredCells((o.left - box.left) * sx, (o.right() - box.left) * sx, w);
+    const auto [oy0, oy1] = CoveredCells((o.top - box.top) * sy, (o.bottom() - box.top) * sy, h);
+    for (int y = oy0; y < oy1; ++y) {
+      std::fill(visible.begin() + static_cast<ptrdiff_t>(y) * w + ox0,
+                visible.begin() + static_cast<ptrdiff_t>(y) * w + ox1, uint8_t{0});
+    }
+  }
+  int visible_cells = 0;
+  int64_t sum_x = 0, sum_y = 0;
+  std::vector<int32_t> column_cells(w, 0);
+  for (int y = 0; y < h; ++y) {
+    const uint8_t* row = &visible[static_cast<size_t>(y) * w];
+    const int32_t row_cells = AccumulateRow(row, column_cells.data(), w);
+    visible_cells += row_cells;
+    sum_y += static_cast<int64_t>(row_cells) * y;
+  }
+  for (int x = 0; x < w; ++x) sum_x += static_cast<int64_t>(column_cells[x]) * x;
+  if (visible_cells == 0) return obs;
+
+  // The template: outside-image cells stay black (and masked).
+  cv::Mat tmpl(h, w, CV_8UC3, cv::Scalar::all(0));
+  try {
+    const cv::Mat roi = bgr(cv::Rect(x0, y0, x1 - x0, y1 - y0));
+    cv::Mat dst = tmpl(cv::Rect(tx0, ty0, tx1 - tx0, ty1 - ty0));
+    const bool shrink = dst.cols <= roi.cols && dst.rows <= roi.rows;
+    cv::resize(roi, dst, dst.size(), 0, 0, shrink && options_.area_resize ? cv::INTER_AREA : cv::INTER_LINEAR);
+  } catch (const cv::Exception& e) {
+    return absl::InternalError(absl::StrCat("FeatureExtractor::Extract: cv::resize failed for box ",
+                                            BoxString(box), ": ", e.what()));
+  }
+
+  // Per-cell features into a scratch planar buffer (template layout).
+  const Layout tl = MakeLayout([&] {
+    AppearanceOptions o = options_;
+    o.representation = Representation::kPixelTemplate;
+    return o;
+  }());
+  std::vector<uint8_t> feat(static_cast<size_t>(tl.channels) * tl.stride, 0);
+  // Grey template with a replicated one-cell border, so that the LBP and
+  // gradient loops have no border cases.
+  const int gw = w + 2;
+  std::vector<uint8_t> grey(static_cast<size_t>(gw) * (h + 2));
+  {
+    // Planar R, G, B (cv::split is vectorised), then grey from the planes.
+    std::vector<uint8_t> rgb_scratch;
+    uint8_t* planes = nullptr;
+    if (tl.color >= 0) {
+      planes = &feat[tl.color * tl.stride];
+    } else {
+      rgb_scratch.resize(3 * cells);
+      planes = rgb_scratch.data();
+    }
+    const size_t pstride = tl.color >= 0 ? static_cast<size_t>(tl.stride) : cells;
+    std::vector<cv::Mat> bgr_planes = {cv::Mat(h, w, CV_8UC1, planes + 2 * pstride),
+                                       cv::Mat(h, w, CV_8UC1, planes + pstride),
+                                       cv::Mat(h, w, CV_8UC1, planes)};
+    try {
+      cv::split(tmpl, bgr_planes);
+    } catch (const cv::Exception& e) {
+      return absl::InternalError(absl::StrCat("FeatureExtractor::Extract: cv::split failed: ", e.what()));
+    }
+    for (int y = 0; y < h; ++y) {
+      const uint8_t* r = planes + static_cast<size_t>(y) * w;
+      const uint8_t* g = r + pstride;
+      const uint8_t* b = g + pstride;
+      uint8_t* grow = &grey[static_cast<size_t>(y + 1) * gw + 1];
+      GreyRow(r, g, b, grow, w);
+      grow[-1] = grow[0];
+      grow[w] = grow[w - 1];
+    }
+  }
+  std::copy_n(&grey[gw], gw, &grey[0]);
+  std::copy_n(&grey[static_cast<size_t>(h) * gw], gw, &grey[static_cast<size_t>(h + 1) * gw]);
+  if (tl.lbp >= 0) {
+    for (int y = 0; y < h; ++y) {
+      const uint8_t* up = &grey[static_cast<size_t>(y) * gw + 1];
+      const uint8_t* mid = up + gw;
+      const uint8_t* dn = mid + gw;
+      uint8_t* out = &feat[tl.lbp * tl.stride + static_cast<size_t>(y) * w];
+      int x = 0;
+#if defined(__SSE2__)
+      // 16 cells at a time: n >= c <=> max(n, c) == n.
+      for (; x + 16 <= w; x += 16) {
+        const __m128i c = _mm_loadu_si128(reinterpret_cast<const __m128i*>(mid + x));
+        __m128i code = _mm_setzero_si128();
+        const uint8_t* nb[8] = {up + x - 1, up + x, up + x + 1, mid + x + 1,
+                                dn + x + 1, dn + x, dn + x - 1, mid + x - 1};
+        for (int bit = 0; bit < 8; ++bit) {
+          const __m128i n = _mm_loadu_si128(reinterpret_cast<const __m128i*>(nb[bit]));
+          const __m128i ge = _mm_cmpeq_epi8(_mm_max_epu8(n, c), n);
+          code = _mm_or_si128(code, _mm_and_si128(ge, _mm_set1_epi8(static_cast<char>(1 << bit))));
+        }
+        _mm_storeu_si128(reinterpret_cast<__m128i*>(out + x), code);
+      }
+#endif
+      for (; x < w; ++x) {
+        const uint8_t c = mid[x];
+        out[x] = static_cast<uint8_t>((up[x - 1] >= c) | ((up[x] >= c) << 1) | ((up[x + 1] >= c) << 2) |
+                                      ((mid[x + 1] >= c) << 3) | ((dn[x + 1] >= c) << 4) |
+                                      ((dn[x] >= c) << 5) | ((dn[x - 1] >= c) << 6) |
+                                      ((mid[x - 1] >= c) << 7));
+      }
+    }
+  }
+  if (tl.grad >= 0) {
+    const uint16_t* gtab = GradientTable();
+    for (int y = 0; y < h; ++y) {
+      const uint8_t* up = &grey[static_cast<size_t>(y) * gw + 1];
+      const uint8_t* mid = up + gw;
+      const uint8_t* dn = mid + gw;
+      uint8_t* mag = &feat[tl.grad * tl.stride + static_cast<size_t>(y) * w];
+      uint8_t* ang = mag + tl.stride;
+      for (int x = 0; x < w; ++x) {
+        const int gx = mid[x + 1] - mid[x - 1], gy = dn[x] - up[x];
+        const uint16_t t = gtab[(gx + 255) * 511 + (gy + 255)];
+        mag[x] = static_cast<uint8_t>(t & 0xFF);
+        ang[x] = static_cast<uint8_t>(t >> 8);
+      }
+    }
+  }
+
+  obs.visible_cells_ = visible_cells;
+  obs.visible_fraction_ = ellipse_cells_ > 0 ? static_cast<double>(visible_cells) / ellipse_cells_ : 0.0;
+  obs.centroid_x_ = static_cast<float>(static_cast<double>(sum_x) / visible_cells);
+  obs.centroid_y_ = static_cast<float>(static_cast<double>(sum_y) / visible_cells);
+
+  if (options_.representation == Representation::kPixelTemplate) {
+    obs.units_ = tl.units;
+    obs.stride_ = tl.stride;
+    obs.data_ = std::move(feat);
+    obs.mask_.assign(tl.stride, 0);
+    for (size_t u = 0; u < cells; ++u) obs.mask_[u] = visible[u] ? 0xFF : 0;
+    obs.visible_units_ = visible_cells;
+    return obs;
+  }
+
+  // Histograms over the visible cells.
+  const Layout hl = MakeLayout(options_);
+  obs.units_ = hl.units;
+  obs.stride_ = hl.stride;
+  obs.data_.assign(hl.stride, 0);
+  obs.mask_.assign(hl.stride, 0);
+  std::fill(obs.mask_.begin(), obs.mask_.begin() + hl.units, uint8_t{0xFF});
+  obs.visible_units_ = hl.units;
+  if (hl.color >= 0) {
+    uint32_t hist[3 * kColorBins] = {};
+    for (size_t u = 0; u < cells; ++u) {
+      if (!visible[u]) continue;
+      for (int c = 0; c < 3; ++c) ++hist[c * kColorBins + (feat[(tl.color + c) * tl.stride + u] >> 5)];
+    }
+    for (int i = 0; i < 3 * kColorBins; ++i) obs.data_[hl.color + i] = Scaled(hist[i], visible_cells);
+  }
+  if (hl.lbp >= 0) {
+    uint32_t hist[kLbpBins] = {};
+    for (size_t u = 0; u < cells; ++u) {
+      if (visible[u]) ++hist[feat[tl.lbp * tl.stride + u] >> 4];
+    }
+    for (int i = 0; i < kLbpBins; ++i) obs.data_[hl.lbp + i] = Scaled(hist[i], visible_cells);
+  }
+  if (hl.grad >= 0) {
+    uint64_t hist[kGradBins] = {};
+    uint64_t total = 0;
+    for (size_t u = 0; u < cells; ++u) {
+      if (!visible[u]) continue;
+      const int m = feat[tl.grad * tl.stride + u];
+      hist[feat[(tl.grad + 1) * tl.stride + u] >> 4] += m;
+      total += m;
+    }
+    for (int i = 0; i < kGradBins; ++i) obs.data_[hl.grad + i] = Scaled(hist[i], total);
+  }
+  return obs;
+}
+
+// ------------------------------------------------------------------ model
+
+AppearanceModel::AppearanceModel(const AppearanceOptions& options) : options_(options) {
+  const Layout l = MakeLayout(options_);
+  n_ = options_.raw_pixel_template ? 1 : std::clamp(options_.samples, 1, 255);
+  units_ = l.units;
+  channels_ = l.channels;
+  stride_ = l.stride;
+  plane_stride_ = static_cast<size_t>(stride_) + 64;
+  counts_.assign(stride_, 0);
+}
+
+bool AppearanceModel::empty() const { return max_count_ == 0; }
+
+bool AppearanceModel::Compatible(const Observation& obs) const {
+  return obs.units_ == units_ && obs.stride_ == stride_ &&
+         obs.data_.size() == static_cast<size_t>(channels_) * stride_ &&
+         obs.mask_.size() == static_cast<size_t>(stride_);
+}
+
+void AppearanceModel::GrowTo(int samples) {
+  const size_t need = static_cast<size_t>(samples) * channels_ * plane_stride_;
+  if (samples_.size() < need) samples_.resize(need, 0);
+}
+
+double AppearanceModel::Similarity(const Observation& obs) const {
+  if (obs.empty() || empty() || !Compatible(obs) || obs.visible_units_ == 0) return 0.0;
+  const Layout l = MakeLayout(options_);
+  uint64_t matches = 0;
+  if (options_.representation == Representation::kPixelTemplate) {
+    ai::PlanarView v;
+    v.obs = obs.data_.data();
+    v.obs_stride = static_cast<size_t>(stride_);
+    v.mask = obs.mask_.data();
+    v.counts = counts_.data();
+    v.samples = samples_.data();
+    v.plane_stride = plane_stride_;
+    v.channels = channels_;
+    v.units = units_;
+    v.padded_units = stride_;
+    v.num_samples = max_count_;
+    matches = ai::CountMatches(ai::ActiveKernel(), v, MakeSpec(options_, l));
+  } else {
+    const ai::MatchSpec s = MakeSpec(options_, l);
+    for (int u = 0; u < units_; ++u) {
+      const uint32_t t = (l.grad >= 0 && u >= l.grad) ? s.grad_t
+                         : (l.lbp >= 0 && u >= l.lbp) ? s.lbp_t
+                                                      : s.color_t;
+      for (int k = 0; k < counts_[u]; ++k) {
+        const int d = obs.data_[u] - samples_[k * plane_stride_ + u];
+        matches += static_cast<uint32_t>(d * d) < t;
+      }
+    }
+  }
+  return static_cast<double>(matches) /
+         (static_cast<double>(obs.visible_units_) * static_cast<double>(n_));
+}
+
+void AppearanceModel::Update(const Observation& obs, common::Rng& rng) {
+  if (obs.empty() || !Compatible(obs) || obs.visible_units_ == 0) return;
+  const uint8_t* mask = obs.mask_.data();
+  const size_t ostride = static_cast<size_t>(stride_);
+  auto store = [&](int u, int k) {
+    for (int c = 0; c < channels_; ++c) {
+      samples_[(static_cast<size_t>(k) * channels_ + c) * plane_stride_ + u] = obs.data_[c * ostride + u];
+    }
+  };
+
+  if (options_.raw_pixel_template) {
+    GrowTo(1);
+    for (int u = 0; u < units_; ++u) {
+      if (!mask[u]) continue;
+      store(u, 0);
+      counts_[u] = 1;
+    }
+    max_count_ = 1;
+    return;
+  }
+
+  const Layout l = MakeLayout(options_);
+  const bool hist = options_.representation == Representation::kHistogram;
+  const bool adaptive = options_.adaptive_update && max_count_ > 0;
+
+  // e(u) = min_k max_g (sqrt(d2_g) - tau_g), in float (sqrt and subtraction
+  // are correctly rounded, so every way of computing it agrees).
+  std::vector<float> e;
+  if (adaptive) {
+    e.assign(stride_, 0.0f);
+    const float tc = static_cast<float>(options_.tau_color), tl = static_cast<float>(options_.tau_lbp),
+                tg = static_cast<float>(options_.tau_gradient);
+    if (hist) {
+      for (int u = 0; u < units_; ++u) {
+        const float tau = (l.grad >= 0 && u >= l.grad) ? tg : (l.lbp >= 0 && u >= l.lbp) ? tl : tc;
+        float best = INFINITY;
+        for (int k = 0; k < counts_[u]; ++k) {
+          const int d = obs.data_[u] - samples_[k * plane_stride_ + u];
+          best = std::min(best, std::sqrt(static_cast<float>(d * d)) - tau);
+        }
+        e[u] = best;
+      }
+    } else {
+      // One shared tau (the paper's setting, or a single group): the nearest
+      // sample by max_g d2_g gives e exactly, and the kernels find it.
+      float tau = -1;
+      bool shared = true;
+      for (const auto& [on, t] : {std::pair{options_.use_rgb, tc}, std::pair{options_.use_lbp, tl},
+                                  std::pair{options_.use_gradient, tg}}) {
+        if (!on) continue;
+        if (tau < 0) tau = t;
+        shared = shared && tau == t;
+      }
+      if (shared) {
+        ai::PlanarView v;
+        v.obs = obs.data_.data();
+        v.obs_stride = ostride;
+        v.mask = mask;
+        v.counts = counts_.data();
+        v.samples = samples_.data();
+        v.plane_stride = plane_stride_;
+        v.channels = channels_;
+        v.units = units_;
+        v.padded_units = stride_;
+        v.num_samples = max_count_;
+        std::vector<uint16_t> key(stride_);
+        ai::MinKey(ai::ActiveKernel(), v, MakeSpec(options_, l), key.data());
+        for (int u = 0; u < units_; ++u) e[u] = std::sqrt(static_cast<float>(key[u])) - tau;
+      } else {
+        auto d2 = [&](int u, int k, int first, int n) {
+          uint32_t s = 0;
+          for (int c = first; c < first + n; ++c) {
+            const int d = obs.data_[c * ostride + u] -
+                          samples_[(static_cast<size_t>(k) * channels_ + c) * plane_stride_ + u];
+            s += static_cast<uint32_t>(d * d);
+          }
+          return static_cast<float>(std::min<uint32_t>(s, 65535));
+        };
+        for (int u = 0; u < units_; ++u) {
+          if (!mask[u]) continue;
+          float best = INFINITY;
+          for (int k = 0; k < counts_[u]; ++k) {
+            float m = -INFINITY;
+            if (l.color >= 0) m = std::max(m, std::sqrt(d2(u, k, l.color, 3)) - tc);
+            if (l.lbp >= 0) m = std::max(m, std::sqrt(d2(u, k, l.lbp, 1)) - tl);
+            if (l.grad >= 0) m = std::max(m, std::sqrt(d2(u, k, l.grad, 2)) - tg);
+            best = std::min(best, m);
+          }
+          e[u] = best;
+        }
+      }
+    }
+  }
+
+  // Eq. 9's Gaussian, separable: G(x, y) = gx[x] * gy[y].
+  const int w = options_.template_width, h = options_.template_height;
+  const bool spatial = options_.spatial_weighting && !hist;
+  std::vector<double> gx, gy;
+  if (spatial) {
+    const double s2 = 2.0 * (static_cast<double>(w) * w + static_cast<double>(h) * h);
+    gx.resize(w);
+    gy.resize(h);
+    for (int x = 0; x < w; ++x) gx[x] = std::exp(-(x - obs.centroid_x_) * (x - obs.centroid_x_) / s2);
+    for (int y = 0; y < h; ++y) gy[y] = std::exp(-(y - obs.centroid_y_) * (y - obs.centroid_y_) / s2);
+  }
+
+  GrowTo(std::min(max_count_ + 1, n_));
+  int max_count = max_count_;
+  for (int u = 0, x = 0, y = 0; u < units_; ++u) {
+    const int cx = x, cy = y;
+    if (++x == w) x = 0, ++y;
+    if (!mask[u]) continue;
+    const double g = spatial ? gx[cx] * gy[cy] : 1.0;
+    const double r = rng.Uniform();
+    // alpha = g * t with t <= 1, so r >= g never learns (and needs no exp).
+    if (r >= g) continue;
+    const int count = counts_[u];
+    if (adaptive && count > 0) {
+      const double ev = options_.learn_novel ? -static_cast<double>(e[u]) : static_cast<double>(e[u]);
+      if (!LearnDecision(r, g, ev)) continue;
+    }
+    if (count < n_) {
+      store(u, count);
+      counts_[u] = static_cast<uint8_t>(count + 1);
+      max_count = std::max(max_count, count + 1);
+    } else {
+      store(u, static_cast<int>(rng.Below(static_cast<uint32_t>(n_))));
+    }
+  }
+  max_count_ = max_count;
+}
+
+size_t AppearanceModel::MemoryBytes() const { return samples_.capacity() + counts_.capacity(); }
+
+std::string AppearanceModel::Serialize() const {
+  std::string out(kMagic, 4);
+  PutU16(out, kVersion);
+  PutU16(out, static_cast<uint16_t>(options_.template_width));
+  PutU16(out, static_cast<uint16_t>(options_.template_height));
+  out.push_back(static_cast<char>(GroupBits(options_)));
+  out.push_back(static_cast<char>(options_.representation));
+  out.push_back(static_cast<char>(n_));
+  out.push_back(static_cast<char>(max_count_));
+  PutU32(out, static_cast<uint32_t>(units_));
+  PutU32(out, static_cast<uint32_t>(channels_));
+  out.append(reinterpret_cast<const char*>(counts_.data()), units_);
+  for (int k = 0; k < max_count_; ++k) {
+    for (int c = 0; c < channels_; ++c) {
+      out.append(reinterpret_cast<const char*>(&samples_[(static_cast<size_t>(k) * channels_ + c) * plane_stride_]),
+                 units_);
+    }
+  }
+  PutU64(out, Fnv1a(reinterpret_cast<const unsigned char*>(out.data()), out.size()));
+  return out;
+}
+
+absl::StatusOr<AppearanceModel> AppearanceModel::Deserialize(absl::string_view bytes,
+                                                             const AppearanceOptions& options) {
+  auto bad = [](absl::string_view what) {
+    return absl::InvalidArgumentError(absl::StrCat("AppearanceModel::Deserialize: ", what));
+  };
+  if (absl::Status s = options.Validate(); !s.ok()) return s;
+  constexpr size_t kHeader = 4 + 2 + 2 + 2 + 4 + 4 + 4;
+  if (bytes.size() < kHeader + 8) return bad(absl::StrCat("too short (", bytes.size(), " bytes)"));
+  const auto* p = reinterpret_cast<const unsigned char*>(bytes.data());
+  if (std::memcmp(p, kMagic, 4) != 0) return bad("bad magic (want \"MOAM\")");
+  const uint64_t version = GetLE(p + 4, 2);
+  if (version != kVersion) return bad(absl::StrCat("unsupported version ", version, " (want ", kVersion, ")"));
+  AppearanceModel model(options);
+  const uint64_t w = GetLE(p + 6, 2), h = GetLE(p + 8, 2);
+  const int groups = p[10], representation = p[11], n = p[12], max_count = p[13];
+  const uint64_t units = GetLE(p + 14, 4), channels = GetLE(p + 18, 4);
+  if (w != static_cast<uint64_t>(options.template_width) || h != static_cast<uint64_t>(options.template_height) ||
+      groups != GroupBits(options) || representation != static_cast<int>(options.representation) ||
+      n != model.n_ || units != static_cast<uint64_t>(model.units_) ||
+      channels != static_cast<uint64_t>(model.channels_)) {
+    return bad(absl::StrCat("options do not match the stored model (stored ", w, "x", h, ", groups ", groups,
+                            ", representation ", representation, ", n ", n, "; want ",
+                            options.template_width, "x", options.template_height, ", groups ",
+                            static_cast<int>(GroupBits(options)), ", representation ",
+                            static_cast<int>(options.representation), ", n ", model.n_, ")"));
+  }
+  if (max_count > n) return bad(absl::StrCat("max count ", max_count, " exceeds n ", n));
+  const size_t body = units + static_cast<size_t>(max_count) * channels * units;
+  if (bytes.size() != kHeader + body + 8) {
+    return bad(absl::StrCat("size ", bytes.size(), " does not match the header (want ", kHeader + body + 8, ")"));
+  }
+  if (GetLE(p + kHeader + body, 8) != Fnv1a(p, kHeader + body)) return bad("checksum mismatch");
+  int seen_max = 0;
+  for (size_t u = 0; u < units; ++u) {
+    const int c = p[kHeader + u];
+    if (c > max_count) return bad(absl::StrCat("count ", c, " of unit ", u, " exceeds the max count ", max_count));
+    seen_max = std::max(seen_max, c);
+    model.counts_[u] = static_cast<uint8_t>(c);
+  }
+  if (seen_max != max_count) return bad("max count does not match the counts");
+  model.max_count_ = max_count;
+  model.GrowTo(max_count);
+  const unsigned char* s = p + kHeader + units;
+  for (int k = 0; k < max_count; ++k) {
+    for (size_t c = 0; c < channels; ++c) {
+      std::memcpy(&model.samples_[(static_cast<size_t>(k) * channels + c) * model.plane_stride_], s, units);
+      s += units;
+    }
+  }
+  return model;
+}
+
+}  // namespace moana::core

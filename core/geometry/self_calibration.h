@@ -1,0 +1,115 @@
+// Self-calibration of a static camera from person boxes (the MOANA paper's
+// refs [28], [29]): each person is a vertical pole from the foot point
+// (bottom centre) to the head point (top centre) of roughly the same height.
+//
+// Method:
+//   1. Horizon: for pairs of people, the line through their head points and
+//      the line through their foot points meet on the horizon (equal
+//      heights); the horizon line is a robust (Theil-Sen / median) fit to
+//      those intersections, computed in homogeneous coordinates so that
+//      near-parallel pairs are discarded instead of overflowing.
+//   2. Vertical vanishing point: axis-aligned boxes make every pole line an
+//      image column, so the vertical vanishing point is the point at infinity
+//      of the columns (0, 1, 0); it fixes no focal length, which is why step
+//      3 searches it.
+//   3. Model: principal point at the image centre, square pixels, zero skew;
+//      unknown focal length f, tilt (down from horizontal), roll and camera
+//      height. For each f of a log-spaced grid, tilt follows from the horizon
+//      row, roll from its slope, and the height from the median of the
+//      heights measured with a unit camera height (heights scale linearly
+//      with it). The best grid point is refined by Levenberg-Marquardt on the
+//      head-row residuals (relative to box height) of the inliers, assuming
+//      every person is `person_height_m` tall; outliers (false positives,
+//      children, sitting people) are dropped by a MAD rule between rounds.
+//
+// World frame: arbitrary up to a rigid motion of the ground plane. Ours puts
+// the camera at (0, 0, height) looking along +Y (X to the right, Z up), so
+// distances and heights are meaningful but positions differ from any
+// benchmark's world columns by a rotation and translation in the plane.
+// Scale comes only from `person_height_m`: a wrong average height scales all
+// distances by the same factor.
+//
+// Example:
+//   std::vector<Box> boxes = ...;  // confident detections of many frames
+//   MOANA_ASSIGN_OR_RETURN(std::unique_ptr<Camera> camera,
+//                          SelfCalibrate(boxes, 768, 576, SelfCalibrationOptions{}));
+#ifndef MOANA_CORE_GEOMETRY_SELF_CALIBRATION_H_
+#define MOANA_CORE_GEOMETRY_SELF_CALIBRATION_H_
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "Eigen/Core"
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "core/common/types.h"
+#include "core/geometry/camera.h"
+
+namespace moana::core {
+
+struct SelfCalibrationOptions {
+  // Assumed average person height; sets the metric scale.
+  double person_height_m = 1.7;
+  // Fewer boxes than this is FAILED_PRECONDITION.
+  int min_boxes = 20;
+  // Focal length search range as a horizontal field of view.
+  double min_fov_deg = 15;
+  double max_fov_deg = 120;
+  int focal_grid_steps = 48;
+  // Known focal length in pixels (0: estimate it).
+  double focal_px = 0;
+  // Axis-aligned boxes constrain f only weakly (through the perspective
+  // curvature of head rows against foot rows), and lens distortion or
+  // detector bias can drag it towards the affine limit; a log-normal prior
+  // centred on this horizontal field of view keeps it sane. Its weight: at
+  // one sigma (in log f) it costs as much as the whole data term. 0 sigma
+  // disables the prior.
+  double focal_prior_fov_deg = 45;
+  double focal_prior_sigma_log = 0.5;
+  bool estimate_roll = true;
+  // Pairs of boxes examined for the horizon (random sample when more).
+  int max_pairs = 20000;
+  // Inliers: |residual - median| < mad_factor * 1.4826 * MAD, but never
+  // tighter than min_inlier_residual (relative head-row error).
+  double mad_factor = 3.0;
+  double min_inlier_residual = 0.02;
+  uint64_t seed = 1;
+  absl::Status Validate() const;
+};
+
+struct SelfCalibrationResult {
+  double focal_px = 0;
+  double tilt_rad = 0;  // optical axis below the horizontal
+  double roll_rad = 0;
+  double camera_height_m = 0;
+  double horizon_row_px = 0;  // horizon row at the image centre column
+  int num_boxes = 0;          // usable boxes (positive size, inside a sane range)
+  int num_inliers = 0;
+  double median_abs_residual = 0;  // relative head-row error of the inliers
+  Eigen::Matrix<double, 3, 4> projection;
+  std::unique_ptr<Camera> camera;
+};
+
+// The projection of the self-calibration model (camera at (0, 0, height)
+// looking along +Y, tilted down by `tilt_rad`, rolled by `roll_rad`).
+Eigen::Matrix<double, 3, 4> SelfCalibrationProjection(double focal_px, double tilt_rad,
+                                                      double roll_rad, double camera_height_m,
+                                                      double cx, double cy);
+
+// Calibrates from person boxes (the caller keeps confident detections only;
+// many frames help). FAILED_PRECONDITION with too few boxes or when no
+// horizon can be found (all people at the same depth); INVALID_ARGUMENT for
+// bad options or image size.
+absl::StatusOr<SelfCalibrationResult> SelfCalibrateDetailed(const std::vector<Box>& person_boxes,
+                                                            int image_width, int image_height,
+                                                            const SelfCalibrationOptions& options);
+
+// SelfCalibrateDetailed(...)->camera.
+absl::StatusOr<std::unique_ptr<Camera>> SelfCalibrate(const std::vector<Box>& person_boxes,
+                                                      int image_width, int image_height,
+                                                      const SelfCalibrationOptions& options);
+
+}  // namespace moana::core
+
+#endif  // MOANA_CORE_GEOMETRY_SELF_CALIBRATION_H_

@@ -1,0 +1,200 @@
+// Tests of core/geometry/self_calibration: synthetic poles from a known
+// camera, and the real PETS09-S2L1 detections against the Tsai calibration
+// (skipped when MOANA_DATA_DIR is absent).
+#include "core/geometry/self_calibration.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <string>
+#include <vector>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "Eigen/Dense"
+#include "core/common/random.h"
+#include "core/geometry/camera.h"
+#include "tests/testing/status_matchers.h"
+
+namespace moana::core {
+namespace {
+
+using ::moana::testing::StatusIs;
+using ::testing::HasSubstr;
+constexpr double kDeg = 3.14159265358979323846 / 180;
+
+double Median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? NAN : v[v.size() / 2];
+}
+
+double Gaussian(common::Rng& rng) {
+  const double u1 = std::max(rng.Uniform(), 1e-300), u2 = rng.Uniform();
+  return std::sqrt(-2 * std::log(u1)) * std::cos(2 * M_PI * u2);
+}
+
+// Axis-aligned boxes of people standing on the ground, seen by `camera`:
+// the box spans the projections of the foot and head points (plus a half
+// width of 0.25 m), like a detector's output.
+std::vector<Box> SyntheticBoxes(const Camera& camera, int n, double height_sigma,
+                                double outlier_fraction, uint64_t seed) {
+  common::Rng rng(seed);
+  std::vector<Box> boxes;
+  const int w = camera.image_width(), h = camera.image_height();
+  while (static_cast<int>(boxes.size()) < n) {
+    const Eigen::Vector2d px(w * rng.Uniform(), h * (0.3 + 0.7 * rng.Uniform()));
+    const auto foot = camera.BackProjectToPlane(px, 0);
+    if (!foot) continue;
+    const double height = 1.7 + height_sigma * Gaussian(rng);
+    const auto head = camera.Project(*foot + Eigen::Vector3d(0, 0, height));
+    const auto side = camera.Project(*foot + Eigen::Vector3d(0.25, 0, 0));
+    if (!head || !side || head->y() < 0) continue;
+    const double half_w = std::max(2.0, 0.5 * (*side - px).norm() * 2);
+    boxes.push_back(Box{px.x() - half_w, head->y(), 2 * half_w, px.y() - head->y()});
+  }
+  for (int i = 0; i < static_cast<int>(outlier_fraction * n); ++i) {
+    // False positives: random boxes anywhere.
+    Box& b = boxes[rng.Next() % boxes.size()];
+    b.height *= 0.3 + 1.4 * rng.Uniform();
+    b.top = h * 0.8 * rng.Uniform();
+  }
+  return boxes;
+}
+
+struct Truth {
+  double f, tilt, roll, height;
+};
+
+void ExpectRecovers(const Truth& t, double height_sigma, double outliers, double tol) {
+  const int w = 768, h = 576;
+  ASSERT_OK_AND_ASSIGN(auto cam, MakeProjectionCamera(SelfCalibrationProjection(
+                                                          t.f, t.tilt, t.roll, t.height, w / 2.0,
+                                                          h / 2.0),
+                                                      w, h));
+  const std::vector<Box> boxes = SyntheticBoxes(*cam, 400, height_sigma, outliers, 17);
+  ASSERT_OK_AND_ASSIGN(SelfCalibrationResult r,
+                       SelfCalibrateDetailed(boxes, w, h, SelfCalibrationOptions{}));
+  std::printf("synthetic (sigma %.2f m, %.0f%% outliers): f %.1f/%.1f tilt %.2f/%.2f deg roll "
+              "%.2f/%.2f deg height %.3f/%.3f m, %d/%d inliers\n",
+              height_sigma, 100 * outliers, r.focal_px, t.f, r.tilt_rad / kDeg, t.tilt / kDeg,
+              r.roll_rad / kDeg, t.roll / kDeg, r.camera_height_m, t.height, r.num_inliers,
+              r.num_boxes);
+  EXPECT_NEAR(r.focal_px / t.f, 1, tol);
+  EXPECT_NEAR(r.tilt_rad / t.tilt, 1, tol);
+  EXPECT_NEAR(r.camera_height_m / t.height, 1, tol);
+  EXPECT_NEAR(r.roll_rad, t.roll, 1 * kDeg);
+}
+
+TEST(SelfCalibrationTest, RecoversNoiseFreeCamera) {
+  ExpectRecovers({900, 25 * kDeg, 0, 7.0}, 0.0, 0.0, 0.02);
+}
+
+TEST(SelfCalibrationTest, RecoversRolledCamera) {
+  ExpectRecovers({1100, 18 * kDeg, 3 * kDeg, 5.0}, 0.0, 0.0, 0.03);
+}
+
+TEST(SelfCalibrationTest, RobustToHeightSpreadAndFalsePositives) {
+  ExpectRecovers({900, 25 * kDeg, 0, 7.0}, 0.05, 0.15, 0.10);
+}
+
+TEST(SelfCalibrationTest, TooFewBoxesOrBadOptions) {
+  std::vector<Box> boxes(5, Box{10, 10, 20, 50});
+  EXPECT_THAT(SelfCalibrate(boxes, 640, 480, {}),
+              StatusIs(absl::StatusCode::kFailedPrecondition, HasSubstr("person boxes")));
+  // All people at one depth: no horizon.
+  std::vector<Box> same(100, Box{10, 100, 20, 50});
+  for (int i = 0; i < 100; ++i) same[i].left = 5.0 * i;
+  EXPECT_THAT(SelfCalibrate(same, 640, 480, {}),
+              StatusIs(absl::StatusCode::kFailedPrecondition, HasSubstr("horizon")));
+  SelfCalibrationOptions bad;
+  bad.person_height_m = 0;
+  EXPECT_THAT(SelfCalibrate(same, 640, 480, bad),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("person_height_m")));
+}
+
+TEST(SelfCalibrationTest, WorldFrameConvention) {
+  const auto p = SelfCalibrationProjection(1000, 20 * kDeg, 0, 4.0, 320, 240);
+  ASSERT_OK_AND_ASSIGN(auto cam, MakeProjectionCamera(p, 640, 480));
+  EXPECT_NEAR((cam->Center() - Eigen::Vector3d(0, 0, 4)).norm(), 0, 1e-9);
+  // The principal point sees the ground straight ahead along +Y.
+  const auto g = cam->BackProjectToPlane(Eigen::Vector2d(320, 240), 0);
+  ASSERT_TRUE(g.has_value());
+  EXPECT_NEAR(g->x(), 0, 1e-9);
+  EXPECT_NEAR(g->y(), 4.0 / std::tan(20 * kDeg), 1e-9);
+}
+
+TEST(SelfCalibrationTest, PetsDetectionsAgreeWithTsaiCalibration) {
+  const std::string dir = std::string(MOANA_DATA_DIR) + "/PETS09-S2L1";
+  if (!std::filesystem::exists(dir + "/det/det.txt") ||
+      !std::filesystem::exists(dir + "/calib/View_001.xml")) {
+    GTEST_SKIP() << "PETS09-S2L1 not found under MOANA_DATA_DIR=" << MOANA_DATA_DIR;
+  }
+  std::ifstream in(dir + "/det/det.txt");
+  std::string line;
+  std::vector<Box> boxes;
+  std::map<int, std::vector<Box>> by_frame;
+  while (std::getline(in, line)) {
+    int frame, id;
+    Box b;
+    double score;
+    if (std::sscanf(line.c_str(), "%d,%d,%lf,%lf,%lf,%lf,%lf", &frame, &id, &b.left, &b.top,
+                    &b.width, &b.height, &score) != 7 || score <= 50) {
+      continue;
+    }
+    boxes.push_back(b);
+    by_frame[frame].push_back(b);
+  }
+  ASSERT_GT(boxes.size(), 1000u);
+  ASSERT_OK_AND_ASSIGN(SelfCalibrationResult r,
+                       SelfCalibrateDetailed(boxes, 768, 576, SelfCalibrationOptions{}));
+  ASSERT_OK_AND_ASSIGN(auto tsai, LoadCamera(dir + "/calib/View_001.xml"));
+  // Tsai reference: height, tilt of the optical axis (ray of the image
+  // centre), focal length in vertical pixels (from two rays).
+  const Eigen::Vector3d c = tsai->Center();
+  const auto g = tsai->BackProjectToPlane(Eigen::Vector2d(384, 288), 0);
+  ASSERT_TRUE(g.has_value());
+  const Eigen::Vector3d axis = (*g - c).normalized();
+  const double tsai_tilt = std::asin(-axis.z());
+  // Ground distances between pairs of detections of one frame.
+  std::vector<double> rel_err, abs_err;
+  for (const auto& [frame, fb] : by_frame) {
+    for (size_t i = 0; i < fb.size(); ++i) {
+      for (size_t j = i + 1; j < fb.size(); ++j) {
+        auto a0 = tsai->BackProjectToPlane({fb[i].foot_x(), fb[i].foot_y()}, 0);
+        auto b0 = tsai->BackProjectToPlane({fb[j].foot_x(), fb[j].foot_y()}, 0);
+        auto a1 = r.camera->BackProjectToPlane({fb[i].foot_x(), fb[i].foot_y()}, 0);
+        auto b1 = r.camera->BackProjectToPlane({fb[j].foot_x(), fb[j].foot_y()}, 0);
+        if (!a0 || !b0 || !a1 || !b1) continue;
+        const double d0 = (*a0 - *b0).norm(), d1 = (*a1 - *b1).norm();
+        if (d0 < 1.0) continue;
+        abs_err.push_back(std::abs(d1 - d0));
+        rel_err.push_back(std::abs(d1 - d0) / d0);
+      }
+    }
+  }
+  std::printf("PETS self-calibration from %d boxes (%d inliers, median |head residual| %.3f): "
+              "f %.0f px (Tsai %.0f), tilt %.1f deg (Tsai %.1f), roll %.2f deg, height %.2f m "
+              "(Tsai %.2f); pairwise ground distance error median %.2f m (%.1f%%) over %zu "
+              "pairs\n",
+              r.num_boxes, r.num_inliers, r.median_abs_residual, r.focal_px, 5.5549 / 4.65e-3,
+              r.tilt_rad / kDeg, tsai_tilt / kDeg, r.roll_rad / kDeg, r.camera_height_m, c.z(),
+              Median(abs_err), 100 * Median(rel_err), rel_err.size());
+  // With the focal length known, the rest of the camera follows the data.
+  SelfCalibrationOptions known_f;
+  known_f.focal_px = 5.5549 / 4.65e-3;
+  ASSERT_OK_AND_ASSIGN(SelfCalibrationResult rk, SelfCalibrateDetailed(boxes, 768, 576, known_f));
+  std::printf("PETS self-calibration with f fixed to Tsai's: tilt %.1f deg, roll %.2f deg, "
+              "height %.2f m\n",
+              rk.tilt_rad / kDeg, rk.roll_rad / kDeg, rk.camera_height_m);
+  EXPECT_DOUBLE_EQ(rk.focal_px, known_f.focal_px);
+  EXPECT_NEAR(r.camera_height_m / c.z(), 1, 0.3);
+  EXPECT_NEAR(r.tilt_rad, tsai_tilt, 8 * kDeg);
+  EXPECT_LT(Median(rel_err), 0.2);
+}
+
+}  // namespace
+}  // namespace moana::core
