@@ -1,4 +1,19 @@
-# Placeholder until this folder's library is written: an empty target so the
-# build and the test globs stay valid.
-add_library(moana_server INTERFACE)
+# moana::server: the gRPC tracking service (sessions, reactors, proto<->core
+# conversion, status mapping, metrics, result sink) and the moana-server tool.
+file(GLOB _sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
+list(FILTER _sources EXCLUDE REGEX "_main\\.cc$")
+add_library(moana_server STATIC ${_sources})
+target_include_directories(moana_server PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(moana_server PUBLIC moana::proto moana::core moana::cli opencv::imgcodecs
+                      gRPC::grpc++ gRPC::grpc++_reflection Threads::Threads)
 add_library(moana::server ALIAS moana_server)
+
+add_executable(moana-server server_main.cc)
+target_link_libraries(moana-server PRIVATE moana::server)
+
+# The load benchmark (tests/bench/load/): N concurrent replays against an
+# in-process server. Built here because it needs the server and the client.
+if(MOANA_BUILD_BENCHMARKS AND EXISTS ${PROJECT_SOURCE_DIR}/tests/bench/load/load_bench.cc)
+  add_executable(load_bench ${PROJECT_SOURCE_DIR}/tests/bench/load/load_bench.cc)
+  target_link_libraries(load_bench PRIVATE moana::server moana::client moana::synth)
+endif()

@@ -1,0 +1,365 @@
+#include "client/tracker_client.h"
+
+#include <algorithm>
+#include <chrono>
+#include <fstream>
+#include <sstream>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "core/cli/track_command.h"
+#include "core/common/progress.h"
+
+namespace moana::client {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+absl::StatusOr<std::string> ReadFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError(absl::StrCat(path, ": cannot open"));
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+}  // namespace
+
+absl::Status FromGrpcStatus(const grpc::Status& status) {
+  if (status.ok()) return absl::OkStatus();
+  return absl::Status(static_cast<absl::StatusCode>(status.error_code()), status.error_message());
+}
+
+v1::TrackerOptions TrackerOptionsToProto(const core::TrackerOptions& o) {
+  v1::TrackerOptions p;
+  p.set_tau_p_m(o.tau_p_m);
+  p.set_eta_d(o.eta_d);
+  p.set_c_d(o.c_d);
+  p.set_tau_s(o.tau_s);
+  p.set_appearance_seconds(o.appearance_seconds);
+  p.set_use_appearance(o.use_appearance);
+  p.set_cross_matching(o.cross_matching);
+  p.set_reidentification(o.reidentification);
+  p.set_property_model(o.property_model);
+  p.set_interpolate_gaps(o.interpolate_gaps);
+  p.set_visibility_threshold(o.visibility_threshold);
+  p.set_max_lost_s(o.max_lost_s);
+  p.set_confirm_hits(o.confirm_hits);
+  p.set_min_score(o.min_score);
+  p.set_position_sigma_m(o.position_sigma_m);
+  p.set_reid_min_gap_s(o.reid_min_gap_s);
+  p.set_assumed_person_height_m(o.assumed_person_height_m);
+  p.set_max_targets(o.max_targets);
+  p.set_seed(o.seed);
+  v1::AppearanceOptions* a = p.mutable_appearance();
+  a->set_template_width(o.appearance.template_width);
+  a->set_template_height(o.appearance.template_height);
+  a->set_use_rgb(o.appearance.use_rgb);
+  a->set_use_lbp(o.appearance.use_lbp);
+  a->set_use_gradient(o.appearance.use_gradient);
+  a->set_representation(o.appearance.representation ==
+                                core::AppearanceOptions::Representation::kHistogram
+                            ? v1::AppearanceOptions::REPRESENTATION_HISTOGRAM
+                            : v1::AppearanceOptions::REPRESENTATION_PIXEL_TEMPLATE);
+  a->set_tau_color(o.appearance.tau_color);
+  a->set_tau_lbp(o.appearance.tau_lbp);
+  a->set_tau_gradient(o.appearance.tau_gradient);
+  a->set_adaptive_update(o.appearance.adaptive_update);
+  a->set_spatial_weighting(o.appearance.spatial_weighting);
+  a->set_raw_pixel_template(o.appearance.raw_pixel_template);
+  a->set_learn_novel(o.appearance.learn_novel);
+  v1::KalmanOptions* k = p.mutable_kalman();
+  k->set_acceleration_sigma(o.kalman.acceleration_sigma);
+  k->set_size_sigma(o.kalman.size_sigma);
+  k->set_width_sigma(o.kalman.width_sigma);
+  k->set_height_sigma(o.kalman.height_sigma);
+  k->set_initial_velocity_sigma(o.kalman.initial_velocity_sigma);
+  v1::PropertyModelOptions* m = p.mutable_properties();
+  m->set_min_samples(o.properties.min_samples);
+  m->set_sigmas(o.properties.sigmas);
+  m->set_min_size_sigma_m(o.properties.min_size_sigma_m);
+  m->set_min_speed_sigma_mps(o.properties.min_speed_sigma_mps);
+  return p;
+}
+
+// ------------------------------------------------------------ TrackerClient
+
+absl::StatusOr<std::unique_ptr<TrackerClient>> TrackerClient::Connect(const ClientOptions& options) {
+  std::shared_ptr<grpc::ChannelCredentials> creds = grpc::InsecureChannelCredentials();
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(64 << 20);
+  args.SetMaxSendMessageSize(-1);
+  if (!options.tls_root_ca_file.empty()) {
+    grpc::SslCredentialsOptions ssl;
+    absl::StatusOr<std::string> ca = ReadFile(options.tls_root_ca_file);
+    if (!ca.ok()) return ca.status();
+    ssl.pem_root_certs = *ca;
+    if (!options.tls_client_cert_file.empty()) {
+      absl::StatusOr<std::string> cert = ReadFile(options.tls_client_cert_file);
+      if (!cert.ok()) return cert.status();
+      absl::StatusOr<std::string> key = ReadFile(options.tls_client_key_file);
+      if (!key.ok()) return key.status();
+      ssl.pem_cert_chain = *cert;
+      ssl.pem_private_key = *key;
+    }
+    creds = grpc::SslCredentials(ssl);
+    if (!options.tls_server_name.empty()) {
+      args.SetSslTargetNameOverride(options.tls_server_name);
+    }
+  }
+  std::shared_ptr<grpc::Channel> channel =
+      grpc::CreateCustomChannel(options.address, creds, args);
+  return std::unique_ptr<TrackerClient>(new TrackerClient(options, std::move(channel)));
+}
+
+TrackerClient::TrackerClient(const ClientOptions& options, std::shared_ptr<grpc::Channel> channel)
+    : options_(options),
+      channel_(std::move(channel)),
+      stub_(v1::TrackerService::NewStub(channel_)) {}
+
+void TrackerClient::Prepare(grpc::ClientContext* context, bool deadline) const {
+  if (!options_.token.empty()) {
+    context->AddMetadata("authorization", absl::StrCat("Bearer ", options_.token));
+  }
+  if (deadline) {
+    context->set_deadline(std::chrono::system_clock::now() +
+                          std::chrono::milliseconds(
+                              static_cast<int64_t>(options_.rpc_timeout_s * 1000)));
+  }
+}
+
+absl::StatusOr<std::vector<v1::StreamInfo>> TrackerClient::ListStreams() {
+  grpc::ClientContext context;
+  Prepare(&context, true);
+  v1::ListStreamsResponse response;
+  absl::Status st = FromGrpcStatus(stub_->ListStreams(&context, {}, &response));
+  if (!st.ok()) return st;
+  return std::vector<v1::StreamInfo>(response.streams().begin(), response.streams().end());
+}
+
+absl::StatusOr<v1::StreamInfo> TrackerClient::DescribeStream(const std::string& stream_id) {
+  grpc::ClientContext context;
+  Prepare(&context, true);
+  v1::DescribeStreamRequest request;
+  request.set_stream_id(stream_id);
+  v1::StreamInfo response;
+  absl::Status st = FromGrpcStatus(stub_->DescribeStream(&context, request, &response));
+  if (!st.ok()) return st;
+  return response;
+}
+
+absl::StatusOr<v1::StreamInfo> TrackerClient::CloseStream(const std::string& stream_id) {
+  grpc::ClientContext context;
+  Prepare(&context, true);
+  v1::CloseStreamRequest request;
+  request.set_stream_id(stream_id);
+  v1::CloseStreamResponse response;
+  absl::Status st = FromGrpcStatus(stub_->CloseStream(&context, request, &response));
+  if (!st.ok()) return st;
+  return response.stream();
+}
+
+absl::StatusOr<v1::ServerStatus> TrackerClient::GetServerStatus() {
+  grpc::ClientContext context;
+  Prepare(&context, true);
+  v1::ServerStatus response;
+  absl::Status st = FromGrpcStatus(stub_->GetServerStatus(&context, {}, &response));
+  if (!st.ok()) return st;
+  return response;
+}
+
+absl::StatusOr<std::string> TrackerClient::GetMetrics() {
+  grpc::ClientContext context;
+  Prepare(&context, true);
+  v1::GetMetricsResponse response;
+  absl::Status st = FromGrpcStatus(stub_->GetMetrics(&context, {}, &response));
+  if (!st.ok()) return st;
+  return response.prometheus_text();
+}
+
+absl::StatusOr<std::unique_ptr<TrackStream>> TrackerClient::OpenStream(const v1::OpenStream& open) {
+  std::unique_ptr<TrackStream> stream(new TrackStream());
+  stream->context_ = std::make_unique<grpc::ClientContext>();
+  Prepare(stream->context_.get(), false);
+  stream->call_ = stub_->Track(stream->context_.get());
+  v1::TrackRequest request;
+  *request.mutable_open() = open;
+  absl::StatusOr<v1::TrackResponse> response = stream->SendRaw(request);
+  if (!response.ok()) return response.status();
+  if (!response->has_opened()) {
+    stream->Cancel();
+    return absl::InternalError("Track: the reply to 'open' is not 'opened'");
+  }
+  stream->opened_ = response->opened();
+  return stream;
+}
+
+// -------------------------------------------------------------- TrackStream
+
+TrackStream::~TrackStream() {
+  if (!finished_ && context_ != nullptr) {
+    context_->TryCancel();
+    call_->Finish();
+  }
+}
+
+absl::Status TrackStream::EndWithStatus() {
+  if (!finished_) {
+    finished_ = true;
+    final_status_ = FromGrpcStatus(call_->Finish());
+    if (final_status_.ok()) {
+      final_status_ = absl::UnknownError("Track: the server ended the call without a reply");
+    }
+  }
+  return final_status_;
+}
+
+absl::StatusOr<v1::TrackResponse> TrackStream::SendRaw(const v1::TrackRequest& request) {
+  if (finished_) return final_status_;
+  if (!call_->Write(request)) return EndWithStatus();
+  v1::TrackResponse response;
+  if (!call_->Read(&response)) return EndWithStatus();
+  return response;
+}
+
+absl::StatusOr<v1::FrameResult> TrackStream::Send(const v1::Frame& frame) {
+  v1::TrackRequest request;
+  *request.mutable_frame() = frame;
+  absl::StatusOr<v1::TrackResponse> response = SendRaw(request);
+  if (!response.ok()) return response.status();
+  if (!response->has_frame()) return absl::InternalError("Track: the reply to a frame is not 'frame'");
+  return std::move(*response->mutable_frame());
+}
+
+absl::Status TrackStream::Finish() {
+  if (finished_) return final_status_;
+  call_->WritesDone();
+  v1::TrackResponse extra;
+  while (call_->Read(&extra)) {
+  }
+  finished_ = true;
+  final_status_ = FromGrpcStatus(call_->Finish());
+  return final_status_;
+}
+
+void TrackStream::Cancel() { context_->TryCancel(); }
+
+// ------------------------------------------------------------------ replay
+
+std::vector<core::MotRow> PointsToRows(std::vector<v1::TrackPoint> points) {
+  std::sort(points.begin(), points.end(), [](const v1::TrackPoint& a, const v1::TrackPoint& b) {
+    return a.frame_index() != b.frame_index() ? a.frame_index() < b.frame_index()
+                                              : a.track_id() < b.track_id();
+  });
+  std::vector<core::MotRow> rows;
+  rows.reserve(points.size());
+  for (const v1::TrackPoint& p : points) {
+    core::MotRow row;
+    row.frame = static_cast<int>(p.frame_index());
+    row.id = static_cast<int>(p.track_id());
+    row.box = {p.box().left(), p.box().top(), p.box().width(), p.box().height()};
+    row.conf = p.confidence();
+    if (p.has_ground()) {
+      row.world_x = p.ground_x_m();
+      row.world_y = p.ground_y_m();
+      row.world_z = 0.0;
+    }
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+absl::StatusOr<ReplayResult> ReplaySequence(TrackerClient& client, const core::Sequence& seq,
+                                            const ReplayOptions& options) {
+  core::TrackerOptions tracker = options.tracker;
+  tracker.frame_rate_hz = seq.info.frame_rate;
+  // The same choices as `moana track`, so the results can be compared.
+  bool use_images = tracker.use_appearance && options.send_images && seq.has_images;
+  if (!use_images) tracker.use_appearance = false;
+  std::string how;
+  absl::StatusOr<std::shared_ptr<const core::Camera>> camera =
+      cli::ChooseCamera(seq, options.calib, &how);
+  if (!camera.ok()) return camera.status();
+
+  v1::OpenStream open;
+  open.set_stream_id(options.stream_id.empty() ? seq.info.name : options.stream_id);
+  open.set_camera_id(options.camera_id.empty() ? seq.info.name : options.camera_id);
+  open.set_site(options.site);
+  open.set_frame_rate_hz(seq.info.frame_rate);
+  open.set_image_width(seq.info.im_width);
+  open.set_image_height(seq.info.im_height);
+  if (*camera != nullptr) open.set_calibration((*camera)->Serialize());
+  *open.mutable_options() = TrackerOptionsToProto(tracker);
+
+  ReplayResult result;
+  const auto start = Clock::now();
+  absl::StatusOr<std::unique_ptr<TrackStream>> stream = client.OpenStream(open);
+  if (!stream.ok()) return stream.status();
+  result.opened = (*stream)->opened();
+  result.has_camera = result.opened.has_camera();
+  const std::map<int, std::vector<core::MotRow>> by_frame = core::GroupByFrame(seq.detections);
+  const int first = static_cast<int>(result.opened.last_frame_index()) + 1;
+  common::Progress bar(absl::StrCat("replay ", open.stream_id()),
+                       std::max(0, seq.info.seq_length - first + 1), options.progress);
+  for (int f = first; f <= seq.info.seq_length; ++f) {
+    if (options.stop_after_frames > 0 && result.frames_sent >= options.stop_after_frames) break;
+    if (options.before_frame && !options.before_frame(f)) {
+      (*stream)->Cancel();
+      return absl::CancelledError(absl::StrCat("replay cancelled before frame ", f));
+    }
+    v1::Frame frame;
+    frame.set_frame_index(f);
+    frame.set_timestamp_us(static_cast<int64_t>(std::llround((f - 1) * 1e6 / seq.info.frame_rate)));
+    auto it = by_frame.find(f);
+    if (it != by_frame.end()) {
+      for (const core::MotRow& r : it->second) {
+        v1::Detection* d = frame.add_detections();
+        d->mutable_box()->set_left(r.box.left);
+        d->mutable_box()->set_top(r.box.top);
+        d->mutable_box()->set_width(r.box.width);
+        d->mutable_box()->set_height(r.box.height);
+        d->set_score(r.conf);
+        if (r.class_id >= 0) d->set_class_id(r.class_id);
+      }
+    }
+    if (use_images) {
+      absl::StatusOr<std::string> bytes = ReadFile(core::FramePath(seq, f));
+      if (!bytes.ok()) {
+        return absl::NotFoundError(absl::StrCat(core::FramePath(seq, f),
+                                                ": missing or unreadable frame ", f));
+      }
+      frame.set_image(*std::move(bytes));
+    }
+    if (options.realtime) {
+      std::this_thread::sleep_until(
+          start + std::chrono::duration_cast<Clock::duration>(
+                      std::chrono::duration<double>((f - first) / seq.info.frame_rate)));
+    }
+    const auto t0 = Clock::now();
+    absl::StatusOr<v1::FrameResult> reply = (*stream)->Send(frame);
+    if (!reply.ok()) {
+      return absl::Status(reply.status().code(),
+                          absl::StrCat("frame ", f, ": ", reply.status().message()));
+    }
+    result.reply_latency_s.push_back(std::chrono::duration<double>(Clock::now() - t0).count());
+    ++result.frames_sent;
+    if (reply->has_error()) {
+      ++result.frames_rejected;
+      result.errors.push_back(reply->error().message());
+    }
+    for (v1::TrackPoint& p : *reply->mutable_points()) result.points.push_back(std::move(p));
+    bar.Advance();
+  }
+  bar.Finish();
+  absl::Status st = (*stream)->Finish();
+  if (!st.ok()) return st;
+  if (options.close_at_end && options.stop_after_frames == 0) {
+    absl::StatusOr<v1::StreamInfo> closed = client.CloseStream(open.stream_id());
+    if (!closed.ok()) return closed.status();
+  }
+  result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  result.rows = PointsToRows(result.points);
+  return result;
+}
+
+}  // namespace moana::client

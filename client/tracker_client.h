@@ -1,0 +1,156 @@
+// Client library of the MOANA tracking service: a channel with TLS and the
+// access token, the unary RPCs, a synchronous Track stream, and the replay of
+// a MOTChallenge sequence folder (what `moana-client replay` runs).
+//
+//   ClientOptions options;
+//   options.address = "127.0.0.1:50051";
+//   MOANA_ASSIGN_OR_RETURN(std::unique_ptr<TrackerClient> client, TrackerClient::Connect(options));
+//   MOANA_ASSIGN_OR_RETURN(core::Sequence seq, core::LoadSequence("data/SYNTH-CI"));
+//   ReplayOptions replay;
+//   MOANA_ASSIGN_OR_RETURN(ReplayResult result, ReplaySequence(*client, seq, replay));
+//   MOANA_RETURN_IF_ERROR(core::WriteMotFile("result.txt", result.rows));
+//
+// Thread-safety: TrackerClient is thread-safe (several replays may share one);
+// a TrackStream is used by one thread at a time, except Cancel().
+#ifndef MOANA_CLIENT_TRACKER_CLIENT_H_
+#define MOANA_CLIENT_TRACKER_CLIENT_H_
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "core/mot/mot_io.h"
+#include "core/tracker/tracker.h"
+#include "grpcpp/grpcpp.h"
+#include "moana/v1/tracker.grpc.pb.h"
+
+namespace moana::client {
+
+struct ClientOptions {
+  std::string address = "127.0.0.1:50051";  // host:port
+  std::string token;                        // sent as "authorization: Bearer <token>"
+  // TLS: set tls_root_ca_file (the server's CA) to use TLS; a client
+  // certificate and key for servers that ask for one.
+  std::string tls_root_ca_file;
+  std::string tls_client_cert_file;
+  std::string tls_client_key_file;
+  std::string tls_server_name;  // overrides the name checked in the certificate
+  double rpc_timeout_s = 30;    // deadline of each unary RPC
+};
+
+// The one place where grpc::Status becomes absl::Status (same code, same message).
+absl::Status FromGrpcStatus(const grpc::Status& status);
+
+// Every field of `options` set explicitly (the server then uses exactly
+// these, whatever its defaults). frame_rate_hz travels in OpenStream.
+v1::TrackerOptions TrackerOptionsToProto(const core::TrackerOptions& options);
+
+class TrackStream;
+
+class TrackerClient {
+ public:
+  // Creates the channel (does not wait for it). NOT_FOUND for a TLS file.
+  static absl::StatusOr<std::unique_ptr<TrackerClient>> Connect(const ClientOptions& options);
+
+  absl::StatusOr<std::vector<v1::StreamInfo>> ListStreams();
+  absl::StatusOr<v1::StreamInfo> DescribeStream(const std::string& stream_id);
+  absl::StatusOr<v1::StreamInfo> CloseStream(const std::string& stream_id);
+  absl::StatusOr<v1::ServerStatus> GetServerStatus();
+  absl::StatusOr<std::string> GetMetrics();
+
+  // Starts a Track call and sends `open`; the server's StreamOpened is in
+  // the returned stream's opened(). A refused open is the call's status
+  // (INVALID_ARGUMENT, PERMISSION_DENIED, RESOURCE_EXHAUSTED, ABORTED, ...).
+  absl::StatusOr<std::unique_ptr<TrackStream>> OpenStream(const v1::OpenStream& open);
+
+  v1::TrackerService::Stub& stub() { return *stub_; }
+  const ClientOptions& options() const { return options_; }
+
+ private:
+  TrackerClient(const ClientOptions& options, std::shared_ptr<grpc::Channel> channel);
+  void Prepare(grpc::ClientContext* context, bool deadline) const;
+  friend class TrackStream;
+
+  ClientOptions options_;
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<v1::TrackerService::Stub> stub_;
+};
+
+// One open Track call.
+class TrackStream {
+ public:
+  ~TrackStream();  // cancels the call if Finish() was not called
+  const v1::StreamOpened& opened() const { return opened_; }
+
+  // Sends one frame and waits for its reply. A rejected frame is a reply with
+  // `error` set (the stream goes on); a non-OK status means the call has
+  // ended and is its final status.
+  absl::StatusOr<v1::FrameResult> Send(const v1::Frame& frame);
+  // Sends a raw message (tests: a second open, an empty message) and waits
+  // for the reply or the call's end.
+  absl::StatusOr<v1::TrackResponse> SendRaw(const v1::TrackRequest& request);
+  // Half-closes and returns the call's final status (OK after a clean end).
+  absl::Status Finish();
+  // Cancels the call; the next Send/Finish fails with CANCELLED. Any thread.
+  void Cancel();
+
+ private:
+  friend class TrackerClient;
+  TrackStream() = default;
+  absl::Status EndWithStatus();
+
+  std::unique_ptr<grpc::ClientContext> context_;
+  std::unique_ptr<grpc::ClientReaderWriter<v1::TrackRequest, v1::TrackResponse>> call_;
+  v1::StreamOpened opened_;
+  bool finished_ = false;
+  absl::Status final_status_;
+};
+
+// Sorts points by frame, then track id, and converts them into result rows
+// exactly as `moana track` does (world columns only with a camera).
+std::vector<core::MotRow> PointsToRows(std::vector<v1::TrackPoint> points);
+
+struct ReplayOptions {
+  std::string stream_id;   // empty: the sequence's name
+  std::string camera_id;   // empty: the sequence's name
+  std::string site;        // empty: the token's site
+  // As `moana track --calib`: "" (SEQ/calib/, else det.txt world columns),
+  // a file, "det", or "none".
+  std::string calib;
+  bool realtime = false;     // pace frames at the sequence's frame rate
+  bool send_images = true;   // false: motion-only, no image bytes sent
+  core::TrackerOptions tracker;  // frame_rate_hz is taken from the sequence
+  bool progress = false;     // one-line progress on stderr
+  bool close_at_end = true;  // CloseStream after the last frame
+  int64_t stop_after_frames = 0;  // > 0: stop (half-close) after sending this many
+  // Called before each frame is sent; returning false cancels the call (tests).
+  std::function<bool(int64_t frame_index)> before_frame;
+};
+
+struct ReplayResult {
+  std::vector<core::MotRow> rows;       // sorted as `moana track` writes them
+  std::vector<v1::TrackPoint> points;   // as received
+  v1::StreamOpened opened;
+  int64_t frames_sent = 0;
+  int64_t frames_rejected = 0;          // replies with an error
+  std::vector<std::string> errors;      // their messages
+  std::vector<double> reply_latency_s;  // per frame: send to reply
+  double seconds = 0;
+  bool has_camera = false;
+};
+
+// Streams the loaded sequence into the server (frames 1..seqLength, the
+// image files' bytes as they are on disk, timestamps (f - 1) / frameRate),
+// and collects the returned points. Resumes after the server's last frame
+// when the stream id already has a session. Errors: the sequence's (camera,
+// missing frame), or the call's final status when it ends early.
+absl::StatusOr<ReplayResult> ReplaySequence(TrackerClient& client, const core::Sequence& seq,
+                                            const ReplayOptions& options);
+
+}  // namespace moana::client
+
+#endif  // MOANA_CLIENT_TRACKER_CLIENT_H_

@@ -1,0 +1,153 @@
+#include "server/moana_server.h"
+
+#include <algorithm>
+#include <chrono>
+
+#include "absl/strings/str_cat.h"
+#include "core/common/logging.h"
+#include "grpcpp/ext/proto_server_reflection_plugin.h"
+#include "grpcpp/health_check_service_interface.h"
+#include "grpcpp/security/server_credentials.h"
+#include "grpcpp/server_builder.h"
+
+namespace moana::server {
+
+MoanaServer::MoanaServer(const ServerOptions& options, std::shared_ptr<ResultSink> sink)
+    : options_(options), sink_(std::move(sink)) {}
+
+absl::StatusOr<std::unique_ptr<MoanaServer>> MoanaServer::Start(const ServerOptions& options,
+                                                               std::shared_ptr<ResultSink> sink) {
+  absl::Status st = options.Validate();
+  if (!st.ok()) return st;
+  if (sink == nullptr) return absl::InvalidArgumentError("MoanaServer::Start: sink is null");
+
+  std::shared_ptr<grpc::ServerCredentials> creds = grpc::InsecureServerCredentials();
+  if (!options.tls_cert_file.empty()) {
+    grpc::SslServerCredentialsOptions ssl(
+        options.tls_client_ca_file.empty()
+            ? GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE
+            : (options.tls_require_client_cert
+                   ? GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY
+                   : GRPC_SSL_REQUEST_CLIENT_CERTIFICATE_AND_VERIFY));
+    absl::StatusOr<std::string> cert = ReadFileToString(options.tls_cert_file);
+    if (!cert.ok()) return cert.status();
+    absl::StatusOr<std::string> key = ReadFileToString(options.tls_key_file);
+    if (!key.ok()) return key.status();
+    ssl.pem_key_cert_pairs.push_back({*key, *cert});
+    if (!options.tls_client_ca_file.empty()) {
+      absl::StatusOr<std::string> ca = ReadFileToString(options.tls_client_ca_file);
+      if (!ca.ok()) return ca.status();
+      ssl.pem_root_certs = *ca;
+    }
+    creds = grpc::SslServerCredentials(ssl);
+  }
+
+  std::unique_ptr<MoanaServer> s(new MoanaServer(options, std::move(sink)));
+  s->pool_ = std::make_unique<WorkerPool>(options.ResolvedWorkerThreads());
+  WorkerPool* pool = s->pool_.get();
+  s->registry_ = std::make_unique<SessionRegistry>(
+      options, s->sink_, &s->metrics_,
+      [pool](std::function<void()> task) { pool->Submit(std::move(task)); });
+  s->service_ = std::make_unique<TrackerServiceImpl>(options, s->registry_.get(), pool,
+                                                     &s->metrics_, s->sink_);
+
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort(options.listen_address, creds, &s->port_);
+  builder.RegisterService(s->service_.get());
+  // Above max_frame_bytes, so an oversized image gets its own per-frame
+  // RESOURCE_EXHAUSTED instead of gRPC ending the whole call.
+  const int64_t max_message = options.max_frame_bytes + (4 << 20) +
+                              int64_t{options.max_detections} * 128;
+  builder.SetMaxReceiveMessageSize(static_cast<int>(std::min<int64_t>(max_message, INT32_MAX)));
+  s->server_ = builder.BuildAndStart();
+  if (s->server_ == nullptr || s->port_ == 0) {
+    s->pool_->Stop();
+    return absl::UnavailableError(
+        absl::StrCat("listen_address ", options.listen_address, ": cannot listen"));
+  }
+  if (options.metrics_port >= 0) {
+    TrackerServiceImpl* service = s->service_.get();
+    absl::StatusOr<std::unique_ptr<MetricsHttpServer>> http = MetricsHttpServer::Start(
+        options.metrics_address, options.metrics_port, [service] { return service->RenderMetrics(); });
+    if (!http.ok()) {
+      s->server_->Shutdown(std::chrono::system_clock::now());
+      s->pool_->Stop();
+      return http.status();
+    }
+    s->http_ = *std::move(http);
+  }
+  s->reaper_ = std::thread([raw = s.get()] { raw->ReapLoop(); });
+  s->started_ = true;
+  MOANA_LOG(INFO) << "moana-server: site " << options.site << " listening on "
+                  << options.listen_address << " (port " << s->port_ << "), "
+                  << s->pool_->threads() << " worker threads"
+                  << (options.tls_cert_file.empty() ? "" : ", TLS")
+                  << (options.tokens.empty() ? "" : ", token auth");
+  return s;
+}
+
+MoanaServer::~MoanaServer() { Shutdown(); }
+
+int MoanaServer::metrics_port() const { return http_ ? http_->port() : -1; }
+
+void MoanaServer::ReapLoop() {
+  const auto period = std::chrono::duration_cast<std::chrono::milliseconds>(
+      std::chrono::duration<double>(std::clamp(options_.idle_timeout_s / 4, 0.02, 1.0)));
+  std::unique_lock<std::mutex> lock(mu_);
+  while (!stopping_) {
+    cv_.wait_for(lock, period);
+    if (stopping_) break;
+    lock.unlock();
+    registry_->CloseIdle();
+    lock.lock();
+  }
+}
+
+void MoanaServer::Shutdown() {
+  if (!started_) return;  // Start failed half-way: members clean up themselves
+  {
+    std::unique_lock<std::mutex> lock(mu_);
+    if (stopping_) {
+      cv_.wait(lock, [this] { return stopped_; });
+      return;
+    }
+    stopping_ = true;
+  }
+  cv_.notify_all();
+  reaper_.join();
+  MOANA_LOG(INFO) << "moana-server: shutting down";
+  if (grpc::HealthCheckServiceInterface* health = server_->GetHealthCheckService()) {
+    health->SetServingStatus(false);
+  }
+  service_->BeginShutdown();
+  const auto deadline =
+      std::chrono::system_clock::now() +
+      std::chrono::duration_cast<std::chrono::system_clock::duration>(
+          std::chrono::duration<double>(options_.shutdown_deadline_s));
+  server_->Shutdown(deadline);
+  if (!service_->WaitForReactors(std::chrono::milliseconds(
+          static_cast<int64_t>(options_.shutdown_deadline_s * 1000) + 2000))) {
+    MOANA_LOG(WARNING) << "moana-server: Track calls still running after the deadline";
+  }
+  server_->Wait();
+  registry_->CloseAllDetached("server shutdown");
+  pool_->Stop();
+  absl::Status st = sink_->Flush();
+  if (!st.ok()) MOANA_LOG(ERROR) << "moana-server: flushing the result sink: " << st.message();
+  if (http_) http_->Stop();
+  MOANA_LOG(INFO) << "moana-server: stopped after " << metrics_.frames_total() << " frames";
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    stopped_ = true;
+  }
+  cv_.notify_all();
+}
+
+void MoanaServer::Wait() {
+  std::unique_lock<std::mutex> lock(mu_);
+  cv_.wait(lock, [this] { return stopped_; });
+}
+
+}  // namespace moana::server

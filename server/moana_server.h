@@ -1,0 +1,83 @@
+// The MOANA tracking server: the TrackerService on a gRPC server with health
+// checking and reflection, a worker pool for tracking, the stream sessions,
+// the idle reaper, metrics (RPC and optional HTTP) and graceful shutdown.
+//
+//   ServerOptions options;
+//   options.listen_address = "127.0.0.1:0";
+//   MOANA_ASSIGN_OR_RETURN(std::unique_ptr<MoanaServer> server,
+//                          MoanaServer::Start(options, std::make_shared<NullResultSink>()));
+//   ... connect to absl::StrCat("127.0.0.1:", server->port()) ...
+//   server->Shutdown();  // graceful, bounded by options.shutdown_deadline_s
+#ifndef MOANA_SERVER_MOANA_SERVER_H_
+#define MOANA_SERVER_MOANA_SERVER_H_
+
+#include <condition_variable>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+
+#include "absl/status/statusor.h"
+#include "grpcpp/server.h"
+#include "server/metrics.h"
+#include "server/result_sink.h"
+#include "server/server_options.h"
+#include "server/stream_session.h"
+#include "server/tracker_service.h"
+#include "server/worker_pool.h"
+
+namespace moana::server {
+
+class MoanaServer {
+ public:
+  // Validates the options, reads the TLS files and starts serving. Errors:
+  // INVALID_ARGUMENT (options), NOT_FOUND (a TLS file), UNAVAILABLE (cannot
+  // listen on the address or the metrics port). `sink` must not be null.
+  static absl::StatusOr<std::unique_ptr<MoanaServer>> Start(const ServerOptions& options,
+                                                            std::shared_ptr<ResultSink> sink);
+  ~MoanaServer();  // Shutdown()
+  MoanaServer(const MoanaServer&) = delete;
+  MoanaServer& operator=(const MoanaServer&) = delete;
+
+  // The bound gRPC port, and the metrics HTTP port (-1 when off).
+  int port() const { return port_; }
+  int metrics_port() const;
+
+  // Graceful shutdown: health goes NOT_SERVING, new calls and streams are
+  // refused (UNAVAILABLE), every open Track call finishes (UNAVAILABLE) once
+  // its in-flight frame is answered; after shutdown_deadline_s the remaining
+  // calls are cancelled. Then the sessions are closed (reported to the sink)
+  // and the sink is flushed. Idempotent and thread-safe; blocks until done.
+  void Shutdown();
+  // Blocks until Shutdown() has completed (from another thread).
+  void Wait();
+
+  SessionRegistry& registry() { return *registry_; }
+  Metrics& metrics() { return metrics_; }
+  const ServerOptions& options() const { return options_; }
+
+ private:
+  explicit MoanaServer(const ServerOptions& options, std::shared_ptr<ResultSink> sink);
+  void ReapLoop();
+
+  const ServerOptions options_;
+  std::shared_ptr<ResultSink> sink_;
+  Metrics metrics_;
+  std::unique_ptr<WorkerPool> pool_;
+  std::unique_ptr<SessionRegistry> registry_;
+  std::unique_ptr<TrackerServiceImpl> service_;
+  std::unique_ptr<grpc::Server> server_;
+  std::unique_ptr<MetricsHttpServer> http_;
+  int port_ = 0;
+  bool started_ = false;
+
+  std::mutex mu_;
+  std::condition_variable cv_;
+  bool stopping_ = false;
+  bool stopped_ = false;
+  std::thread reaper_;
+};
+
+}  // namespace moana::server
+
+#endif  // MOANA_SERVER_MOANA_SERVER_H_

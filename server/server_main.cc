@@ -1,0 +1,122 @@
+// moana-server: serves the MOANA tracker over gRPC for one site.
+//
+//   moana-server [--config FILE] [--listen HOST:PORT] [--site NAME]
+//                [--token [SITE:]TOKEN]... [--tls-cert F --tls-key F [--tls-client-ca F]
+//                [--require-client-cert]] [--max-streams N] [--max-frame-bytes N]
+//                [--max-detections N] [--idle-timeout S] [--workers N]
+//                [--shutdown-deadline S] [--metrics-port P] [--metrics-address A]
+//                [tracker flags: defaults for the streams' absent options]
+// Flags override the config file. SIGINT / SIGTERM shut down gracefully.
+#include <signal.h>
+
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "core/cli/track_command.h"
+#include "core/common/args.h"
+#include "core/common/status_macros.h"
+#include "server/moana_server.h"
+
+namespace {
+
+using moana::server::ServerOptions;
+
+void Usage() {
+  std::fprintf(stderr,
+               "usage: moana-server [--config FILE] [--listen HOST:PORT] [--site NAME]\n"
+               "  --token [SITE:]TOKEN   access token (repeat with commas: a:t1,b:t2)\n"
+               "  --tls-cert F --tls-key F [--tls-client-ca F] [--require-client-cert]\n"
+               "  --max-streams N (64) --max-frame-bytes N (8 MiB) --max-detections N (1000)\n"
+               "  --idle-timeout S (300) --workers N (cores) --shutdown-deadline S (5)\n"
+               "  --metrics-port P (-1: off) --metrics-address A (127.0.0.1)\n"
+               "tracker flags (defaults of every stream):\n%s",
+               moana::cli::TrackerFlagsHelp().c_str());
+}
+
+absl::Status ApplyFlags(moana::common::Args& args, ServerOptions* o) {
+  if (args.Has("config")) {
+    MOANA_RETURN_IF_ERROR(moana::server::ApplyConfigFile(args.GetString("config", ""), o));
+  }
+  o->listen_address = args.GetString("listen", o->listen_address);
+  o->site = args.GetString("site", o->site);
+  if (args.Has("token")) {
+    const std::string all = args.GetString("token", "");
+    size_t start = 0;
+    while (start <= all.size()) {
+      size_t comma = all.find(',', start);
+      if (comma == std::string::npos) comma = all.size();
+      const std::string t = all.substr(start, comma - start);
+      const size_t colon = t.find(':');
+      if (colon == std::string::npos) o->tokens[t] = o->site;
+      else o->tokens[t.substr(colon + 1)] = t.substr(0, colon);
+      start = comma + 1;
+    }
+  }
+  o->tls_cert_file = args.GetString("tls-cert", o->tls_cert_file);
+  o->tls_key_file = args.GetString("tls-key", o->tls_key_file);
+  o->tls_client_ca_file = args.GetString("tls-client-ca", o->tls_client_ca_file);
+  if (args.GetBool("require-client-cert")) o->tls_require_client_cert = true;
+  MOANA_ASSIGN_OR_RETURN(int64_t v, args.GetInt("max-streams", o->max_streams));
+  o->max_streams = static_cast<int>(v);
+  MOANA_ASSIGN_OR_RETURN(o->max_frame_bytes, args.GetInt("max-frame-bytes", o->max_frame_bytes));
+  MOANA_ASSIGN_OR_RETURN(v, args.GetInt("max-detections", o->max_detections));
+  o->max_detections = static_cast<int>(v);
+  MOANA_ASSIGN_OR_RETURN(o->idle_timeout_s, args.GetDouble("idle-timeout", o->idle_timeout_s));
+  MOANA_ASSIGN_OR_RETURN(v, args.GetInt("workers", o->worker_threads));
+  o->worker_threads = static_cast<int>(v);
+  MOANA_ASSIGN_OR_RETURN(o->shutdown_deadline_s,
+                         args.GetDouble("shutdown-deadline", o->shutdown_deadline_s));
+  MOANA_ASSIGN_OR_RETURN(v, args.GetInt("metrics-port", o->metrics_port));
+  o->metrics_port = static_cast<int>(v);
+  o->metrics_address = args.GetString("metrics-address", o->metrics_address);
+  MOANA_RETURN_IF_ERROR(moana::cli::ApplyTrackerFlags(args, o->tracker_defaults));
+  MOANA_RETURN_IF_ERROR(args.CheckAllUsed());
+  if (!args.positionals().empty()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("unexpected argument '", args.positionals()[0], "'"));
+  }
+  return o->Validate();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  moana::common::Args args;
+  absl::Status st = args.Parse(argc - 1, argv + 1, {"require-client-cert", "hist", "help"});
+  if (args.GetBool("help")) {
+    Usage();
+    return 0;
+  }
+  ServerOptions options;
+  if (st.ok()) st = ApplyFlags(args, &options);
+  if (!st.ok()) {
+    std::fprintf(stderr, "moana-server: %s\n", std::string(st.message()).c_str());
+    Usage();
+    return 2;
+  }
+  // Signals are taken synchronously by this thread; every other thread
+  // (gRPC's, the pool's) inherits the blocked mask.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  absl::StatusOr<std::unique_ptr<moana::server::MoanaServer>> server =
+      moana::server::MoanaServer::Start(options, std::make_shared<moana::server::NullResultSink>());
+  if (!server.ok()) {
+    std::fprintf(stderr, "moana-server: %s\n", std::string(server.status().message()).c_str());
+    return 1;
+  }
+  std::fprintf(stderr, "moana-server: listening on port %d%s\n", (*server)->port(),
+               (*server)->metrics_port() >= 0
+                   ? absl::StrCat(", metrics on http port ", (*server)->metrics_port()).c_str()
+                   : "");
+  int sig = 0;
+  sigwait(&signals, &sig);
+  std::fprintf(stderr, "moana-server: signal %d: shutting down\n", sig);
+  (*server)->Shutdown();
+  return 0;
+}

@@ -1,0 +1,182 @@
+#include "server/server_options.h"
+
+#include <fstream>
+#include <sstream>
+#include <thread>
+
+#include "absl/strings/ascii.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
+#include "absl/strings/strip.h"
+#include "core/cli/track_command.h"
+#include "core/common/args.h"
+
+namespace moana::server {
+namespace {
+
+absl::Status FieldError(const std::string& field, const std::string& why) {
+  return absl::InvalidArgumentError(absl::StrCat("server option ", field, ": ", why));
+}
+
+}  // namespace
+
+absl::Status ServerOptions::Validate() const {
+  if (listen_address.empty() || listen_address.find(':') == std::string::npos) {
+    return FieldError("listen_address", absl::StrCat("'", listen_address, "' is not host:port"));
+  }
+  if (site.empty()) return FieldError("site", "must not be empty");
+  for (const auto& [token, token_site] : tokens) {
+    if (token.empty()) return FieldError("tokens", "a token is empty");
+    if (token_site.empty()) return FieldError("tokens", "a token has an empty site");
+  }
+  if (tls_cert_file.empty() != tls_key_file.empty()) {
+    return FieldError("tls_cert_file/tls_key_file", "give both or neither");
+  }
+  if (!tls_client_ca_file.empty() && tls_cert_file.empty()) {
+    return FieldError("tls_client_ca_file", "needs tls_cert_file and tls_key_file");
+  }
+  if (tls_require_client_cert && tls_client_ca_file.empty()) {
+    return FieldError("tls_require_client_cert", "needs tls_client_ca_file");
+  }
+  if (max_streams < 1) return FieldError("max_streams", absl::StrCat(max_streams, ": must be >= 1"));
+  if (max_frame_bytes < 1 || max_frame_bytes > (int64_t{1} << 30)) {
+    return FieldError("max_frame_bytes", absl::StrCat(max_frame_bytes, ": must be in [1, 2^30]"));
+  }
+  if (max_detections < 1) {
+    return FieldError("max_detections", absl::StrCat(max_detections, ": must be >= 1"));
+  }
+  if (!(idle_timeout_s > 0)) {
+    return FieldError("idle_timeout_s", absl::StrCat(idle_timeout_s, ": must be > 0"));
+  }
+  if (worker_threads < 0 || worker_threads > 1024) {
+    return FieldError("worker_threads", absl::StrCat(worker_threads, ": must be in [0, 1024]"));
+  }
+  if (!(shutdown_deadline_s >= 0)) {
+    return FieldError("shutdown_deadline_s", absl::StrCat(shutdown_deadline_s, ": must be >= 0"));
+  }
+  if (metrics_port < -1 || metrics_port > 65535) {
+    return FieldError("metrics_port", absl::StrCat(metrics_port, ": must be -1 (off) or 0..65535"));
+  }
+  core::TrackerOptions t = tracker_defaults;
+  if (t.frame_rate_hz <= 0) t.frame_rate_hz = 25;  // the stream gives its own rate
+  absl::Status st = t.Validate();
+  if (!st.ok()) return FieldError("tracker_defaults", std::string(st.message()));
+  return absl::OkStatus();
+}
+
+int ServerOptions::ResolvedWorkerThreads() const {
+  if (worker_threads > 0) return worker_threads;
+  return std::max(1u, std::thread::hardware_concurrency());
+}
+
+absl::Status ApplyConfigText(const std::string& text, const std::string& source_name,
+                             ServerOptions* o) {
+  int line_no = 0;
+  std::vector<std::string> tracker_argv;
+  for (absl::string_view raw : absl::StrSplit(text, '\n')) {
+    ++line_no;
+    absl::string_view line = raw;
+    const size_t hash = line.find('#');
+    if (hash != absl::string_view::npos) line = line.substr(0, hash);
+    line = absl::StripAsciiWhitespace(line);
+    if (line.empty()) continue;
+    const size_t eq = line.find('=');
+    const std::string where = absl::StrCat(source_name, ":", line_no, ": ");
+    if (eq == absl::string_view::npos) {
+      return absl::InvalidArgumentError(absl::StrCat(where, "expected 'key = value'"));
+    }
+    const std::string key(absl::StripAsciiWhitespace(line.substr(0, eq)));
+    const std::string value(absl::StripAsciiWhitespace(line.substr(eq + 1)));
+    auto bad = [&](const char* what) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(where, "key '", key, "': '", value, "' is not ", what));
+    };
+    auto get_int = [&](int64_t* out) { return absl::SimpleAtoi(value, out); };
+    auto get_bool = [&](bool* out) {
+      if (value == "true" || value == "1" || value == "yes") *out = true;
+      else if (value == "false" || value == "0" || value == "no") *out = false;
+      else return false;
+      return true;
+    };
+    int64_t i = 0;
+    double d = 0;
+    if (key == "site") {
+      o->site = value;
+    } else if (key == "listen" || key == "listen_address") {
+      o->listen_address = value;
+    } else if (key == "token") {
+      const size_t colon = value.find(':');
+      if (colon == std::string::npos) {
+        o->tokens[value] = o->site;
+      } else {
+        o->tokens[value.substr(colon + 1)] = value.substr(0, colon);
+      }
+    } else if (key == "tls_cert") {
+      o->tls_cert_file = value;
+    } else if (key == "tls_key") {
+      o->tls_key_file = value;
+    } else if (key == "tls_client_ca") {
+      o->tls_client_ca_file = value;
+    } else if (key == "tls_require_client_cert") {
+      if (!get_bool(&o->tls_require_client_cert)) return bad("a boolean");
+    } else if (key == "max_streams") {
+      if (!get_int(&i)) return bad("an integer");
+      o->max_streams = static_cast<int>(i);
+    } else if (key == "max_frame_bytes") {
+      if (!get_int(&i)) return bad("an integer");
+      o->max_frame_bytes = i;
+    } else if (key == "max_detections") {
+      if (!get_int(&i)) return bad("an integer");
+      o->max_detections = static_cast<int>(i);
+    } else if (key == "idle_timeout_s") {
+      if (!absl::SimpleAtod(value, &d)) return bad("a number");
+      o->idle_timeout_s = d;
+    } else if (key == "worker_threads") {
+      if (!get_int(&i)) return bad("an integer");
+      o->worker_threads = static_cast<int>(i);
+    } else if (key == "shutdown_deadline_s") {
+      if (!absl::SimpleAtod(value, &d)) return bad("a number");
+      o->shutdown_deadline_s = d;
+    } else if (key == "metrics_address") {
+      o->metrics_address = value;
+    } else if (key == "metrics_port") {
+      if (!get_int(&i)) return bad("an integer");
+      o->metrics_port = static_cast<int>(i);
+    } else if (absl::StartsWith(key, "tracker.")) {
+      tracker_argv.push_back(absl::StrCat("--", key.substr(8)));
+      if (!value.empty() && value != "true") tracker_argv.push_back(value);
+    } else {
+      return absl::InvalidArgumentError(absl::StrCat(where, "unknown key '", key, "'"));
+    }
+  }
+  if (!tracker_argv.empty()) {
+    std::vector<const char*> argv;
+    for (const std::string& s : tracker_argv) argv.push_back(s.c_str());
+    common::Args args;
+    absl::Status st = args.Parse(static_cast<int>(argv.size()), argv.data(), {"hist"});
+    if (st.ok()) st = cli::ApplyTrackerFlags(args, o->tracker_defaults);
+    if (st.ok()) st = args.CheckAllUsed();
+    if (!st.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(source_name, ": tracker.* keys: ", st.message()));
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::string> ReadFileToString(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError(absl::StrCat(path, ": cannot open"));
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+absl::Status ApplyConfigFile(const std::string& path, ServerOptions* options) {
+  absl::StatusOr<std::string> text = ReadFileToString(path);
+  if (!text.ok()) return text.status();
+  return ApplyConfigText(*text, path, options);
+}
+
+}  // namespace moana::server

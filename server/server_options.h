@@ -1,0 +1,84 @@
+// Options of the MOANA server, their defaults, and the config-file format
+// read by `moana-server --config FILE`.
+//
+// Config file: one `key = value` per line; `#` starts a comment; keys as in
+// deploy/site.example.conf:
+//   site = lobby                 listen = 127.0.0.1:50051
+//   token = lobby:s3cret         (repeatable; "TOKEN" alone belongs to `site`)
+//   tls_cert = /etc/moana/server.crt   tls_key = ...   tls_client_ca = ...
+//   tls_require_client_cert = true
+//   max_streams = 64   max_frame_bytes = 8388608   max_detections = 1000
+//   idle_timeout_s = 300   worker_threads = 2   shutdown_deadline_s = 5
+//   metrics_address = 127.0.0.1   metrics_port = 9464   (-1: off)
+//   tracker.<flag> = value       (a `moana track` flag, e.g. tracker.tau-s = 0.3:
+//                                 the default of every stream's absent option)
+//
+//   ServerOptions options;
+//   MOANA_RETURN_IF_ERROR(ApplyConfigFile("/etc/moana/site.conf", &options));
+//   MOANA_RETURN_IF_ERROR(options.Validate());
+#ifndef MOANA_SERVER_SERVER_OPTIONS_H_
+#define MOANA_SERVER_SERVER_OPTIONS_H_
+
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "core/tracker/tracker.h"
+
+namespace moana::server {
+
+struct ServerOptions {
+  // host:port; 127.0.0.1 by default so nothing is exposed without a decision.
+  // Port 0 picks a free port (MoanaServer::port() tells which).
+  std::string listen_address = "127.0.0.1:50051";
+  // The site this process serves: streams opened without a site and without
+  // a token belong to it.
+  std::string site = "default";
+  // Access tokens: token -> site. Empty: no authentication (any caller may
+  // use any stream). Non-empty: every RPC needs "authorization: Bearer <t>".
+  std::map<std::string, std::string> tokens;
+
+  // TLS: both files set = TLS on. With a client CA, client certificates are
+  // requested (and required with tls_require_client_cert).
+  std::string tls_cert_file;
+  std::string tls_key_file;
+  std::string tls_client_ca_file;
+  bool tls_require_client_cert = false;
+
+  // Limits.
+  int max_streams = 64;                     // live sessions; RESOURCE_EXHAUSTED beyond
+  int64_t max_frame_bytes = 8 << 20;        // encoded image bytes per frame
+  int max_detections = 1000;                // detections per frame
+  double idle_timeout_s = 300;              // an unattached session is closed after this
+  int worker_threads = 0;                   // tracking threads; 0 = hardware concurrency
+  double shutdown_deadline_s = 5;           // graceful shutdown gives streams this long
+
+  // Metrics over HTTP (GET /metrics); port -1 = off, 0 = any free port.
+  std::string metrics_address = "127.0.0.1";
+  int metrics_port = -1;
+
+  // Defaults for the tracker options a stream's open message leaves absent.
+  core::TrackerOptions tracker_defaults;
+
+  // INVALID_ARGUMENT naming the field when a value is out of range or a TLS
+  // file is given without its partner.
+  absl::Status Validate() const;
+  // Worker threads after resolving 0.
+  int ResolvedWorkerThreads() const;
+};
+
+// Applies `key = value` lines to `options`. INVALID_ARGUMENT naming
+// `source_name`, the line number and the key for an unknown key or bad value.
+absl::Status ApplyConfigText(const std::string& text, const std::string& source_name,
+                             ServerOptions* options);
+// Reads the file and applies it; NOT_FOUND when it cannot be read.
+absl::Status ApplyConfigFile(const std::string& path, ServerOptions* options);
+
+// Reads a whole file (TLS material, calibration). NOT_FOUND naming the path.
+absl::StatusOr<std::string> ReadFileToString(const std::string& path);
+
+}  // namespace moana::server
+
+#endif  // MOANA_SERVER_SERVER_OPTIONS_H_

@@ -1,0 +1,483 @@
+#include "server/stream_session.h"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+
+#include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "core/common/logging.h"
+#include "opencv2/imgcodecs.hpp"
+#include "server/convert.h"
+
+namespace moana::server {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+bool ValidStreamId(const std::string& id) {
+  if (id.empty() || id.size() > 128) return false;
+  for (char c : id) {
+    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
+                    c == '.' || c == '_' || c == ':' || c == '-';
+    if (!ok) return false;
+  }
+  return true;
+}
+
+absl::Status CheckBoxField(int i, const char* field, double v, bool positive) {
+  if (!std::isfinite(v) || (positive && !(v > 0))) {
+    return absl::InvalidArgumentError(absl::StrCat("frame.detections[", i, "].box.", field, " is ",
+                                                   v, ": must be finite",
+                                                   positive ? " and > 0" : ""));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status AccessCheck(const StreamSession& s, const std::string& caller_site) {
+  if (!caller_site.empty() && caller_site != s.site()) {
+    return absl::PermissionDeniedError(absl::StrCat("stream_id '", s.id(), "' belongs to another site"));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+int64_t NowUnixMicros() {
+  return std::chrono::duration_cast<std::chrono::microseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+absl::StatusOr<std::shared_ptr<const core::Camera>> ParseCalibrationText(const std::string& text) {
+  absl::StatusOr<std::unique_ptr<core::Camera>> cam;
+  if (absl::StartsWith(text, "moana-camera")) {
+    cam = core::ParseCamera(text, "open.calibration");
+  } else {
+    // Other formats are recognised by LoadCamera from a file's content.
+    char path[] = "/tmp/moana-calib-XXXXXX";
+    const int fd = mkstemp(path);
+    if (fd < 0) return absl::InternalError("open.calibration: cannot create a temporary file");
+    const bool written = write(fd, text.data(), text.size()) == static_cast<ssize_t>(text.size());
+    close(fd);
+    if (written) cam = core::LoadCamera(path);
+    unlink(path);
+    if (!written) return absl::InternalError("open.calibration: cannot write a temporary file");
+  }
+  if (!cam.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("open.calibration: ", cam.status().message()));
+  }
+  return std::shared_ptr<const core::Camera>(std::move(*cam));
+}
+
+// ------------------------------------------------------------ StreamSession
+
+StreamSession::StreamSession(StreamRecord record, std::unique_ptr<core::Tracker> tracker,
+                             bool has_camera, int64_t max_frame_bytes, int max_detections)
+    : record_(std::move(record)),
+      has_camera_(has_camera),
+      max_frame_bytes_(max_frame_bytes),
+      max_detections_(max_detections),
+      tracker_(std::move(tracker)) {}
+
+int64_t StreamSession::last_frame_index() const {
+  std::lock_guard<std::mutex> lock(stats_mu_);
+  return last_frame_index_;
+}
+
+int64_t StreamSession::last_timestamp_us() const {
+  std::lock_guard<std::mutex> lock(stats_mu_);
+  return last_timestamp_us_;
+}
+
+absl::Status StreamSession::ProcessFrame(const v1::Frame& frame, v1::FrameResult* reply,
+                                         core::StepResult* step) {
+  int64_t last_index, last_ts;
+  bool has_ts;
+  {
+    std::lock_guard<std::mutex> lock(stats_mu_);
+    last_index = last_frame_index_;
+    last_ts = last_timestamp_us_;
+    has_ts = has_timestamp_;
+  }
+  auto reject = [this](absl::Status st) {
+    std::lock_guard<std::mutex> lock(stats_mu_);
+    ++frame_errors_;
+    return st;
+  };
+  if (frame.frame_index() < 1) {
+    return reject(absl::InvalidArgumentError(
+        absl::StrCat("frame.frame_index ", frame.frame_index(), ": must be >= 1")));
+  }
+  if (frame.frame_index() <= last_index) {
+    return reject(absl::InvalidArgumentError(
+        absl::StrCat("frame.frame_index ", frame.frame_index(), " already processed (last ",
+                     last_index, ")")));
+  }
+  if (has_ts && frame.timestamp_us() < last_ts) {
+    return reject(absl::InvalidArgumentError(
+        absl::StrCat("frame.timestamp_us ", frame.timestamp_us(), " goes backwards (last ",
+                     last_ts, ")")));
+  }
+  if (static_cast<int64_t>(frame.image().size()) > max_frame_bytes_) {
+    return reject(absl::ResourceExhaustedError(absl::StrCat(
+        "frame.image: ", frame.image().size(), " bytes exceeds max_frame_bytes ", max_frame_bytes_)));
+  }
+  if (frame.detections_size() > max_detections_) {
+    return reject(absl::ResourceExhaustedError(
+        absl::StrCat("frame.detections: ", frame.detections_size(),
+                     " detections exceeds max_detections ", max_detections_)));
+  }
+  core::FrameInput in;
+  in.frame_index = frame.frame_index();
+  in.timestamp_s = TimestampSeconds(frame.timestamp_us());
+  in.detections.reserve(frame.detections_size());
+  for (int i = 0; i < frame.detections_size(); ++i) {
+    const v1::Detection& d = frame.detections(i);
+    absl::Status st = CheckBoxField(i, "left", d.box().left(), false);
+    if (st.ok()) st = CheckBoxField(i, "top", d.box().top(), false);
+    if (st.ok()) st = CheckBoxField(i, "width", d.box().width(), true);
+    if (st.ok()) st = CheckBoxField(i, "height", d.box().height(), true);
+    if (st.ok() && !std::isfinite(d.score())) {
+      st = absl::InvalidArgumentError(
+          absl::StrCat("frame.detections[", i, "].score is ", d.score(), ": must be finite"));
+    }
+    if (!st.ok()) return reject(st);
+    core::Detection det;
+    det.box = {d.box().left(), d.box().top(), d.box().width(), d.box().height()};
+    det.score = d.score();
+    det.class_id = d.has_class_id() ? d.class_id() : -1;
+    in.detections.push_back(det);
+  }
+  cv::Mat image;
+  if (tracker_->options().use_appearance && !frame.image().empty()) {
+    try {
+      const cv::Mat raw(1, static_cast<int>(frame.image().size()), CV_8UC1,
+                        const_cast<char*>(frame.image().data()));
+      image = cv::imdecode(raw, cv::IMREAD_COLOR);
+    } catch (const cv::Exception& e) {
+      image.release();
+    }
+    if (image.empty()) {
+      return reject(absl::InvalidArgumentError(absl::StrCat(
+          "frame.image: ", frame.image().size(), " bytes are not a decodable JPEG or PNG image")));
+    }
+    if (record_.image_width > 0 &&
+        (image.cols != record_.image_width || image.rows != record_.image_height)) {
+      return reject(absl::InvalidArgumentError(absl::StrCat(
+          "frame.image: decoded size ", image.cols, "x", image.rows,
+          " differs from the stream's open.image_width x open.image_height ", record_.image_width,
+          "x", record_.image_height)));
+    }
+    in.image = &image;
+  }
+  absl::StatusOr<core::StepResult> r = tracker_->Step(in);
+  if (!r.ok()) {
+    return reject(absl::Status(r.status().code(), absl::StrCat("frame ", frame.frame_index(),
+                                                               ": ", r.status().message())));
+  }
+  reply->set_frame_index(frame.frame_index());
+  StepToProto(*r, frame.frame_index(), has_camera_, reply);
+  {
+    std::lock_guard<std::mutex> lock(stats_mu_);
+    last_frame_index_ = frame.frame_index();
+    last_timestamp_us_ = frame.timestamp_us();
+    has_timestamp_ = true;
+    ++frames_;
+    stats_ = tracker_->Stats();
+  }
+  *step = std::move(*r);
+  return absl::OkStatus();
+}
+
+v1::StreamInfo StreamSession::Info() const {
+  v1::StreamInfo info;
+  info.set_stream_id(record_.stream_id);
+  info.set_camera_id(record_.camera_id);
+  info.set_site(record_.site);
+  info.set_frame_rate_hz(record_.frame_rate_hz);
+  info.set_image_width(record_.image_width);
+  info.set_image_height(record_.image_height);
+  info.set_has_camera(has_camera_);
+  info.set_opened_unix_us(record_.opened_unix_us);
+  std::lock_guard<std::mutex> lock(stats_mu_);
+  info.set_frames(frames_);
+  info.set_frame_errors(frame_errors_);
+  info.set_last_frame_index(last_frame_index_);
+  info.set_last_timestamp_us(last_timestamp_us_);
+  info.set_active_targets(stats_.active_targets);
+  info.set_lost_targets(stats_.lost_targets);
+  info.set_confirmed_total(stats_.confirmed_total);
+  return info;
+}
+
+// ---------------------------------------------------------- SessionRegistry
+
+SessionRegistry::SessionRegistry(const ServerOptions& options, std::shared_ptr<ResultSink> sink,
+                                 Metrics* metrics,
+                                 std::function<void(std::function<void()>)> run_async)
+    : options_(options),
+      sink_(std::move(sink)),
+      metrics_(metrics),
+      run_async_(std::move(run_async)) {}
+
+absl::StatusOr<SessionRegistry::Attached> SessionRegistry::OpenAndAttach(
+    const v1::OpenStream& open, const std::string& caller_site) {
+  if (!ValidStreamId(open.stream_id())) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "open.stream_id '", open.stream_id(), "': must be 1 to 128 of [A-Za-z0-9._:-]"));
+  }
+  if (!caller_site.empty() && !open.site().empty() && open.site() != caller_site) {
+    return absl::PermissionDeniedError(absl::StrCat(
+        "open.site '", open.site(), "': the caller's token is for another site"));
+  }
+  const std::string site =
+      !open.site().empty() ? open.site() : (!caller_site.empty() ? caller_site : options_.site);
+  auto resume = [&](const std::shared_ptr<StreamSession>& s) -> absl::StatusOr<Attached> {
+    absl::Status st = AccessCheck(*s, caller_site);
+    if (!st.ok()) return st;
+    if (s->attached_) {
+      return absl::AbortedError(
+          absl::StrCat("stream_id '", s->id(), "' is attached to another Track call"));
+    }
+    if (s->close_requested_) {
+      return absl::AbortedError(absl::StrCat("stream_id '", s->id(), "' is being closed"));
+    }
+    s->attached_ = true;
+    return Attached{s, true};
+  };
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (shutting_down_) return absl::UnavailableError("server is shutting down");
+    auto it = sessions_.find(open.stream_id());
+    if (it != sessions_.end()) return resume(it->second);
+    if (static_cast<int>(sessions_.size()) >= options_.max_streams) {
+      return absl::ResourceExhaustedError(
+          absl::StrCat("max_streams ", options_.max_streams, " streams are open"));
+    }
+  }
+  // A new session: validate and build it outside the lock.
+  if (!(open.frame_rate_hz() > 0) || !std::isfinite(open.frame_rate_hz())) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("open.frame_rate_hz is ", open.frame_rate_hz(), ": must be > 0"));
+  }
+  if (open.image_width() < 0 || open.image_height() < 0 ||
+      (open.image_width() == 0) != (open.image_height() == 0)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("open.image_width x open.image_height ", open.image_width(), "x",
+                     open.image_height(), ": both > 0, or both 0 (unknown)"));
+  }
+  StreamRecord record;
+  record.stream_id = open.stream_id();
+  record.site = site;
+  record.camera_id = open.camera_id();
+  record.frame_rate_hz = open.frame_rate_hz();
+  record.image_width = open.image_width();
+  record.image_height = open.image_height();
+  record.calibration = open.calibration();
+  record.options = options_.tracker_defaults;
+  absl::Status st = ApplyProtoTrackerOptions(open.options(), &record.options);
+  if (!st.ok()) return st;
+  record.options.frame_rate_hz = open.frame_rate_hz();
+  st = record.options.Validate();
+  if (!st.ok()) return absl::InvalidArgumentError(absl::StrCat("open.options: ", st.message()));
+  std::shared_ptr<const core::Camera> camera;
+  if (!open.calibration().empty()) {
+    absl::StatusOr<std::shared_ptr<const core::Camera>> cam =
+        ParseCalibrationText(open.calibration());
+    if (!cam.ok()) return cam.status();
+    camera = *cam;
+  }
+  absl::StatusOr<std::unique_ptr<core::Tracker>> tracker =
+      core::Tracker::Create(record.options, camera);
+  if (!tracker.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("open.options: ", tracker.status().message()));
+  }
+  record.opened_unix_us = NowUnixMicros();
+  auto session = std::make_shared<StreamSession>(record, std::move(*tracker), camera != nullptr,
+                                                 options_.max_frame_bytes, options_.max_detections);
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (shutting_down_) return absl::UnavailableError("server is shutting down");
+    auto it = sessions_.find(open.stream_id());
+    if (it != sessions_.end()) return resume(it->second);  // lost a race: resume theirs
+    if (static_cast<int>(sessions_.size()) >= options_.max_streams) {
+      return absl::ResourceExhaustedError(
+          absl::StrCat("max_streams ", options_.max_streams, " streams are open"));
+    }
+    session->attached_ = true;
+    sessions_[record.stream_id] = session;
+  }
+  metrics_->RecordStreamOpened();
+  // Before any OnStep of this stream: the caller processes frames only after
+  // this returns.
+  sink_->OnStreamOpened(record);
+  return Attached{session, false};
+}
+
+void SessionRegistry::Detach(const std::shared_ptr<StreamSession>& session) {
+  std::string reason;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    session->attached_ = false;
+    session->detached_at_ = Clock::now();
+    if (!session->close_requested_ || session->closed_) return;
+    session->closed_ = true;
+    reason = session->close_reason_;
+    sessions_.erase(session->id());
+  }
+  run_async_([this, session, reason] { CloseNow(session, reason); });
+}
+
+bool SessionRegistry::CloseRequested(const StreamSession& session) const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return session.close_requested_;
+}
+
+absl::StatusOr<v1::StreamInfo> SessionRegistry::Describe(const std::string& stream_id,
+                                                         const std::string& caller_site) const {
+  std::shared_ptr<StreamSession> s;
+  bool attached;
+  Clock::time_point detached_at;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = sessions_.find(stream_id);
+    if (it == sessions_.end()) {
+      return absl::NotFoundError(absl::StrCat("stream_id '", stream_id, "': unknown stream"));
+    }
+    s = it->second;
+    attached = s->attached_;
+    detached_at = s->detached_at_;
+  }
+  absl::Status st = AccessCheck(*s, caller_site);
+  if (!st.ok()) return st;
+  v1::StreamInfo info = s->Info();
+  info.set_attached(attached);
+  if (!attached) {
+    info.set_idle_seconds(
+        std::chrono::duration_cast<std::chrono::seconds>(Clock::now() - detached_at).count());
+  }
+  return info;
+}
+
+absl::StatusOr<v1::StreamInfo> SessionRegistry::Close(const std::string& stream_id,
+                                                      const std::string& caller_site) {
+  absl::StatusOr<v1::StreamInfo> info = Describe(stream_id, caller_site);
+  if (!info.ok()) return info;
+  std::shared_ptr<StreamSession> to_close;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = sessions_.find(stream_id);
+    if (it == sessions_.end()) {
+      return absl::NotFoundError(absl::StrCat("stream_id '", stream_id, "': unknown stream"));
+    }
+    std::shared_ptr<StreamSession> s = it->second;
+    s->close_requested_ = true;
+    s->close_reason_ = "CloseStream";
+    if (!s->attached_) {
+      s->closed_ = true;
+      sessions_.erase(it);
+      to_close = s;
+    }
+  }
+  if (to_close) run_async_([this, to_close] { CloseNow(to_close, "CloseStream"); });
+  return info;
+}
+
+std::vector<v1::StreamInfo> SessionRegistry::List(const std::string& caller_site) const {
+  std::vector<std::string> ids;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    for (const auto& [id, s] : sessions_) {
+      if (caller_site.empty() || s->site() == caller_site) ids.push_back(id);
+    }
+  }
+  std::vector<v1::StreamInfo> out;
+  for (const std::string& id : ids) {
+    absl::StatusOr<v1::StreamInfo> info = Describe(id, caller_site);
+    if (info.ok()) out.push_back(*std::move(info));  // may have closed meanwhile
+  }
+  return out;
+}
+
+int SessionRegistry::CloseIdle() {
+  std::vector<std::shared_ptr<StreamSession>> idle;
+  const auto now = Clock::now();
+  const auto timeout = std::chrono::duration_cast<Clock::duration>(
+      std::chrono::duration<double>(options_.idle_timeout_s));
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    for (auto it = sessions_.begin(); it != sessions_.end();) {
+      StreamSession& s = *it->second;
+      if (!s.attached_ && !s.closed_ && now - s.detached_at_ >= timeout) {
+        s.closed_ = true;
+        idle.push_back(it->second);
+        it = sessions_.erase(it);
+      } else {
+        ++it;
+      }
+    }
+  }
+  for (const auto& s : idle) CloseNow(s, "idle timeout");
+  return static_cast<int>(idle.size());
+}
+
+void SessionRegistry::SetShuttingDown() {
+  std::lock_guard<std::mutex> lock(mu_);
+  shutting_down_ = true;
+}
+
+void SessionRegistry::CloseAllDetached(const std::string& reason) {
+  std::vector<std::shared_ptr<StreamSession>> all;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    for (auto it = sessions_.begin(); it != sessions_.end();) {
+      if (!it->second->attached_) {
+        it->second->closed_ = true;
+        all.push_back(it->second);
+        it = sessions_.erase(it);
+      } else {
+        it->second->close_requested_ = true;
+        it->second->close_reason_ = reason;
+        ++it;
+      }
+    }
+  }
+  for (const auto& s : all) CloseNow(s, reason);
+}
+
+int SessionRegistry::open_count() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return static_cast<int>(sessions_.size());
+}
+
+int SessionRegistry::attached_count() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  int n = 0;
+  for (const auto& [id, s] : sessions_) n += s->attached_ ? 1 : 0;
+  return n;
+}
+
+void SessionRegistry::CloseNow(const std::shared_ptr<StreamSession>& session,
+                               const std::string& reason) {
+  StepRecord final_step;
+  final_step.stream_id = session->id();
+  final_step.result = session->tracker_->Finish();
+  StreamRecord record = session->record();
+  record.closed_unix_us = NowUnixMicros();
+  record.close_reason = reason;
+  {
+    std::lock_guard<std::mutex> lock(session->stats_mu_);
+    final_step.frame_index = session->last_frame_index_;
+    final_step.timestamp_us = session->last_timestamp_us_;
+    record.frames = session->frames_;
+  }
+  sink_->OnStreamClosed(record, final_step);
+  MOANA_LOG(INFO) << "stream " << record.stream_id << " closed (" << reason << ") after "
+                  << record.frames << " frames";
+}
+
+}  // namespace moana::server

@@ -1,0 +1,170 @@
+// Stream sessions: one core::Tracker per camera stream, kept across client
+// reconnects, and the registry that owns them.
+//
+// A session is created by the first Track call that opens its stream id and
+// is then "attached" to that call; when the call ends it is detached but kept,
+// so that a later call opening the same id resumes it (same tracker, frames
+// continue after the last processed one). A session detached for longer than
+// the idle timeout is closed, as is one named by CloseStream.
+//
+// Threading: a session's tracking state is only touched by the one call it is
+// attached to (ProcessFrame, on a worker thread), or by the closer once it is
+// detached. Everything else is thread-safe.
+//
+//   MOANA_ASSIGN_OR_RETURN(SessionRegistry::Attached a, registry.OpenAndAttach(open, site));
+//   absl::Status frame_error = a.session->ProcessFrame(frame, &reply, &step);
+//   registry.Detach(a.session);
+#ifndef MOANA_SERVER_STREAM_SESSION_H_
+#define MOANA_SERVER_STREAM_SESSION_H_
+
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "core/tracker/tracker.h"
+#include "moana/v1/tracker.pb.h"
+#include "server/metrics.h"
+#include "server/result_sink.h"
+#include "server/server_options.h"
+
+namespace moana::server {
+
+class StreamSession {
+ public:
+  StreamSession(StreamRecord record, std::unique_ptr<core::Tracker> tracker, bool has_camera,
+                int64_t max_frame_bytes, int max_detections);
+
+  const StreamRecord& record() const { return record_; }
+  const std::string& id() const { return record_.stream_id; }
+  const std::string& site() const { return record_.site; }
+  bool has_camera() const { return has_camera_; }
+
+  // Validates, decodes and tracks one frame, filling `reply` (frame_index,
+  // outcomes, events, points) and `step`. On a non-OK return nothing was
+  // tracked and the session is unchanged; the status names the field:
+  //   INVALID_ARGUMENT  frame_index not after the last processed one
+  //                     ("frame.frame_index 3 already processed (last 5)"),
+  //                     timestamp going backwards, bad box or score,
+  //                     undecodable image, image size differing from open's;
+  //   RESOURCE_EXHAUSTED  image over max_frame_bytes, detections over
+  //                     max_detections, the tracker's max_targets.
+  // Only the attached call may call it, one frame at a time.
+  absl::Status ProcessFrame(const v1::Frame& frame, v1::FrameResult* reply,
+                            core::StepResult* step);
+
+  int64_t last_frame_index() const;
+  int64_t last_timestamp_us() const;
+  // A snapshot for ListStreams / DescribeStream. Thread-safe.
+  v1::StreamInfo Info() const;
+
+ private:
+  friend class SessionRegistry;
+  using Clock = std::chrono::steady_clock;
+
+  const StreamRecord record_;
+  const bool has_camera_;
+  const int64_t max_frame_bytes_;
+  const int max_detections_;
+  std::unique_ptr<core::Tracker> tracker_;
+
+  mutable std::mutex stats_mu_;  // guards the fields below it
+  int64_t last_frame_index_ = 0;
+  int64_t last_timestamp_us_ = 0;
+  bool has_timestamp_ = false;
+  int64_t frames_ = 0;
+  int64_t frame_errors_ = 0;
+  core::TrackerStats stats_;
+
+  // Guarded by the registry's mutex.
+  bool attached_ = false;
+  bool close_requested_ = false;
+  bool closed_ = false;
+  std::string close_reason_;
+  Clock::time_point detached_at_;
+};
+
+class SessionRegistry {
+ public:
+  // `run_async` runs blocking work (closing a session: Finish + the sink)
+  // off the caller's thread; the server passes its worker pool.
+  SessionRegistry(const ServerOptions& options, std::shared_ptr<ResultSink> sink,
+                  Metrics* metrics, std::function<void(std::function<void()>)> run_async);
+
+  struct Attached {
+    std::shared_ptr<StreamSession> session;
+    bool resumed = false;
+  };
+  // Creates (or resumes) the session of `open.stream_id` and attaches it to
+  // the calling Track call. `caller_site` is the token's site, empty when the
+  // server has no tokens. Errors, naming the field:
+  //   INVALID_ARGUMENT  open.stream_id, open.frame_rate_hz, open.image_*,
+  //                     open.calibration (unparsable), open.options.*;
+  //   PERMISSION_DENIED open.site is not the caller's, or the stream is
+  //                     another site's;
+  //   ABORTED           the stream is attached to another Track call;
+  //   RESOURCE_EXHAUSTED max_streams sessions are alive;
+  //   UNAVAILABLE       the server is shutting down.
+  // May parse a calibration and create a tracker: call it off reactor threads.
+  absl::StatusOr<Attached> OpenAndAttach(const v1::OpenStream& open,
+                                         const std::string& caller_site);
+  // Ends the attachment. When CloseStream was asked meanwhile, the session is
+  // closed (asynchronously). Non-blocking.
+  void Detach(const std::shared_ptr<StreamSession>& session);
+  // True when CloseStream has asked to close this attached session.
+  bool CloseRequested(const StreamSession& session) const;
+
+  // NOT_FOUND for an unknown id, PERMISSION_DENIED for another site's.
+  absl::StatusOr<v1::StreamInfo> Describe(const std::string& stream_id,
+                                          const std::string& caller_site) const;
+  // Closes the stream now (detached) or when its call's current frame is done
+  // (attached). Returns its info as of now. Errors as Describe.
+  absl::StatusOr<v1::StreamInfo> Close(const std::string& stream_id,
+                                       const std::string& caller_site);
+  // Streams of `caller_site` (all when empty), sorted by id.
+  std::vector<v1::StreamInfo> List(const std::string& caller_site) const;
+
+  // Closes sessions detached for longer than the idle timeout; returns how
+  // many. Blocking (sink); call from a background thread.
+  int CloseIdle();
+  // Refuses new sessions from now on (UNAVAILABLE).
+  void SetShuttingDown();
+  // Closes every detached session (blocking); attached ones are closed when
+  // they detach. For shutdown, after the calls have ended.
+  void CloseAllDetached(const std::string& reason);
+
+  int open_count() const;
+  int attached_count() const;
+
+ private:
+  using Clock = std::chrono::steady_clock;
+  // Finishes the tracker and reports the close to the sink. The session is
+  // already out of the map.
+  void CloseNow(const std::shared_ptr<StreamSession>& session, const std::string& reason);
+
+  const ServerOptions options_;
+  std::shared_ptr<ResultSink> sink_;
+  Metrics* metrics_;
+  std::function<void(std::function<void()>)> run_async_;
+
+  mutable std::mutex mu_;
+  std::map<std::string, std::shared_ptr<StreamSession>> sessions_;
+  bool shutting_down_ = false;
+};
+
+// Parses a calibration's text ("moana-camera v1", PETS Tsai XML or
+// TownCentre). INVALID_ARGUMENT "open.calibration: ..." when it cannot.
+absl::StatusOr<std::shared_ptr<const core::Camera>> ParseCalibrationText(const std::string& text);
+
+// Wall-clock microseconds since the Unix epoch.
+int64_t NowUnixMicros();
+
+}  // namespace moana::server
+
+#endif  // MOANA_SERVER_STREAM_SESSION_H_

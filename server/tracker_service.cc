@@ -1,0 +1,414 @@
+#include "server/tracker_service.h"
+
+#include <optional>
+#include <utility>
+#include <vector>
+
+#include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "core/common/logging.h"
+#include "server/status_util.h"
+
+namespace moana::server {
+
+// One Track call. State machine under mu_: at most one of {read, work on the
+// pool, write} is in progress, except that a read may complete while the
+// worker is still reporting the previous step to the sink (then the worker
+// picks the frame up itself). Finish is called exactly once, only when no
+// worker task and no write is in progress, so the reactor outlives every
+// task that points to it; OnDone deletes it.
+class TrackReactor final : public grpc::ServerBidiReactor<v1::TrackRequest, v1::TrackResponse> {
+ public:
+  TrackReactor(TrackerServiceImpl* service, std::string caller_site)
+      : service_(service), caller_site_(std::move(caller_site)) {
+    service_->ReactorStarted(this);
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      reading_ = true;
+    }
+    StartRead(&request_);
+  }
+
+  // Finishes with `status` once the in-flight frame (if any) is answered.
+  void Stop(const grpc::Status& status) {
+    std::unique_lock<std::mutex> lock(mu_);
+    RequestFinish(status, lock);
+  }
+
+  void OnReadDone(bool ok) override {
+    std::unique_lock<std::mutex> lock(mu_);
+    reading_ = false;
+    if (finished_) return;
+    if (!ok) {
+      // The client half-closed (or the call broke): end the call cleanly; the
+      // session stays for a resume until CloseStream or the idle timeout.
+      RequestFinish(grpc::Status::OK, lock);
+      return;
+    }
+    if (finish_pending_) {
+      TryFinish(lock);
+      return;
+    }
+    if (busy_) {
+      frame_pending_ = true;
+      return;
+    }
+    busy_ = true;
+    lock.unlock();
+    service_->pool_->Submit([this] { Work(); });
+  }
+
+  void OnWriteDone(bool ok) override {
+    std::unique_lock<std::mutex> lock(mu_);
+    writing_ = false;
+    if (!ok) {
+      RequestFinish(grpc::Status(grpc::StatusCode::CANCELLED, "the reply could not be written"),
+                    lock);
+      return;
+    }
+    if (!finish_pending_ && session_ != nullptr &&
+        service_->registry_->CloseRequested(*session_)) {
+      finish_pending_ = grpc::Status(grpc::StatusCode::ABORTED,
+                                     absl::StrCat("stream_id '", session_->id(), "' was closed"));
+    }
+    if (!finish_pending_ && service_->shutting_down()) {
+      finish_pending_ = grpc::Status(grpc::StatusCode::UNAVAILABLE, "server is shutting down");
+    }
+    if (finish_pending_) {
+      TryFinish(lock);
+      return;
+    }
+    reading_ = true;
+    lock.unlock();
+    StartRead(&request_);
+  }
+
+  void OnCancel() override {
+    std::unique_lock<std::mutex> lock(mu_);
+    cancelled_ = true;
+    RequestFinish(grpc::Status(grpc::StatusCode::CANCELLED, "call cancelled"), lock);
+  }
+
+  void OnDone() override {
+    service_->ReactorDone(this);
+    Unref();
+  }
+
+  // BeginShutdown holds a reference while it stops the reactor, so that
+  // OnDone (which may run before Finish returns) cannot delete it under it.
+  void Ref() { refs_.fetch_add(1, std::memory_order_relaxed); }
+  void Unref() {
+    if (refs_.fetch_sub(1, std::memory_order_acq_rel) == 1) delete this;
+  }
+
+ private:
+  // Runs on the pool.
+  void Work() {
+    for (;;) {
+      grpc::Status fatal;
+      StepRecord step;
+      bool tracked = false;
+      response_.Clear();
+      Handle(&fatal, &step, &tracked);
+      std::unique_lock<std::mutex> lock(mu_);
+      if (!fatal.ok() || cancelled_) {
+        if (tracked) {
+          // The tracker has advanced: the store must see the step even though
+          // the reply cannot be delivered.
+          lock.unlock();
+          service_->sink_->OnStep(step);
+          lock.lock();
+        }
+        busy_ = false;
+        frame_pending_ = false;
+        RequestFinish(fatal.ok() ? grpc::Status(grpc::StatusCode::CANCELLED, "call cancelled")
+                                 : fatal,
+                      lock);
+        return;
+      }
+      writing_ = true;
+      lock.unlock();
+      StartWrite(&response_);
+      // The reply is queued: now the step may go to the sink (blocking is
+      // allowed here, never on a reactor thread).
+      if (tracked) service_->sink_->OnStep(step);
+      lock.lock();
+      if (frame_pending_ && !finish_pending_) {
+        frame_pending_ = false;
+        continue;  // a read completed meanwhile: this task handles it
+      }
+      busy_ = false;
+      TryFinish(lock);
+      return;
+    }
+  }
+
+  // Handles request_, filling response_; a non-OK `fatal` ends the call.
+  void Handle(grpc::Status* fatal, StepRecord* step, bool* tracked) {
+    std::shared_ptr<StreamSession> session;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      session = session_;
+    }
+    if (session == nullptr) {
+      if (!request_.has_open()) {
+        *fatal = ToGrpcStatus(absl::InvalidArgumentError(
+            "the first message of a Track call must be 'open'"));
+        return;
+      }
+      absl::StatusOr<SessionRegistry::Attached> a =
+          service_->registry_->OpenAndAttach(request_.open(), caller_site_);
+      if (!a.ok()) {
+        *fatal = ToGrpcStatus(a.status());
+        return;
+      }
+      {
+        std::lock_guard<std::mutex> lock(mu_);
+        session_ = a->session;
+      }
+      v1::StreamOpened* opened = response_.mutable_opened();
+      opened->set_stream_id(a->session->id());
+      opened->set_resumed(a->resumed);
+      opened->set_last_frame_index(a->session->last_frame_index());
+      opened->set_last_timestamp_us(a->session->last_timestamp_us());
+      opened->set_has_camera(a->session->has_camera());
+      return;
+    }
+    if (request_.has_open()) {
+      *fatal = ToGrpcStatus(absl::InvalidArgumentError(
+          "open: the stream is already open; further messages must be 'frame'"));
+      return;
+    }
+    if (!request_.has_frame()) {
+      *fatal = ToGrpcStatus(absl::InvalidArgumentError("message has neither 'open' nor 'frame'"));
+      return;
+    }
+    const v1::Frame& frame = request_.frame();
+    v1::FrameResult* result = response_.mutable_frame();
+    const auto t0 = std::chrono::steady_clock::now();
+    absl::Status st = session->ProcessFrame(frame, result, &step->result);
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (!st.ok()) {
+      result->Clear();
+      result->set_frame_index(frame.frame_index());
+      result->mutable_error()->set_code(static_cast<int>(st.code()));
+      result->mutable_error()->set_message(std::string(st.message()));
+      service_->metrics_->RecordError(st.code());
+    } else {
+      service_->metrics_->RecordFrame(seconds);
+      step->stream_id = session->id();
+      step->frame_index = frame.frame_index();
+      step->timestamp_us = frame.timestamp_us();
+      *tracked = true;
+    }
+    result->set_step_seconds(seconds);
+  }
+
+  void RequestFinish(const grpc::Status& status, std::unique_lock<std::mutex>& lock) {
+    if (finished_) return;
+    if (!finish_pending_) finish_pending_ = status;
+    TryFinish(lock);
+  }
+
+  // Finishes when nothing but a read is in progress. Unlocks `lock` when it
+  // finishes.
+  void TryFinish(std::unique_lock<std::mutex>& lock) {
+    if (finished_ || !finish_pending_ || busy_ || writing_) return;
+    finished_ = true;
+    const grpc::Status status = *finish_pending_;
+    if (session_ != nullptr) service_->registry_->Detach(session_);
+    if (!status.ok()) {
+      service_->metrics_->RecordError(static_cast<absl::StatusCode>(status.error_code()));
+    }
+    lock.unlock();
+    Finish(status);
+  }
+
+  TrackerServiceImpl* const service_;
+  const std::string caller_site_;
+  v1::TrackRequest request_;
+  v1::TrackResponse response_;
+
+  std::mutex mu_;
+  std::shared_ptr<StreamSession> session_;
+  bool reading_ = false;
+  bool writing_ = false;
+  bool busy_ = false;           // a pool task owns request_/response_
+  bool frame_pending_ = false;  // a read completed while busy_
+  bool cancelled_ = false;
+  bool finished_ = false;
+  std::optional<grpc::Status> finish_pending_;
+  std::atomic<int> refs_{1};
+};
+
+namespace {
+
+// Answers a Track call that failed authentication.
+class RejectedTrack final : public grpc::ServerBidiReactor<v1::TrackRequest, v1::TrackResponse> {
+ public:
+  explicit RejectedTrack(const grpc::Status& status) { Finish(status); }
+  void OnDone() override { delete this; }
+};
+
+}  // namespace
+
+TrackerServiceImpl::TrackerServiceImpl(const ServerOptions& options, SessionRegistry* registry,
+                                       WorkerPool* pool, Metrics* metrics,
+                                       std::shared_ptr<ResultSink> sink)
+    : options_(options),
+      registry_(registry),
+      pool_(pool),
+      metrics_(metrics),
+      sink_(std::move(sink)),
+      start_(std::chrono::steady_clock::now()) {}
+
+absl::StatusOr<std::string> TrackerServiceImpl::Authenticate(
+    const grpc::CallbackServerContext& context) const {
+  if (options_.tokens.empty()) return std::string();
+  const auto& md = context.client_metadata();
+  auto it = md.find("authorization");
+  if (it == md.end()) {
+    return absl::UnauthenticatedError("metadata 'authorization: Bearer <token>' is missing");
+  }
+  const std::string value(it->second.data(), it->second.size());
+  constexpr absl::string_view kBearer = "Bearer ";
+  if (!absl::StartsWith(value, kBearer)) {
+    return absl::UnauthenticatedError("metadata 'authorization' must be 'Bearer <token>'");
+  }
+  auto token = options_.tokens.find(value.substr(kBearer.size()));
+  if (token == options_.tokens.end()) {
+    return absl::UnauthenticatedError("metadata 'authorization': unknown token");
+  }
+  return token->second;
+}
+
+grpc::ServerBidiReactor<v1::TrackRequest, v1::TrackResponse>* TrackerServiceImpl::Track(
+    grpc::CallbackServerContext* context) {
+  absl::StatusOr<std::string> site = Authenticate(*context);
+  if (!site.ok()) {
+    metrics_->RecordError(site.status().code());
+    return new RejectedTrack(ToGrpcStatus(site.status()));
+  }
+  if (shutting_down()) {
+    metrics_->RecordError(absl::StatusCode::kUnavailable);
+    return new RejectedTrack(
+        grpc::Status(grpc::StatusCode::UNAVAILABLE, "server is shutting down"));
+  }
+  return new TrackReactor(this, *std::move(site));
+}
+
+grpc::ServerUnaryReactor* TrackerServiceImpl::FinishUnary(grpc::CallbackServerContext* context,
+                                                          const absl::Status& status) {
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  if (!status.ok()) metrics_->RecordError(status.code());
+  reactor->Finish(ToGrpcStatus(status));
+  return reactor;
+}
+
+grpc::ServerUnaryReactor* TrackerServiceImpl::ListStreams(grpc::CallbackServerContext* context,
+                                                          const v1::ListStreamsRequest*,
+                                                          v1::ListStreamsResponse* response) {
+  absl::StatusOr<std::string> site = Authenticate(*context);
+  if (!site.ok()) return FinishUnary(context, site.status());
+  for (v1::StreamInfo& info : registry_->List(*site)) *response->add_streams() = std::move(info);
+  return FinishUnary(context, absl::OkStatus());
+}
+
+grpc::ServerUnaryReactor* TrackerServiceImpl::DescribeStream(
+    grpc::CallbackServerContext* context, const v1::DescribeStreamRequest* request,
+    v1::StreamInfo* response) {
+  absl::StatusOr<std::string> site = Authenticate(*context);
+  if (!site.ok()) return FinishUnary(context, site.status());
+  absl::StatusOr<v1::StreamInfo> info = registry_->Describe(request->stream_id(), *site);
+  if (info.ok()) *response = *std::move(info);
+  return FinishUnary(context, info.status());
+}
+
+grpc::ServerUnaryReactor* TrackerServiceImpl::CloseStream(grpc::CallbackServerContext* context,
+                                                          const v1::CloseStreamRequest* request,
+                                                          v1::CloseStreamResponse* response) {
+  absl::StatusOr<std::string> site = Authenticate(*context);
+  if (!site.ok()) return FinishUnary(context, site.status());
+  absl::StatusOr<v1::StreamInfo> info = registry_->Close(request->stream_id(), *site);
+  if (info.ok()) *response->mutable_stream() = *std::move(info);
+  return FinishUnary(context, info.status());
+}
+
+grpc::ServerUnaryReactor* TrackerServiceImpl::GetServerStatus(
+    grpc::CallbackServerContext* context, const v1::GetServerStatusRequest*,
+    v1::ServerStatus* response) {
+  absl::StatusOr<std::string> site = Authenticate(*context);
+  if (!site.ok()) return FinishUnary(context, site.status());
+  response->set_site(options_.site);
+  response->set_version("moana 0.1.0");
+  response->set_uptime_seconds(std::chrono::duration_cast<std::chrono::seconds>(
+                                   std::chrono::steady_clock::now() - start_)
+                                   .count());
+  response->set_open_streams(registry_->open_count());
+  response->set_attached_streams(registry_->attached_count());
+  response->set_max_streams(options_.max_streams);
+  response->set_max_frame_bytes(options_.max_frame_bytes);
+  response->set_max_detections(options_.max_detections);
+  response->set_worker_threads(pool_->threads());
+  response->set_frames_total(metrics_->frames_total());
+  response->set_shutting_down(shutting_down());
+  return FinishUnary(context, absl::OkStatus());
+}
+
+grpc::ServerUnaryReactor* TrackerServiceImpl::GetMetrics(grpc::CallbackServerContext* context,
+                                                         const v1::GetMetricsRequest*,
+                                                         v1::GetMetricsResponse* response) {
+  absl::StatusOr<std::string> site = Authenticate(*context);
+  if (!site.ok()) return FinishUnary(context, site.status());
+  response->set_prometheus_text(RenderMetrics());
+  return FinishUnary(context, absl::OkStatus());
+}
+
+grpc::ServerUnaryReactor* TrackerServiceImpl::QueryTrajectories(
+    grpc::CallbackServerContext* context, const v1::QueryTrajectoriesRequest*,
+    v1::QueryTrajectoriesResponse*) {
+  absl::StatusOr<std::string> site = Authenticate(*context);
+  if (!site.ok()) return FinishUnary(context, site.status());
+  return FinishUnary(context, absl::UnimplementedError(
+                                  "QueryTrajectories: no trajectory store is configured yet"));
+}
+
+std::string TrackerServiceImpl::RenderMetrics() const {
+  return metrics_->RenderPrometheus(registry_->open_count(), registry_->attached_count());
+}
+
+void TrackerServiceImpl::BeginShutdown() {
+  shutting_down_.store(true);
+  registry_->SetShuttingDown();
+  std::vector<TrackReactor*> live;
+  {
+    std::lock_guard<std::mutex> lock(reactors_mu_);
+    for (TrackReactor* r : reactors_) {
+      r->Ref();
+      live.push_back(r);
+    }
+  }
+  for (TrackReactor* r : live) {
+    r->Stop(grpc::Status(grpc::StatusCode::UNAVAILABLE, "server is shutting down"));
+    r->Unref();
+  }
+}
+
+bool TrackerServiceImpl::WaitForReactors(std::chrono::milliseconds timeout) {
+  std::unique_lock<std::mutex> lock(reactors_mu_);
+  return reactors_cv_.wait_for(lock, timeout, [this] { return reactors_.empty(); });
+}
+
+void TrackerServiceImpl::ReactorStarted(TrackReactor* r) {
+  std::lock_guard<std::mutex> lock(reactors_mu_);
+  reactors_.insert(r);
+}
+
+void TrackerServiceImpl::ReactorDone(TrackReactor* r) {
+  std::lock_guard<std::mutex> lock(reactors_mu_);
+  reactors_.erase(r);
+  reactors_cv_.notify_all();
+}
+
+}  // namespace moana::server

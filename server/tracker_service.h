@@ -1,0 +1,94 @@
+// The gRPC service moana.v1.TrackerService on the callback API. Handlers
+// authenticate, call the session registry and convert the status once
+// (ToGrpcStatus); the Track stream's reactor hands every message to the
+// worker pool, so no tracking runs on a gRPC thread.
+//
+// Track protocol per stream: one read, then the work on the pool, then one
+// write, then the next read: at most one operation in flight, and the reply
+// for frame k is written before frame k+1 is read.
+//
+// Used through MoanaServer (moana_server.h); exposed for tests only.
+#ifndef MOANA_SERVER_TRACKER_SERVICE_H_
+#define MOANA_SERVER_TRACKER_SERVICE_H_
+
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <memory>
+#include <mutex>
+#include <set>
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "moana/v1/tracker.grpc.pb.h"
+#include "server/metrics.h"
+#include "server/result_sink.h"
+#include "server/server_options.h"
+#include "server/stream_session.h"
+#include "server/worker_pool.h"
+
+namespace moana::server {
+
+class TrackReactor;
+
+class TrackerServiceImpl final : public v1::TrackerService::CallbackService {
+ public:
+  TrackerServiceImpl(const ServerOptions& options, SessionRegistry* registry, WorkerPool* pool,
+                     Metrics* metrics, std::shared_ptr<ResultSink> sink);
+
+  grpc::ServerBidiReactor<v1::TrackRequest, v1::TrackResponse>* Track(
+      grpc::CallbackServerContext* context) override;
+  grpc::ServerUnaryReactor* ListStreams(grpc::CallbackServerContext* context,
+                                        const v1::ListStreamsRequest* request,
+                                        v1::ListStreamsResponse* response) override;
+  grpc::ServerUnaryReactor* DescribeStream(grpc::CallbackServerContext* context,
+                                           const v1::DescribeStreamRequest* request,
+                                           v1::StreamInfo* response) override;
+  grpc::ServerUnaryReactor* CloseStream(grpc::CallbackServerContext* context,
+                                        const v1::CloseStreamRequest* request,
+                                        v1::CloseStreamResponse* response) override;
+  grpc::ServerUnaryReactor* GetServerStatus(grpc::CallbackServerContext* context,
+                                            const v1::GetServerStatusRequest* request,
+                                            v1::ServerStatus* response) override;
+  grpc::ServerUnaryReactor* GetMetrics(grpc::CallbackServerContext* context,
+                                       const v1::GetMetricsRequest* request,
+                                       v1::GetMetricsResponse* response) override;
+  grpc::ServerUnaryReactor* QueryTrajectories(grpc::CallbackServerContext* context,
+                                              const v1::QueryTrajectoriesRequest* request,
+                                              v1::QueryTrajectoriesResponse* response) override;
+
+  // The caller's site from "authorization: Bearer <token>": empty when the
+  // server has no tokens; UNAUTHENTICATED when the token is missing or unknown.
+  absl::StatusOr<std::string> Authenticate(const grpc::CallbackServerContext& context) const;
+
+  // Refuses new streams and finishes every Track call (UNAVAILABLE) once its
+  // in-flight frame has been answered.
+  void BeginShutdown();
+  // Waits until every Track reactor is done; false on timeout.
+  bool WaitForReactors(std::chrono::milliseconds timeout);
+  bool shutting_down() const { return shutting_down_.load(); }
+  std::string RenderMetrics() const;
+
+ private:
+  friend class TrackReactor;
+  void ReactorStarted(TrackReactor* r);
+  void ReactorDone(TrackReactor* r);
+  grpc::ServerUnaryReactor* FinishUnary(grpc::CallbackServerContext* context,
+                                        const absl::Status& status);
+
+  const ServerOptions options_;
+  SessionRegistry* registry_;
+  WorkerPool* pool_;
+  Metrics* metrics_;
+  std::shared_ptr<ResultSink> sink_;
+  const std::chrono::steady_clock::time_point start_;
+  std::atomic<bool> shutting_down_{false};
+
+  std::mutex reactors_mu_;
+  std::condition_variable reactors_cv_;
+  std::set<TrackReactor*> reactors_;
+};
+
+}  // namespace moana::server
+
+#endif  // MOANA_SERVER_TRACKER_SERVICE_H_

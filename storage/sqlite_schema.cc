@@ -1,0 +1,75 @@
+#include "storage/sqlite_schema.h"
+
+namespace moana::storage::internal {
+namespace {
+
+// Version 1.
+//  - streams: stream_key is the compact integer every other table refers to.
+//  - points: clustered on (stream, ts_us, track_id) (WITHOUT ROWID), which is
+//    both the query order and the paging cursor. No second index: a whole
+//    track is read as the time range [first_seen, last_seen] of its summary,
+//    which keeps inserts at one b-tree write per point. flags bit 0:
+//    interpolated.
+//  - tracks: one summary per (stream, track_id); tracks_by_last_seen serves
+//    retention.
+//  - galleries: every stored appearance model, by (stream, track, time).
+//  - snapshots: the newest per stream only.
+constexpr const char kV1[] = R"sql(
+CREATE TABLE streams(
+  stream_key INTEGER PRIMARY KEY,
+  stream_id TEXT NOT NULL UNIQUE,
+  site TEXT NOT NULL,
+  camera_id TEXT NOT NULL,
+  calibration TEXT NOT NULL,
+  options BLOB NOT NULL,
+  frame_rate_hz REAL NOT NULL,
+  image_width INTEGER NOT NULL,
+  image_height INTEGER NOT NULL,
+  opened_at_us INTEGER NOT NULL,
+  closed_at_us INTEGER);
+CREATE INDEX streams_by_site ON streams(site, stream_key);
+CREATE TABLE points(
+  stream INTEGER NOT NULL,
+  ts_us INTEGER NOT NULL,
+  track_id INTEGER NOT NULL,
+  frame INTEGER NOT NULL,
+  box_left REAL NOT NULL,
+  box_top REAL NOT NULL,
+  box_width REAL NOT NULL,
+  box_height REAL NOT NULL,
+  ground_x REAL NOT NULL,
+  ground_y REAL NOT NULL,
+  confidence REAL NOT NULL,
+  flags INTEGER NOT NULL,
+  PRIMARY KEY(stream, ts_us, track_id)) WITHOUT ROWID;
+CREATE TABLE tracks(
+  stream INTEGER NOT NULL,
+  track_id INTEGER NOT NULL,
+  first_seen_us INTEGER NOT NULL,
+  last_seen_us INTEGER NOT NULL,
+  state INTEGER NOT NULL,
+  length INTEGER NOT NULL,
+  PRIMARY KEY(stream, track_id));
+CREATE INDEX tracks_by_last_seen ON tracks(stream, last_seen_us);
+CREATE TABLE galleries(
+  stream INTEGER NOT NULL,
+  track_id INTEGER NOT NULL,
+  updated_at_us INTEGER NOT NULL,
+  format_version INTEGER NOT NULL,
+  model BLOB NOT NULL,
+  PRIMARY KEY(stream, track_id, updated_at_us));
+CREATE INDEX galleries_by_time ON galleries(stream, updated_at_us);
+CREATE TABLE snapshots(
+  stream INTEGER PRIMARY KEY,
+  last_frame_index INTEGER NOT NULL,
+  created_at_us INTEGER NOT NULL,
+  blob BLOB NOT NULL);
+)sql";
+
+constexpr const char* const kAll[] = {kV1};
+
+}  // namespace
+
+absl::Span<const char* const> Migrations() { return absl::MakeConstSpan(kAll); }
+
+}  // namespace moana::storage::internal

@@ -1,0 +1,1596 @@
+#include "storage/sqlite_track_store.h"
+
+#include <algorithm>
+#include <cmath>
+#include <condition_variable>
+#include <cstring>
+#include <deque>
+#include <limits>
+#include <mutex>
+#include <thread>
+#include <utility>
+#include <vector>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/container/flat_hash_map.h"
+#include "absl/container/flat_hash_set.h"
+#include "absl/strings/escaping.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
+#include "absl/synchronization/mutex.h"
+#include "core/common/logging.h"
+#include "core/common/status_macros.h"
+#include "storage/sqlite_connection.h"
+#include "storage/sqlite_schema.h"
+
+namespace moana::storage {
+
+using internal::Connection;
+using internal::Statement;
+using internal::StatementResetter;
+
+namespace {
+
+constexpr int64_t kMinI64 = std::numeric_limits<int64_t>::min();
+constexpr int64_t kMaxI64 = std::numeric_limits<int64_t>::max();
+constexpr int kFlagInterpolated = 1;
+constexpr size_t kMaxStreamIdBytes = 256;
+constexpr size_t kMaxFailuresKept = 1024;
+
+bool Finite(double v) { return std::isfinite(v); }
+
+absl::Status CheckStreamId(absl::string_view id, absl::string_view field) {
+  if (id.empty()) return absl::InvalidArgumentError(absl::StrCat(field, " is empty"));
+  if (id.size() > kMaxStreamIdBytes) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, " has ", id.size(), " bytes (at most ", kMaxStreamIdBytes, ")"));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status CheckPoint(const PointRecord& p, size_t index) {
+  auto bad = [&](absl::string_view field) {
+    return absl::InvalidArgumentError(absl::StrCat("points[", index, "].", field,
+                                                   " is not finite"));
+  };
+  if (p.track_id <= 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("points[", index, "].track_id is ", p.track_id, " (must be > 0)"));
+  }
+  if (!Finite(p.box.left)) return bad("box.left");
+  if (!Finite(p.box.top)) return bad("box.top");
+  if (!Finite(p.box.width)) return bad("box.width");
+  if (!Finite(p.box.height)) return bad("box.height");
+  if (!Finite(p.ground_x_m)) return bad("ground_x_m");
+  if (!Finite(p.ground_y_m)) return bad("ground_y_m");
+  if (!Finite(p.confidence)) return bad("confidence");
+  return absl::OkStatus();
+}
+
+// Even-odd rule (crossing number) on the ground plane.
+bool InsidePolygon(const std::vector<GroundVertex>& poly, double x, double y) {
+  bool inside = false;
+  for (size_t i = 0, j = poly.size() - 1; i < poly.size(); j = i++) {
+    const double xi = poly[i].x_m, yi = poly[i].y_m, xj = poly[j].x_m, yj = poly[j].y_m;
+    if ((yi > y) != (yj > y) && x < (xj - xi) * (y - yi) / (yj - yi) + xi) inside = !inside;
+  }
+  return inside;
+}
+
+uint64_t Fnv1a(absl::string_view s) {
+  uint64_t h = 1469598103934665603ull;
+  for (unsigned char c : s) {
+    h ^= c;
+    h *= 1099511628211ull;
+  }
+  return h;
+}
+
+// A digest of the filters of a query (not of its page size or token), so that
+// a token is not used with another query by mistake.
+uint64_t QueryFingerprint(const PointQuery& q) {
+  std::vector<std::string> ids = q.stream_ids;
+  std::sort(ids.begin(), ids.end());
+  std::string text = absl::StrCat(absl::StrJoin(ids, "\x1f"), "|", q.site, "|", q.start_us, "|",
+                                  q.end_us, "|");
+  if (q.rect) {
+    absl::StrAppend(&text, q.rect->min_x_m, ",", q.rect->min_y_m, ",", q.rect->max_x_m, ",",
+                    q.rect->max_y_m);
+  }
+  absl::StrAppend(&text, "|");
+  for (const GroundVertex& v : q.polygon) absl::StrAppend(&text, v.x_m, ",", v.y_m, ";");
+  absl::StrAppend(&text, "|", q.track_id ? *q.track_id : 0);
+  return Fnv1a(text);
+}
+
+struct Cursor {
+  int64_t ts_us = 0;
+  int64_t stream_key = 0;
+  int64_t track_id = 0;
+};
+
+std::string EncodeToken(const Cursor& c, uint64_t fingerprint) {
+  return absl::WebSafeBase64Escape(
+      absl::StrCat("v1:", c.ts_us, ":", c.stream_key, ":", c.track_id, ":", fingerprint));
+}
+
+absl::StatusOr<Cursor> DecodeToken(const std::string& token, uint64_t fingerprint) {
+  std::string raw;
+  const absl::Status bad = absl::InvalidArgumentError(
+      absl::StrCat("page_token \"", token, "\" is not a token of this store"));
+  if (!absl::WebSafeBase64Unescape(token, &raw)) return bad;
+  std::vector<std::string> parts = absl::StrSplit(raw, ':');
+  Cursor c;
+  uint64_t fp = 0;
+  if (parts.size() != 5 || parts[0] != "v1" || !absl::SimpleAtoi(parts[1], &c.ts_us) ||
+      !absl::SimpleAtoi(parts[2], &c.stream_key) || !absl::SimpleAtoi(parts[3], &c.track_id) ||
+      !absl::SimpleAtoi(parts[4], &fp)) {
+    return bad;
+  }
+  if (fp != fingerprint) {
+    return absl::InvalidArgumentError(
+        "page_token belongs to a query with other filters (streams, site, window, region or "
+        "track)");
+  }
+  return c;
+}
+
+void ReadPoint(const Statement& s, PointRecord* p) {
+  p->timestamp_us = s.ColumnInt64(0);
+  p->track_id = s.ColumnInt64(1);
+  p->frame_index = s.ColumnInt64(2);
+  p->box.left = s.ColumnDouble(3);
+  p->box.top = s.ColumnDouble(4);
+  p->box.width = s.ColumnDouble(5);
+  p->box.height = s.ColumnDouble(6);
+  p->ground_x_m = s.ColumnDouble(7);
+  p->ground_y_m = s.ColumnDouble(8);
+  p->confidence = s.ColumnDouble(9);
+  p->interpolated = (s.ColumnInt64(10) & kFlagInterpolated) != 0;
+}
+
+constexpr const char kPointColumns[] =
+    "ts_us, track_id, frame, box_left, box_top, box_width, box_height, ground_x, ground_y, "
+    "confidence, flags";
+
+TrackInfo ReadTrack(const Statement& s, absl::string_view stream_id) {
+  TrackInfo t;
+  t.stream_id = std::string(stream_id);
+  t.track_id = s.ColumnInt64(0);
+  t.first_seen_us = s.ColumnInt64(1);
+  t.last_seen_us = s.ColumnInt64(2);
+  t.state = static_cast<TrackState>(s.ColumnInt64(3));
+  t.length = s.ColumnInt64(4);
+  return t;
+}
+
+StreamInfo ReadStream(const Statement& s) {
+  // Columns: stream_id, site, camera_id, calibration, options, frame_rate_hz,
+  // image_width, image_height, opened_at_us, closed_at_us.
+  StreamInfo info;
+  info.stream_id = s.ColumnText(0);
+  info.site = s.ColumnText(1);
+  info.camera_id = s.ColumnText(2);
+  info.calibration = s.ColumnText(3);
+  info.options = s.ColumnBlob(4);
+  info.frame_rate_hz = s.ColumnDouble(5);
+  info.image_width = static_cast<int32_t>(s.ColumnInt64(6));
+  info.image_height = static_cast<int32_t>(s.ColumnInt64(7));
+  info.opened_at_us = s.ColumnInt64(8);
+  if (!s.ColumnIsNull(9)) info.closed_at_us = s.ColumnInt64(9);
+  return info;
+}
+
+constexpr const char kStreamColumns[] =
+    "stream_id, site, camera_id, calibration, options, frame_rate_hz, image_width, "
+    "image_height, opened_at_us, closed_at_us";
+
+// One queued write.
+struct Op {
+  enum class Kind { kOpenStream, kCloseStream, kPoints, kTrackState, kGallery, kSnapshot };
+  Kind kind = Kind::kPoints;
+  Ticket ticket = 0;
+  std::string stream_id;
+  StreamInfo info;
+  std::vector<PointRecord> points;
+  int64_t track_id = 0;
+  TrackState state = TrackState::kActive;
+  int64_t timestamp_us = 0;
+  GalleryEntry gallery;
+  SnapshotRecord snapshot;
+};
+
+struct Failure {
+  Ticket lo = 0;  // inclusive range of tickets
+  Ticket hi = 0;
+  absl::Status status;
+};
+
+}  // namespace
+
+absl::Status SqliteTrackStoreOptions::Validate() const {
+  auto bad = [](absl::string_view field, auto value, absl::string_view want) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("SqliteTrackStoreOptions.", field, " is ", value, " (", want, ")"));
+  };
+  if (path.empty()) return absl::InvalidArgumentError("SqliteTrackStoreOptions.path is empty");
+  if (max_queue_points < 1) return bad("max_queue_points", max_queue_points, "must be >= 1");
+  if (max_queue_items < 1) return bad("max_queue_items", max_queue_items, "must be >= 1");
+  if (enqueue_wait < absl::ZeroDuration()) {
+    return bad("enqueue_wait", absl::FormatDuration(enqueue_wait), "must be >= 0");
+  }
+  if (batch_max_points < 1) return bad("batch_max_points", batch_max_points, "must be >= 1");
+  if (batch_max_items < 1) return bad("batch_max_items", batch_max_items, "must be >= 1");
+  if (batch_max_delay < absl::ZeroDuration()) {
+    return bad("batch_max_delay", absl::FormatDuration(batch_max_delay), "must be >= 0");
+  }
+  if (max_batch_attempts < 1) return bad("max_batch_attempts", max_batch_attempts, "must be >= 1");
+  if (retry_backoff < absl::ZeroDuration()) {
+    return bad("retry_backoff", absl::FormatDuration(retry_backoff), "must be >= 0");
+  }
+  if (read_connections < 1 || read_connections > 64) {
+    return bad("read_connections", read_connections, "must be in 1..64");
+  }
+  if (busy_timeout < absl::ZeroDuration()) {
+    return bad("busy_timeout", absl::FormatDuration(busy_timeout), "must be >= 0");
+  }
+  if (cache_size_kib < 0) return bad("cache_size_kib", cache_size_kib, "must be >= 0");
+  if (retention < absl::ZeroDuration()) {
+    return bad("retention", absl::FormatDuration(retention), "must be >= 0");
+  }
+  if (retention_interval <= absl::ZeroDuration()) {
+    return bad("retention_interval", absl::FormatDuration(retention_interval), "must be > 0");
+  }
+  if (retention_batch_rows < 1) {
+    return bad("retention_batch_rows", retention_batch_rows, "must be >= 1");
+  }
+  if (max_page_count < 0) return bad("max_page_count", max_page_count, "must be >= 0");
+  return absl::OkStatus();
+}
+
+class SqliteTrackStore::Impl {
+ public:
+  explicit Impl(const SqliteTrackStoreOptions& options)
+      : options_(options), memory_(options.path == ":memory:") {}
+  ~Impl() { (void)Close(absl::Now() + absl::Seconds(10)); }
+
+  absl::Status Init();
+
+  absl::StatusOr<Ticket> Enqueue(Op op, size_t weight);
+  absl::Status WaitDurable(Ticket ticket, absl::Time deadline);
+  absl::Status Flush(absl::Time deadline);
+  absl::Status Close(absl::Time deadline);
+  Ticket durable_through() const {
+    absl::MutexLock l(&mu_);
+    return durable_through_;
+  }
+  absl::StatusOr<int64_t> DurableFrameIndex(absl::string_view stream_id) const;
+  StoreHealth health() const;
+  bool IsKnownStream(absl::string_view id) const {
+    absl::MutexLock l(&mu_);
+    return known_streams_.contains(id);
+  }
+  absl::StatusOr<int64_t> RunRetention(absl::Time deadline);
+
+  // Queries.
+  absl::StatusOr<PointPage> QueryPoints(const PointQuery& query);
+  absl::StatusOr<std::vector<PointRecord>> GetTrackPoints(absl::string_view stream_id,
+                                                          int64_t track_id);
+  absl::StatusOr<TrackInfo> GetTrack(absl::string_view stream_id, int64_t track_id);
+  absl::StatusOr<std::vector<TrackInfo>> TracksActiveAt(absl::string_view stream_id,
+                                                        int64_t timestamp_us);
+  absl::StatusOr<std::vector<GalleryEntry>> GetGallery(absl::string_view stream_id,
+                                                       int64_t track_id);
+  absl::StatusOr<std::vector<StreamInfo>> ListStreams(absl::string_view site);
+  absl::StatusOr<StreamInfo> GetStream(absl::string_view stream_id);
+  absl::StatusOr<SnapshotRecord> LatestSnapshot(absl::string_view stream_id);
+  absl::StatusOr<int64_t> DatabaseBytes();
+
+  const SqliteTrackStoreOptions& options() const { return options_; }
+
+ private:
+  // A borrowed query connection; returned to the pool (or the writer lock
+  // released, for :memory:) when destroyed.
+  class Lease {
+   public:
+    Lease(Impl* impl, Connection* conn, std::unique_lock<std::mutex> memory_lock)
+        : impl_(impl), conn_(conn), memory_lock_(std::move(memory_lock)) {}
+    Lease(Lease&& o) noexcept
+        : impl_(o.impl_), conn_(o.conn_), memory_lock_(std::move(o.memory_lock_)) {
+      o.conn_ = nullptr;
+    }
+    Lease& operator=(Lease&&) = delete;
+    ~Lease() {
+      if (conn_ != nullptr && !impl_->memory_) impl_->ReturnReader(conn_);
+    }
+    Connection* operator->() const { return conn_; }
+    Connection* get() const { return conn_; }
+
+   private:
+    Impl* impl_;
+    Connection* conn_;
+    std::unique_lock<std::mutex> memory_lock_;
+  };
+
+  absl::Status CheckAndMigrate();
+  absl::Status ConfigureWriter();
+  absl::StatusOr<Lease> Borrow();
+  void ReturnReader(Connection* conn);
+  std::unique_lock<std::mutex> LockWriterDb() {
+    return memory_ ? std::unique_lock<std::mutex>(memory_db_mu_) : std::unique_lock<std::mutex>();
+  }
+  // The stream's key as the query connection sees it; NOT_FOUND when absent.
+  absl::StatusOr<int64_t> LookupKey(Connection* conn, absl::string_view stream_id);
+
+  // Writer thread.
+  void WriterLoop();
+  void CommitBatch(std::vector<Op>& batch);
+  absl::Status ApplyBatch(std::vector<Op>& batch,
+                          std::vector<std::pair<Ticket, absl::Status>>* op_errors,
+                          absl::flat_hash_map<std::string, int64_t>* frames, int64_t* points);
+  absl::Status ApplyOp(Op& op, std::vector<std::pair<Ticket, absl::Status>>* op_errors,
+                       absl::flat_hash_map<std::string, int64_t>* frames, int64_t* points,
+                       absl::flat_hash_map<std::pair<int64_t, int64_t>, TrackInfo>* agg);
+  absl::Status WriteTrackSummaries(
+      absl::flat_hash_map<std::pair<int64_t, int64_t>, TrackInfo>* agg);
+  absl::Status LoadStreamKeys();
+  void RetentionStep();
+  absl::StatusOr<int64_t> DeleteOldRows(int table, int64_t stream_key, int64_t cutoff_us);
+  bool RetentionDueLocked() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void RecordErrorLocked(const absl::Status& s) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  absl::Status FailureSinceLocked(Ticket after, Ticket through) const
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  absl::Time Clock() const { return options_.clock ? options_.clock() : absl::Now(); }
+
+  const SqliteTrackStoreOptions options_;
+  const bool memory_;
+
+  std::unique_ptr<Connection> writer_;  // used by the writer thread (and Init)
+  std::mutex memory_db_mu_;              // :memory: only: serializes writer_ users
+
+  std::mutex pool_mu_;
+  std::condition_variable pool_cv_;
+  std::vector<std::unique_ptr<Connection>> readers_;  // owned, all of them
+  std::vector<Connection*> free_readers_;
+  bool readers_closed_ = false;
+
+  // Writer-thread state.
+  absl::flat_hash_map<std::string, int64_t> stream_keys_;
+  struct RetentionWork {
+    int table = 0;  // 0 points, 1 galleries, 2 tracks
+    int64_t stream_key = 0;
+  };
+  std::vector<RetentionWork> retention_work_;
+  size_t retention_next_ = 0;
+  int64_t retention_cutoff_us_ = 0;
+  int64_t retention_pass_deleted_ = 0;
+
+  std::thread writer_thread_;
+
+  mutable absl::Mutex mu_;
+  absl::CondVar work_cv_;     // writer: work arrived / flush / stop
+  absl::CondVar room_cv_;     // producers: room in the queue
+  absl::CondVar durable_cv_;  // waiters: durable_through_ advanced, retention pass done
+  std::deque<Op> queue_ ABSL_GUARDED_BY(mu_);
+  int64_t queued_points_ ABSL_GUARDED_BY(mu_) = 0;
+  Ticket next_ticket_ ABSL_GUARDED_BY(mu_) = 0;  // last issued
+  Ticket durable_through_ ABSL_GUARDED_BY(mu_) = 0;
+  Ticket flush_through_ ABSL_GUARDED_BY(mu_) = 0;
+  Ticket flush_reported_through_ ABSL_GUARDED_BY(mu_) = 0;
+  bool accepting_ ABSL_GUARDED_BY(mu_) = false;
+  bool stop_ ABSL_GUARDED_BY(mu_) = false;
+  bool closed_ ABSL_GUARDED_BY(mu_) = false;
+  absl::Status close_status_ ABSL_GUARDED_BY(mu_);
+  absl::Time close_deadline_ ABSL_GUARDED_BY(mu_) = absl::InfiniteFuture();
+  absl::flat_hash_set<std::string> known_streams_ ABSL_GUARDED_BY(mu_);
+  absl::flat_hash_map<std::string, int64_t> durable_frame_ ABSL_GUARDED_BY(mu_);
+  std::deque<Failure> failures_ ABSL_GUARDED_BY(mu_);
+  StoreHealth health_ ABSL_GUARDED_BY(mu_);
+  bool retention_requested_ ABSL_GUARDED_BY(mu_) = false;
+  bool retention_active_ ABSL_GUARDED_BY(mu_) = false;
+  int64_t retention_passes_started_ ABSL_GUARDED_BY(mu_) = 0;
+  int64_t retention_passes_done_ ABSL_GUARDED_BY(mu_) = 0;
+  int64_t retention_last_deleted_ ABSL_GUARDED_BY(mu_) = 0;
+  absl::Time next_retention_ ABSL_GUARDED_BY(mu_) = absl::InfiniteFuture();
+};
+
+// ---------------------------------------------------------------------------
+// Opening.
+
+absl::Status SqliteTrackStore::Impl::Init() {
+  if (static_cast<size_t>(kSchemaVersion) != internal::Migrations().size()) {
+    return absl::InternalError("kSchemaVersion does not match the number of migrations");
+  }
+  MOANA_ASSIGN_OR_RETURN(writer_, Connection::Open(options_.path,
+                                                   Connection::Mode::kReadWriteCreate,
+                                                   options_.busy_timeout));
+  MOANA_RETURN_IF_ERROR(CheckAndMigrate());
+  MOANA_RETURN_IF_ERROR(ConfigureWriter());
+  MOANA_RETURN_IF_ERROR(LoadStreamKeys());
+  if (!memory_) {
+    for (int i = 0; i < options_.read_connections; ++i) {
+      MOANA_ASSIGN_OR_RETURN(std::unique_ptr<Connection> reader,
+                             Connection::Open(options_.path, Connection::Mode::kReadOnly,
+                                              options_.busy_timeout));
+      MOANA_RETURN_IF_ERROR(reader->Execute(absl::StrCat(
+          "PRAGMA query_only = ON; PRAGMA cache_size = -", options_.cache_size_kib, ";")));
+      free_readers_.push_back(reader.get());
+      readers_.push_back(std::move(reader));
+    }
+  }
+  {
+    absl::MutexLock l(&mu_);
+    for (const auto& [id, key] : stream_keys_) known_streams_.insert(id);
+    accepting_ = true;
+    if (options_.retention > absl::ZeroDuration()) {
+      next_retention_ = absl::Now() + options_.retention_interval;
+    }
+  }
+  writer_thread_ = std::thread([this] { WriterLoop(); });
+  return absl::OkStatus();
+}
+
+absl::Status SqliteTrackStore::Impl::CheckAndMigrate() {
+  Connection& db = *writer_;
+  // The first read of the file: a file that is not a database fails here.
+  MOANA_ASSIGN_OR_RETURN(int64_t app_id, db.QueryInt64("PRAGMA application_id"));
+  MOANA_ASSIGN_OR_RETURN(int64_t version, db.QueryInt64("PRAGMA user_version"));
+  if (app_id == 0 && version == 0) {
+    MOANA_ASSIGN_OR_RETURN(Statement * s,
+                           db.Cached("SELECT name FROM sqlite_master WHERE type = 'table' "
+                                     "ORDER BY name"));
+    StatementResetter reset(s);
+    std::vector<std::string> tables;
+    for (;;) {
+      MOANA_ASSIGN_OR_RETURN(bool row, s->Step());
+      if (!row) break;
+      tables.push_back(s->ColumnText(0));
+    }
+    if (!tables.empty()) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          options_.path, ": not a moana track database: it has tables (",
+          absl::StrJoin(tables, ", "), ") but no moana application_id and schema version 0"));
+    }
+  } else if (app_id != kApplicationId) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        options_.path, ": not a moana track database: application_id is ", app_id,
+        " (expected ", kApplicationId, "), user_version ", version));
+  } else if (version > kSchemaVersion) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        options_.path, ": database schema version ", version,
+        " is newer than this build supports (", kSchemaVersion,
+        "); open it with a newer moana-server"));
+  } else if (version < 0) {
+    return absl::FailedPreconditionError(
+        absl::StrCat(options_.path, ": invalid schema version ", version));
+  }
+  // WAL first, so that the migrations are already journaled that way.
+  if (!memory_) {
+    MOANA_ASSIGN_OR_RETURN(Statement * s, db.Cached("PRAGMA journal_mode = WAL"));
+    StatementResetter reset(s);
+    MOANA_ASSIGN_OR_RETURN(bool row, s->Step());
+    const std::string mode = row ? s->ColumnText(0) : "";
+    if (mode != "wal") {
+      return absl::FailedPreconditionError(absl::StrCat(
+          options_.path, ": cannot switch the database to WAL mode (journal_mode is \"", mode,
+          "\"); is the folder on a file system without shared memory?"));
+    }
+  }
+  const auto migrations = internal::Migrations();
+  for (int64_t v = version + 1; v <= kSchemaVersion; ++v) {
+    MOANA_RETURN_IF_ERROR(db.Execute("BEGIN IMMEDIATE"));
+    absl::Status s = db.Execute(migrations[v - 1]);
+    if (s.ok()) {
+      s = db.Execute(absl::StrCat("PRAGMA application_id = ", kApplicationId,
+                                  "; PRAGMA user_version = ", v, ";"));
+    }
+    if (s.ok()) s = db.Execute("COMMIT");
+    if (!s.ok()) {
+      (void)db.Execute("ROLLBACK");
+      return absl::Status(s.code(), absl::StrCat("migrating to schema version ", v, ": ",
+                                                 s.message()));
+    }
+    MOANA_LOG(INFO) << options_.path << ": schema migrated to version " << v;
+  }
+  return absl::OkStatus();
+}
+
+absl::Status SqliteTrackStore::Impl::ConfigureWriter() {
+  std::string sql = absl::StrCat("PRAGMA synchronous = NORMAL; PRAGMA temp_store = MEMORY; "
+                                 "PRAGMA cache_size = -",
+                                 options_.cache_size_kib, ";");
+  if (options_.max_page_count > 0) {
+    absl::StrAppend(&sql, "PRAGMA max_page_count = ", options_.max_page_count, ";");
+  }
+  return writer_->Execute(sql);
+}
+
+absl::Status SqliteTrackStore::Impl::LoadStreamKeys() {
+  stream_keys_.clear();
+  MOANA_ASSIGN_OR_RETURN(Statement * s,
+                         writer_->Cached("SELECT stream_id, stream_key FROM streams"));
+  StatementResetter reset(s);
+  for (;;) {
+    MOANA_ASSIGN_OR_RETURN(bool row, s->Step());
+    if (!row) break;
+    stream_keys_[s->ColumnText(0)] = s->ColumnInt64(1);
+  }
+  return absl::OkStatus();
+}
+
+// ---------------------------------------------------------------------------
+// Queue.
+
+absl::StatusOr<Ticket> SqliteTrackStore::Impl::Enqueue(Op op, size_t weight) {
+  absl::MutexLock l(&mu_);
+  if (!accepting_) {
+    return absl::UnavailableError(absl::StrCat(options_.path, ": the track store is closed"));
+  }
+  if (op.kind != Op::Kind::kOpenStream && !known_streams_.contains(op.stream_id)) {
+    return absl::NotFoundError(absl::StrCat("stream_id \"", op.stream_id,
+                                            "\" is not open in the track store"));
+  }
+  const int64_t w = static_cast<int64_t>(weight);
+  auto has_room = [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    // An oversized write is admitted into an empty queue, so it is never
+    // refused for good.
+    return queue_.empty() ||
+           (static_cast<int64_t>(queue_.size()) < options_.max_queue_items &&
+            queued_points_ + w <= options_.max_queue_points);
+  };
+  if (!has_room() && options_.enqueue_wait > absl::ZeroDuration()) {
+    const absl::Time deadline = absl::Now() + options_.enqueue_wait;
+    while (!has_room() && accepting_ && absl::Now() < deadline) {
+      room_cv_.WaitWithDeadline(&mu_, deadline);
+    }
+    if (!accepting_) {
+      return absl::UnavailableError(absl::StrCat(options_.path, ": the track store is closed"));
+    }
+  }
+  if (!has_room()) {
+    ++health_.rejected_full;
+    std::string why = absl::StrCat(options_.path, ": the write queue is full (", queue_.size(),
+                                   " writes, ", queued_points_, " points waiting)");
+    if (!health_.last_error.ok()) {
+      absl::StrAppend(&why, "; last write error: ", health_.last_error.message());
+    }
+    return absl::ResourceExhaustedError(why);
+  }
+  if (op.kind == Op::Kind::kOpenStream) known_streams_.insert(op.stream_id);
+  const bool was_empty = queue_.empty();
+  op.ticket = ++next_ticket_;
+  const Ticket ticket = op.ticket;
+  queued_points_ += w;
+  queue_.push_back(std::move(op));
+  if (was_empty || queued_points_ >= options_.batch_max_points ||
+      static_cast<int64_t>(queue_.size()) >= options_.batch_max_items) {
+    work_cv_.Signal();
+  }
+  return ticket;
+}
+
+absl::Status SqliteTrackStore::Impl::FailureSinceLocked(Ticket after, Ticket through) const {
+  for (auto it = failures_.rbegin(); it != failures_.rend(); ++it) {
+    if (it->hi > after && it->lo <= through) return it->status;
+  }
+  return absl::OkStatus();
+}
+
+absl::Status SqliteTrackStore::Impl::WaitDurable(Ticket ticket, absl::Time deadline) {
+  absl::MutexLock l(&mu_);
+  if (ticket <= 0 || ticket > next_ticket_) {
+    return absl::InvalidArgumentError(absl::StrCat("ticket ", ticket, " was never issued"));
+  }
+  while (durable_through_ < ticket) {
+    if (durable_cv_.WaitWithDeadline(&mu_, deadline) && durable_through_ < ticket) {
+      return absl::DeadlineExceededError(absl::StrCat(
+          options_.path, ": ticket ", ticket, " not yet committed (committed through ",
+          durable_through_, ")"));
+    }
+  }
+  for (auto it = failures_.rbegin(); it != failures_.rend(); ++it) {
+    if (it->lo <= ticket && ticket <= it->hi) return it->status;
+  }
+  return absl::OkStatus();
+}
+
+absl::Status SqliteTrackStore::Impl::Flush(absl::Time deadline) {
+  absl::MutexLock l(&mu_);
+  const Ticket target = next_ticket_;
+  flush_through_ = std::max(flush_through_, target);
+  work_cv_.Signal();
+  while (durable_through_ < target) {
+    if (durable_cv_.WaitWithDeadline(&mu_, deadline) && durable_through_ < target) {
+      return absl::DeadlineExceededError(
+          absl::StrCat(options_.path, ": flush not finished by its deadline (",
+                       target - durable_through_, " writes not yet committed)"));
+    }
+  }
+  absl::Status s = FailureSinceLocked(flush_reported_through_, target);
+  flush_reported_through_ = std::max(flush_reported_through_, target);
+  return s;
+}
+
+absl::Status SqliteTrackStore::Impl::Close(absl::Time deadline) {
+  {
+    absl::MutexLock l(&mu_);
+    if (closed_) return close_status_;
+    closed_ = true;
+    if (writer_thread_.joinable()) {
+      accepting_ = false;
+      stop_ = true;
+      flush_through_ = next_ticket_;
+      close_deadline_ = deadline;
+      work_cv_.Signal();
+      room_cv_.SignalAll();
+      durable_cv_.SignalAll();
+    }
+  }
+  if (writer_thread_.joinable()) writer_thread_.join();
+  {
+    std::unique_lock<std::mutex> l(pool_mu_);
+    readers_closed_ = true;
+    pool_cv_.wait(l, [&] { return free_readers_.size() == readers_.size(); });
+    free_readers_.clear();
+    readers_.clear();
+  }
+  {
+    auto lock = LockWriterDb();
+    if (writer_ != nullptr && !memory_) {
+      // Leaves no WAL behind when nothing else has the file open.
+      (void)writer_->Execute("PRAGMA wal_checkpoint(TRUNCATE)");
+    }
+    writer_.reset();
+  }
+  absl::MutexLock l(&mu_);
+  health_.writer_status = absl::UnavailableError(absl::StrCat(options_.path, ": closed"));
+  if (!close_status_.ok()) return close_status_;
+  close_status_ = FailureSinceLocked(flush_reported_through_, next_ticket_);
+  return close_status_;
+}
+
+void SqliteTrackStore::Impl::RecordErrorLocked(const absl::Status& s) {
+  health_.last_error = s;
+  health_.last_error_time = absl::Now();
+  MOANA_LOG(ERROR) << "track store: " << s.ToString();
+}
+
+absl::StatusOr<int64_t> SqliteTrackStore::Impl::DurableFrameIndex(
+    absl::string_view stream_id) const {
+  absl::MutexLock l(&mu_);
+  if (!known_streams_.contains(stream_id)) {
+    return absl::NotFoundError(absl::StrCat("stream_id \"", stream_id, "\" is not known"));
+  }
+  auto it = durable_frame_.find(stream_id);
+  return it == durable_frame_.end() ? -1 : it->second;
+}
+
+StoreHealth SqliteTrackStore::Impl::health() const {
+  absl::MutexLock l(&mu_);
+  StoreHealth h = health_;
+  h.queued_items = static_cast<int64_t>(queue_.size());
+  h.queued_points = queued_points_;
+  h.durable_through = durable_through_;
+  return h;
+}
+
+absl::StatusOr<int64_t> SqliteTrackStore::Impl::RunRetention(absl::Time deadline) {
+  absl::MutexLock l(&mu_);
+  if (options_.retention <= absl::ZeroDuration()) {
+    return absl::FailedPreconditionError("retention is 0 (keep forever): nothing to delete");
+  }
+  if (stop_) return absl::UnavailableError(absl::StrCat(options_.path, ": closed"));
+  const int64_t want = retention_passes_started_ + 1;
+  retention_requested_ = true;
+  work_cv_.Signal();
+  while (retention_passes_done_ < want) {
+    if (durable_cv_.WaitWithDeadline(&mu_, deadline) && retention_passes_done_ < want) {
+      return absl::DeadlineExceededError(
+          absl::StrCat(options_.path, ": retention pass not finished by its deadline"));
+    }
+    if (stop_ && retention_passes_done_ < want) {
+      return absl::UnavailableError(absl::StrCat(options_.path, ": closed"));
+    }
+  }
+  return retention_last_deleted_;
+}
+
+// ---------------------------------------------------------------------------
+// Writer thread.
+
+bool SqliteTrackStore::Impl::RetentionDueLocked() const {
+  if (stop_ || options_.retention <= absl::ZeroDuration()) return false;
+  return retention_active_ || retention_requested_ || absl::Now() >= next_retention_;
+}
+
+void SqliteTrackStore::Impl::WriterLoop() {
+  for (;;) {
+    std::vector<Op> batch;
+    {
+      absl::MutexLock l(&mu_);
+      while (queue_.empty() && !stop_ && !RetentionDueLocked()) {
+        work_cv_.WaitWithDeadline(&mu_, next_retention_);
+      }
+      if (queue_.empty() && stop_) break;
+      if (stop_ && absl::Now() > close_deadline_) {
+        // Close's deadline passed: report what is left instead of writing it.
+        const Ticket lo = queue_.front().ticket, hi = queue_.back().ticket;
+        health_.failed_items += static_cast<int64_t>(queue_.size());
+        health_.failed_points += queued_points_;
+        absl::Status s = absl::DeadlineExceededError(absl::StrCat(
+            options_.path, ": the store was closed before ", queue_.size(),
+            " queued writes could be committed"));
+        RecordErrorLocked(s);
+        failures_.push_back({lo, hi, s});
+        close_status_ = s;
+        queue_.clear();
+        queued_points_ = 0;
+        durable_through_ = hi;
+        durable_cv_.SignalAll();
+        break;
+      }
+      if (!queue_.empty()) {
+        const absl::Time batch_deadline = absl::Now() + options_.batch_max_delay;
+        while (!stop_ && flush_through_ < queue_.front().ticket &&
+               queued_points_ < options_.batch_max_points &&
+               static_cast<int64_t>(queue_.size()) < options_.batch_max_items &&
+               absl::Now() < batch_deadline) {
+          work_cv_.WaitWithDeadline(&mu_, batch_deadline);
+        }
+        int64_t points = 0;
+        while (!queue_.empty() && static_cast<int>(batch.size()) < options_.batch_max_items &&
+               (batch.empty() ||
+                points + static_cast<int64_t>(queue_.front().points.size()) <=
+                    options_.batch_max_points)) {
+          points += static_cast<int64_t>(queue_.front().points.size());
+          batch.push_back(std::move(queue_.front()));
+          queue_.pop_front();
+        }
+        queued_points_ -= points;
+        room_cv_.SignalAll();
+      }
+    }
+    if (!batch.empty()) CommitBatch(batch);
+    bool retention = false;
+    {
+      absl::MutexLock l(&mu_);
+      retention = RetentionDueLocked();
+    }
+    if (retention) RetentionStep();
+  }
+}
+
+void SqliteTrackStore::Impl::CommitBatch(std::vector<Op>& batch) {
+  std::vector<std::pair<Ticket, absl::Status>> op_errors;
+  absl::flat_hash_map<std::string, int64_t> frames;
+  int64_t points = 0;
+  absl::Status status;
+  for (int attempt = 1; attempt <= options_.max_batch_attempts; ++attempt) {
+    op_errors.clear();
+    frames.clear();
+    points = 0;
+    status = ApplyBatch(batch, &op_errors, &frames, &points);
+    if (status.ok()) break;
+    MOANA_LOG(WARNING) << "track store batch of " << batch.size() << " writes failed (attempt "
+                       << attempt << " of " << options_.max_batch_attempts
+                       << "): " << status.ToString();
+    if (attempt < options_.max_batch_attempts) {
+      absl::SleepFor(options_.retry_backoff);
+    }
+  }
+  absl::MutexLock l(&mu_);
+  const Ticket lo = batch.front().ticket, hi = batch.back().ticket;
+  if (status.ok()) {
+    ++health_.committed_batches;
+    health_.committed_points += points;
+    for (const auto& [id, frame] : frames) {
+      auto [it, inserted] = durable_frame_.emplace(id, frame);
+      if (!inserted) it->second = std::max(it->second, frame);
+    }
+    for (auto& [ticket, s] : op_errors) {
+      ++health_.failed_items;
+      RecordErrorLocked(s);
+      failures_.push_back({ticket, ticket, s});
+    }
+  } else {
+    int64_t batch_points = 0;
+    for (const Op& op : batch) batch_points += static_cast<int64_t>(op.points.size());
+    health_.failed_items += static_cast<int64_t>(batch.size());
+    health_.failed_points += batch_points;
+    RecordErrorLocked(status);
+    failures_.push_back({lo, hi, status});
+  }
+  while (failures_.size() > kMaxFailuresKept) failures_.pop_front();
+  durable_through_ = hi;
+  durable_cv_.SignalAll();
+}
+
+absl::Status SqliteTrackStore::Impl::ApplyBatch(
+    std::vector<Op>& batch, std::vector<std::pair<Ticket, absl::Status>>* op_errors,
+    absl::flat_hash_map<std::string, int64_t>* frames, int64_t* points) {
+  auto lock = LockWriterDb();
+  Connection& db = *writer_;
+  MOANA_RETURN_IF_ERROR(db.Execute("BEGIN IMMEDIATE"));
+  absl::flat_hash_map<std::pair<int64_t, int64_t>, TrackInfo> agg;
+  absl::Status status;
+  for (Op& op : batch) {
+    // A state change creates the summary when there is none: write the
+    // summaries of the points before it first.
+    if (op.kind == Op::Kind::kTrackState) status = WriteTrackSummaries(&agg);
+    if (status.ok()) status = ApplyOp(op, op_errors, frames, points, &agg);
+    if (!status.ok()) break;
+  }
+  if (status.ok()) status = WriteTrackSummaries(&agg);
+  if (status.ok()) status = db.Execute("COMMIT");
+  if (!status.ok()) {
+    (void)db.Execute("ROLLBACK");
+    // Keys handed out inside the rolled-back transaction are gone again.
+    absl::Status reload = LoadStreamKeys();
+    if (!reload.ok()) MOANA_LOG(ERROR) << reload.ToString();
+  }
+  return status;
+}
+
+absl::Status SqliteTrackStore::Impl::WriteTrackSummaries(
+    absl::flat_hash_map<std::pair<int64_t, int64_t>, TrackInfo>* agg) {
+  absl::Status status;
+  if (!agg->empty()) {
+    absl::StatusOr<Statement*> s = writer_->Cached(
+        "INSERT INTO tracks(stream, track_id, first_seen_us, last_seen_us, state, length) "
+        "VALUES(?1, ?2, ?3, ?4, 0, ?5) ON CONFLICT(stream, track_id) DO UPDATE SET "
+        "first_seen_us = min(first_seen_us, excluded.first_seen_us), "
+        "last_seen_us = max(last_seen_us, excluded.last_seen_us), "
+        "length = length + excluded.length");
+    status = s.status();
+    for (auto it = agg->begin(); status.ok() && it != agg->end(); ++it) {
+      (*s)->BindInt64(1, it->first.first);
+      (*s)->BindInt64(2, it->first.second);
+      (*s)->BindInt64(3, it->second.first_seen_us);
+      (*s)->BindInt64(4, it->second.last_seen_us);
+      (*s)->BindInt64(5, it->second.length);
+      status = (*s)->Run();
+    }
+  }
+  agg->clear();
+  return status;
+}
+
+absl::Status SqliteTrackStore::Impl::ApplyOp(
+    Op& op, std::vector<std::pair<Ticket, absl::Status>>* op_errors,
+    absl::flat_hash_map<std::string, int64_t>* frames, int64_t* points,
+    absl::flat_hash_map<std::pair<int64_t, int64_t>, TrackInfo>* agg) {
+  Connection& db = *writer_;
+  int64_t key = 0;
+  if (op.kind != Op::Kind::kOpenStream) {
+    auto it = stream_keys_.find(op.stream_id);
+    if (it == stream_keys_.end()) {
+      // Its OpenStream failed to commit: this write cannot be stored, the
+      // rest of the batch can.
+      op_errors->emplace_back(
+          op.ticket, absl::FailedPreconditionError(absl::StrCat(
+                         options_.path, ": stream \"", op.stream_id,
+                         "\" was never stored (its OpenStream failed); write dropped")));
+      return absl::OkStatus();
+    }
+    key = it->second;
+  }
+  switch (op.kind) {
+    case Op::Kind::kOpenStream: {
+      const StreamInfo& i = op.info;
+      MOANA_ASSIGN_OR_RETURN(
+          Statement * s,
+          db.Cached("INSERT INTO streams(stream_id, site, camera_id, calibration, options, "
+                    "frame_rate_hz, image_width, image_height, opened_at_us, closed_at_us) "
+                    "VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, NULL) "
+                    "ON CONFLICT(stream_id) DO UPDATE SET site = excluded.site, "
+                    "camera_id = excluded.camera_id, calibration = excluded.calibration, "
+                    "options = excluded.options, frame_rate_hz = excluded.frame_rate_hz, "
+                    "image_width = excluded.image_width, image_height = excluded.image_height, "
+                    "opened_at_us = excluded.opened_at_us, closed_at_us = NULL"));
+      s->BindText(1, i.stream_id);
+      s->BindText(2, i.site);
+      s->BindText(3, i.camera_id);
+      s->BindText(4, i.calibration);
+      s->BindBlob(5, i.options);
+      s->BindDouble(6, i.frame_rate_hz);
+      s->BindInt64(7, i.image_width);
+      s->BindInt64(8, i.image_height);
+      s->BindInt64(9, i.opened_at_us);
+      MOANA_RETURN_IF_ERROR(s->Run());
+      MOANA_ASSIGN_OR_RETURN(Statement * k,
+                             db.Cached("SELECT stream_key FROM streams WHERE stream_id = ?1"));
+      StatementResetter reset(k);
+      k->BindText(1, i.stream_id);
+      MOANA_ASSIGN_OR_RETURN(bool row, k->Step());
+      if (!row) return absl::InternalError("stream row vanished after its insert");
+      stream_keys_[i.stream_id] = k->ColumnInt64(0);
+      return absl::OkStatus();
+    }
+    case Op::Kind::kCloseStream: {
+      MOANA_ASSIGN_OR_RETURN(
+          Statement * s, db.Cached("UPDATE streams SET closed_at_us = ?2 WHERE stream_key = ?1"));
+      s->BindInt64(1, key);
+      s->BindInt64(2, op.timestamp_us);
+      return s->Run();
+    }
+    case Op::Kind::kPoints: {
+      MOANA_ASSIGN_OR_RETURN(
+          Statement * s,
+          db.Cached("INSERT OR REPLACE INTO points(stream, ts_us, track_id, frame, box_left, "
+                    "box_top, box_width, box_height, ground_x, ground_y, confidence, flags) "
+                    "VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)"));
+      int64_t max_frame = kMinI64;
+      for (const PointRecord& p : op.points) {
+        s->BindInt64(1, key);
+        s->BindInt64(2, p.timestamp_us);
+        s->BindInt64(3, p.track_id);
+        s->BindInt64(4, p.frame_index);
+        s->BindDouble(5, p.box.left);
+        s->BindDouble(6, p.box.top);
+        s->BindDouble(7, p.box.width);
+        s->BindDouble(8, p.box.height);
+        s->BindDouble(9, p.ground_x_m);
+        s->BindDouble(10, p.ground_y_m);
+        s->BindDouble(11, p.confidence);
+        s->BindInt64(12, p.interpolated ? kFlagInterpolated : 0);
+        MOANA_RETURN_IF_ERROR(s->Run());
+        auto [it, inserted] = agg->try_emplace({key, p.track_id});
+        TrackInfo& t = it->second;
+        if (inserted) {
+          t.first_seen_us = t.last_seen_us = p.timestamp_us;
+        } else {
+          t.first_seen_us = std::min(t.first_seen_us, p.timestamp_us);
+          t.last_seen_us = std::max(t.last_seen_us, p.timestamp_us);
+        }
+        ++t.length;
+        max_frame = std::max(max_frame, p.frame_index);
+      }
+      *points += static_cast<int64_t>(op.points.size());
+      if (!op.points.empty()) {
+        auto [it, inserted] = frames->emplace(op.stream_id, max_frame);
+        if (!inserted) it->second = std::max(it->second, max_frame);
+      }
+      return absl::OkStatus();
+    }
+    case Op::Kind::kTrackState: {
+      MOANA_ASSIGN_OR_RETURN(
+          Statement * s,
+          db.Cached("INSERT INTO tracks(stream, track_id, first_seen_us, last_seen_us, state, "
+                    "length) VALUES(?1, ?2, ?3, ?3, ?4, 0) ON CONFLICT(stream, track_id) "
+                    "DO UPDATE SET state = excluded.state"));
+      s->BindInt64(1, key);
+      s->BindInt64(2, op.track_id);
+      s->BindInt64(3, op.timestamp_us);
+      s->BindInt64(4, static_cast<int64_t>(op.state));
+      return s->Run();
+    }
+    case Op::Kind::kGallery: {
+      MOANA_ASSIGN_OR_RETURN(
+          Statement * s,
+          db.Cached("INSERT OR REPLACE INTO galleries(stream, track_id, updated_at_us, "
+                    "format_version, model) VALUES(?1, ?2, ?3, ?4, ?5)"));
+      s->BindInt64(1, key);
+      s->BindInt64(2, op.gallery.track_id);
+      s->BindInt64(3, op.gallery.updated_at_us);
+      s->BindInt64(4, op.gallery.format_version);
+      s->BindBlob(5, op.gallery.model);
+      return s->Run();
+    }
+    case Op::Kind::kSnapshot: {
+      MOANA_ASSIGN_OR_RETURN(
+          Statement * s,
+          db.Cached("INSERT INTO snapshots(stream, last_frame_index, created_at_us, blob) "
+                    "VALUES(?1, ?2, ?3, ?4) ON CONFLICT(stream) DO UPDATE SET "
+                    "last_frame_index = excluded.last_frame_index, "
+                    "created_at_us = excluded.created_at_us, blob = excluded.blob "
+                    "WHERE excluded.last_frame_index >= snapshots.last_frame_index"));
+      s->BindInt64(1, key);
+      s->BindInt64(2, op.snapshot.last_frame_index);
+      s->BindInt64(3, op.snapshot.created_at_us);
+      s->BindBlob(4, op.snapshot.blob);
+      return s->Run();
+    }
+  }
+  return absl::InternalError("unknown write kind");
+}
+
+absl::StatusOr<int64_t> SqliteTrackStore::Impl::DeleteOldRows(int table, int64_t stream_key,
+                                                              int64_t cutoff_us) {
+  static constexpr const char* kSql[] = {
+      "DELETE FROM points WHERE stream = ?1 AND (ts_us, track_id) IN (SELECT ts_us, track_id "
+      "FROM points WHERE stream = ?1 AND ts_us < ?2 ORDER BY ts_us LIMIT ?3)",
+      "DELETE FROM galleries WHERE rowid IN (SELECT rowid FROM galleries WHERE stream = ?1 AND "
+      "updated_at_us < ?2 LIMIT ?3)",
+      "DELETE FROM tracks WHERE rowid IN (SELECT rowid FROM tracks WHERE stream = ?1 AND "
+      "last_seen_us < ?2 LIMIT ?3)",
+  };
+  auto lock = LockWriterDb();
+  Connection& db = *writer_;
+  MOANA_RETURN_IF_ERROR(db.Execute("BEGIN IMMEDIATE"));
+  absl::StatusOr<Statement*> s = db.Cached(kSql[table]);
+  absl::Status status = s.status();
+  int64_t deleted = 0;
+  if (status.ok()) {
+    (*s)->BindInt64(1, stream_key);
+    (*s)->BindInt64(2, cutoff_us);
+    (*s)->BindInt64(3, options_.retention_batch_rows);
+    status = (*s)->Run();
+    deleted = db.Changes();
+  }
+  if (status.ok()) status = db.Execute("COMMIT");
+  if (!status.ok()) {
+    (void)db.Execute("ROLLBACK");
+    return status;
+  }
+  return deleted;
+}
+
+void SqliteTrackStore::Impl::RetentionStep() {
+  bool start = false;
+  {
+    absl::MutexLock l(&mu_);
+    if (!retention_active_) {
+      retention_active_ = true;
+      retention_requested_ = false;
+      ++retention_passes_started_;
+      start = true;
+    }
+  }
+  if (start) {
+    retention_cutoff_us_ = absl::ToUnixMicros(Clock() - options_.retention);
+    retention_work_.clear();
+    std::vector<int64_t> keys;
+    for (const auto& [id, key] : stream_keys_) keys.push_back(key);
+    std::sort(keys.begin(), keys.end());
+    for (int table = 0; table < 3; ++table) {
+      for (int64_t key : keys) retention_work_.push_back({table, key});
+    }
+    retention_next_ = 0;
+    retention_pass_deleted_ = 0;
+  }
+  absl::Status status;
+  if (retention_next_ < retention_work_.size()) {
+    const RetentionWork& w = retention_work_[retention_next_];
+    absl::StatusOr<int64_t> deleted = DeleteOldRows(w.table, w.stream_key, retention_cutoff_us_);
+    if (deleted.ok()) {
+      retention_pass_deleted_ += *deleted;
+      if (*deleted < options_.retention_batch_rows) ++retention_next_;
+    } else {
+      status = deleted.status();
+    }
+  }
+  if (!status.ok() || retention_next_ >= retention_work_.size()) {
+    absl::MutexLock l(&mu_);
+    if (!status.ok()) {
+      RecordErrorLocked(absl::Status(status.code(),
+                                     absl::StrCat("retention pass: ", status.message())));
+    }
+    retention_active_ = false;
+    ++retention_passes_done_;
+    retention_last_deleted_ = retention_pass_deleted_;
+    health_.retention_deleted_rows += retention_pass_deleted_;
+    next_retention_ = absl::Now() + options_.retention_interval;
+    durable_cv_.SignalAll();
+  }
+}
+
+// ---------------------------------------------------------------------------
+// Queries.
+
+absl::StatusOr<SqliteTrackStore::Impl::Lease> SqliteTrackStore::Impl::Borrow() {
+  if (memory_) {
+    std::unique_lock<std::mutex> lock(memory_db_mu_);
+    if (writer_ == nullptr) {
+      return absl::UnavailableError(absl::StrCat(options_.path, ": the track store is closed"));
+    }
+    return Lease(this, writer_.get(), std::move(lock));
+  }
+  std::unique_lock<std::mutex> l(pool_mu_);
+  pool_cv_.wait(l, [&] { return readers_closed_ || !free_readers_.empty(); });
+  if (readers_closed_) {
+    return absl::UnavailableError(absl::StrCat(options_.path, ": the track store is closed"));
+  }
+  Connection* c = free_readers_.back();
+  free_readers_.pop_back();
+  return Lease(this, c, std::unique_lock<std::mutex>());
+}
+
+void SqliteTrackStore::Impl::ReturnReader(Connection* conn) {
+  std::lock_guard<std::mutex> l(pool_mu_);
+  free_readers_.push_back(conn);
+  pool_cv_.notify_all();
+}
+
+absl::StatusOr<int64_t> SqliteTrackStore::Impl::LookupKey(Connection* conn,
+                                                          absl::string_view stream_id) {
+  MOANA_ASSIGN_OR_RETURN(Statement * s,
+                         conn->Cached("SELECT stream_key FROM streams WHERE stream_id = ?1"));
+  StatementResetter reset(s);
+  s->BindText(1, stream_id);
+  MOANA_ASSIGN_OR_RETURN(bool row, s->Step());
+  if (!row) {
+    return absl::NotFoundError(absl::StrCat("stream_id \"", stream_id,
+                                            "\" has no stored data (unknown or not committed)"));
+  }
+  return s->ColumnInt64(0);
+}
+
+absl::StatusOr<PointPage> SqliteTrackStore::Impl::QueryPoints(const PointQuery& q) {
+  if (q.page_size < 1 || q.page_size > 100000) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("page_size is ", q.page_size, " (must be in 1..100000)"));
+  }
+  if (q.start_us >= q.end_us) {
+    return absl::InvalidArgumentError(absl::StrCat("the time window is empty: start_us ",
+                                                   q.start_us, " >= end_us ", q.end_us));
+  }
+  if (q.stream_ids.empty() && q.site.empty()) {
+    return absl::InvalidArgumentError("a point query needs stream_ids or a site");
+  }
+  for (size_t i = 0; i < q.stream_ids.size(); ++i) {
+    MOANA_RETURN_IF_ERROR(CheckStreamId(q.stream_ids[i], absl::StrCat("stream_ids[", i, "]")));
+  }
+  double min_x = -HUGE_VAL, min_y = -HUGE_VAL, max_x = HUGE_VAL, max_y = HUGE_VAL;
+  bool region = false;
+  if (q.rect) {
+    const GroundRect& r = *q.rect;
+    if (!Finite(r.min_x_m) || !Finite(r.min_y_m) || !Finite(r.max_x_m) || !Finite(r.max_y_m) ||
+        r.min_x_m > r.max_x_m || r.min_y_m > r.max_y_m) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "rect (", r.min_x_m, ", ", r.min_y_m, ")-(", r.max_x_m, ", ", r.max_y_m,
+          ") is not finite with min <= max"));
+    }
+    min_x = r.min_x_m;
+    min_y = r.min_y_m;
+    max_x = r.max_x_m;
+    max_y = r.max_y_m;
+    region = true;
+  }
+  if (!q.polygon.empty()) {
+    if (q.polygon.size() < 3) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("polygon has ", q.polygon.size(), " vertices (at least 3)"));
+    }
+    double px0 = HUGE_VAL, py0 = HUGE_VAL, px1 = -HUGE_VAL, py1 = -HUGE_VAL;
+    for (size_t i = 0; i < q.polygon.size(); ++i) {
+      const GroundVertex& v = q.polygon[i];
+      if (!Finite(v.x_m) || !Finite(v.y_m)) {
+        return absl::InvalidArgumentError(absl::StrCat("polygon[", i, "] is not finite"));
+      }
+      px0 = std::min(px0, v.x_m);
+      py0 = std::min(py0, v.y_m);
+      px1 = std::max(px1, v.x_m);
+      py1 = std::max(py1, v.y_m);
+    }
+    min_x = std::max(min_x, px0);
+    min_y = std::max(min_y, py0);
+    max_x = std::min(max_x, px1);
+    max_y = std::min(max_y, py1);
+    region = true;
+  }
+  if (q.track_id && *q.track_id <= 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("track_id is ", *q.track_id, " (must be > 0)"));
+  }
+  const uint64_t fingerprint = QueryFingerprint(q);
+  std::optional<Cursor> cursor;
+  if (!q.page_token.empty()) {
+    MOANA_ASSIGN_OR_RETURN(cursor, DecodeToken(q.page_token, fingerprint));
+  }
+
+  MOANA_ASSIGN_OR_RETURN(Lease conn, Borrow());
+  // The streams, ordered by key.
+  std::vector<std::pair<int64_t, std::string>> streams;
+  if (!q.stream_ids.empty()) {
+    for (const std::string& id : q.stream_ids) {
+      MOANA_ASSIGN_OR_RETURN(int64_t key, LookupKey(conn.get(), id));
+      streams.emplace_back(key, id);
+    }
+  } else {
+    MOANA_ASSIGN_OR_RETURN(
+        Statement * s,
+        conn->Cached("SELECT stream_key, stream_id FROM streams WHERE site = ?1 "
+                     "ORDER BY stream_key"));
+    StatementResetter reset(s);
+    s->BindText(1, q.site);
+    for (;;) {
+      MOANA_ASSIGN_OR_RETURN(bool row, s->Step());
+      if (!row) break;
+      streams.emplace_back(s->ColumnInt64(0), s->ColumnText(1));
+    }
+  }
+  std::sort(streams.begin(), streams.end());
+  streams.erase(std::unique(streams.begin(), streams.end()), streams.end());
+
+  PointPage page;
+  if (streams.empty() || min_x > max_x || min_y > max_y) return page;
+
+  std::string sql = absl::StrCat("SELECT ", kPointColumns,
+                                 " FROM points WHERE stream = ?1 AND ts_us >= ?2 AND "
+                                 "(ts_us > ?2 OR track_id > ?3) AND ts_us < ?4");
+  if (region) {
+    absl::StrAppend(&sql,
+                    " AND ground_x >= ?5 AND ground_x <= ?6 AND ground_y >= ?7 AND "
+                    "ground_y <= ?8");
+  }
+  if (q.track_id) absl::StrAppend(&sql, " AND track_id = ?9");
+  absl::StrAppend(&sql, " ORDER BY ts_us, track_id");
+
+  struct Source {
+    Statement* stmt = nullptr;
+    int64_t key = 0;
+    const std::string* id = nullptr;
+    bool has_row = false;
+    PointRecord row;
+  };
+  std::vector<Source> sources(streams.size());
+  std::vector<std::unique_ptr<StatementResetter>> resetters;
+  // Advances a source to its next row that passes the polygon.
+  auto advance = [&](Source& src) -> absl::Status {
+    for (;;) {
+      MOANA_ASSIGN_OR_RETURN(bool row, src.stmt->Step());
+      src.has_row = row;
+      if (!row) return absl::OkStatus();
+      ReadPoint(*src.stmt, &src.row);
+      if (q.polygon.empty() || InsidePolygon(q.polygon, src.row.ground_x_m, src.row.ground_y_m)) {
+        return absl::OkStatus();
+      }
+    }
+  };
+  for (size_t i = 0; i < streams.size(); ++i) {
+    Source& src = sources[i];
+    src.key = streams[i].first;
+    src.id = &streams[i].second;
+    MOANA_ASSIGN_OR_RETURN(src.stmt, conn->Cached(sql, static_cast<int>(i)));
+    resetters.push_back(std::make_unique<StatementResetter>(src.stmt));
+    int64_t lo_ts = q.start_us, lo_track = kMinI64;
+    if (cursor) {
+      if (src.key < cursor->stream_key) {
+        if (cursor->ts_us == kMaxI64) continue;  // nothing after
+        lo_ts = cursor->ts_us + 1;
+      } else if (src.key == cursor->stream_key) {
+        lo_ts = cursor->ts_us;
+        lo_track = cursor->track_id;
+      } else {
+        lo_ts = cursor->ts_us;
+      }
+      lo_ts = std::max(lo_ts, q.start_us);
+    }
+    src.stmt->BindInt64(1, src.key);
+    src.stmt->BindInt64(2, lo_ts);
+    src.stmt->BindInt64(3, lo_track);
+    src.stmt->BindInt64(4, q.end_us);
+    if (region) {
+      src.stmt->BindDouble(5, min_x);
+      src.stmt->BindDouble(6, max_x);
+      src.stmt->BindDouble(7, min_y);
+      src.stmt->BindDouble(8, max_y);
+    }
+    if (q.track_id) src.stmt->BindInt64(9, *q.track_id);
+    MOANA_RETURN_IF_ERROR(advance(src));
+  }
+  page.points.reserve(q.page_size);
+  for (;;) {
+    // Sources are in key order, so the first minimum by (ts, track) wins ties
+    // of the timestamp in stream order.
+    Source* best = nullptr;
+    for (Source& src : sources) {
+      if (!src.has_row) continue;
+      if (best == nullptr || src.row.timestamp_us < best->row.timestamp_us) {
+        best = &src;
+      }
+    }
+    if (best == nullptr) break;
+    if (static_cast<int32_t>(page.points.size()) == q.page_size) {
+      const StoredPoint& last = page.points.back();
+      Cursor c{last.point.timestamp_us, 0, last.point.track_id};
+      for (const auto& [key, id] : streams) {
+        if (id == last.stream_id) c.stream_key = key;
+      }
+      page.next_page_token = EncodeToken(c, fingerprint);
+      break;
+    }
+    page.points.push_back(StoredPoint{*best->id, best->row});
+    MOANA_RETURN_IF_ERROR(advance(*best));
+  }
+  return page;
+}
+
+absl::StatusOr<std::vector<PointRecord>> SqliteTrackStore::Impl::GetTrackPoints(
+    absl::string_view stream_id, int64_t track_id) {
+  MOANA_ASSIGN_OR_RETURN(TrackInfo info, GetTrack(stream_id, track_id));
+  MOANA_ASSIGN_OR_RETURN(Lease conn, Borrow());
+  MOANA_ASSIGN_OR_RETURN(int64_t key, LookupKey(conn.get(), stream_id));
+  MOANA_ASSIGN_OR_RETURN(
+      Statement * s,
+      conn->Cached(absl::StrCat("SELECT ", kPointColumns,
+                                " FROM points WHERE stream = ?1 AND ts_us >= ?3 AND ts_us <= ?4 "
+                                "AND track_id = ?2 ORDER BY ts_us")));
+  StatementResetter reset(s);
+  s->BindInt64(1, key);
+  s->BindInt64(2, track_id);
+  s->BindInt64(3, info.first_seen_us);
+  s->BindInt64(4, info.last_seen_us);
+  std::vector<PointRecord> points;
+  points.reserve(static_cast<size_t>(std::max<int64_t>(0, info.length)));
+  for (;;) {
+    MOANA_ASSIGN_OR_RETURN(bool row, s->Step());
+    if (!row) break;
+    ReadPoint(*s, &points.emplace_back());
+  }
+  return points;
+}
+
+absl::StatusOr<TrackInfo> SqliteTrackStore::Impl::GetTrack(absl::string_view stream_id,
+                                                           int64_t track_id) {
+  MOANA_ASSIGN_OR_RETURN(Lease conn, Borrow());
+  MOANA_ASSIGN_OR_RETURN(int64_t key, LookupKey(conn.get(), stream_id));
+  MOANA_ASSIGN_OR_RETURN(
+      Statement * s,
+      conn->Cached("SELECT track_id, first_seen_us, last_seen_us, state, length FROM tracks "
+                   "WHERE stream = ?1 AND track_id = ?2"));
+  StatementResetter reset(s);
+  s->BindInt64(1, key);
+  s->BindInt64(2, track_id);
+  MOANA_ASSIGN_OR_RETURN(bool row, s->Step());
+  if (!row) {
+    return absl::NotFoundError(
+        absl::StrCat("stream \"", stream_id, "\" has no track_id ", track_id));
+  }
+  return ReadTrack(*s, stream_id);
+}
+
+absl::StatusOr<std::vector<TrackInfo>> SqliteTrackStore::Impl::TracksActiveAt(
+    absl::string_view stream_id, int64_t timestamp_us) {
+  MOANA_ASSIGN_OR_RETURN(Lease conn, Borrow());
+  MOANA_ASSIGN_OR_RETURN(int64_t key, LookupKey(conn.get(), stream_id));
+  MOANA_ASSIGN_OR_RETURN(
+      Statement * s,
+      conn->Cached("SELECT track_id, first_seen_us, last_seen_us, state, length FROM tracks "
+                   "WHERE stream = ?1 AND first_seen_us <= ?2 AND last_seen_us >= ?2 "
+                   "ORDER BY track_id"));
+  StatementResetter reset(s);
+  s->BindInt64(1, key);
+  s->BindInt64(2, timestamp_us);
+  std::vector<TrackInfo> tracks;
+  for (;;) {
+    MOANA_ASSIGN_OR_RETURN(bool row, s->Step());
+    if (!row) break;
+    tracks.push_back(ReadTrack(*s, stream_id));
+  }
+  return tracks;
+}
+
+absl::StatusOr<std::vector<GalleryEntry>> SqliteTrackStore::Impl::GetGallery(
+    absl::string_view stream_id, int64_t track_id) {
+  MOANA_ASSIGN_OR_RETURN(Lease conn, Borrow());
+  MOANA_ASSIGN_OR_RETURN(int64_t key, LookupKey(conn.get(), stream_id));
+  MOANA_ASSIGN_OR_RETURN(
+      Statement * s,
+      conn->Cached("SELECT track_id, updated_at_us, format_version, model FROM galleries "
+                   "WHERE stream = ?1 AND track_id = ?2 ORDER BY updated_at_us"));
+  StatementResetter reset(s);
+  s->BindInt64(1, key);
+  s->BindInt64(2, track_id);
+  std::vector<GalleryEntry> entries;
+  for (;;) {
+    MOANA_ASSIGN_OR_RETURN(bool row, s->Step());
+    if (!row) break;
+    GalleryEntry& e = entries.emplace_back();
+    e.track_id = s->ColumnInt64(0);
+    e.updated_at_us = s->ColumnInt64(1);
+    e.format_version = static_cast<int32_t>(s->ColumnInt64(2));
+    e.model = s->ColumnBlob(3);
+  }
+  return entries;
+}
+
+absl::StatusOr<std::vector<StreamInfo>> SqliteTrackStore::Impl::ListStreams(
+    absl::string_view site) {
+  MOANA_ASSIGN_OR_RETURN(Lease conn, Borrow());
+  MOANA_ASSIGN_OR_RETURN(
+      Statement * s,
+      conn->Cached(site.empty()
+                       ? absl::StrCat("SELECT ", kStreamColumns,
+                                      " FROM streams ORDER BY stream_key")
+                       : absl::StrCat("SELECT ", kStreamColumns,
+                                      " FROM streams WHERE site = ?1 ORDER BY stream_key")));
+  StatementResetter reset(s);
+  if (!site.empty()) s->BindText(1, site);
+  std::vector<StreamInfo> streams;
+  for (;;) {
+    MOANA_ASSIGN_OR_RETURN(bool row, s->Step());
+    if (!row) break;
+    streams.push_back(ReadStream(*s));
+  }
+  return streams;
+}
+
+absl::StatusOr<StreamInfo> SqliteTrackStore::Impl::GetStream(absl::string_view stream_id) {
+  MOANA_ASSIGN_OR_RETURN(Lease conn, Borrow());
+  MOANA_ASSIGN_OR_RETURN(
+      Statement * s,
+      conn->Cached(absl::StrCat("SELECT ", kStreamColumns, " FROM streams WHERE stream_id = ?1")));
+  StatementResetter reset(s);
+  s->BindText(1, stream_id);
+  MOANA_ASSIGN_OR_RETURN(bool row, s->Step());
+  if (!row) {
+    return absl::NotFoundError(absl::StrCat("stream_id \"", stream_id, "\" is not stored"));
+  }
+  return ReadStream(*s);
+}
+
+absl::StatusOr<SnapshotRecord> SqliteTrackStore::Impl::LatestSnapshot(
+    absl::string_view stream_id) {
+  MOANA_ASSIGN_OR_RETURN(Lease conn, Borrow());
+  MOANA_ASSIGN_OR_RETURN(int64_t key, LookupKey(conn.get(), stream_id));
+  MOANA_ASSIGN_OR_RETURN(
+      Statement * s,
+      conn->Cached("SELECT last_frame_index, created_at_us, blob FROM snapshots WHERE stream = ?1"));
+  StatementResetter reset(s);
+  s->BindInt64(1, key);
+  MOANA_ASSIGN_OR_RETURN(bool row, s->Step());
+  if (!row) {
+    return absl::NotFoundError(absl::StrCat("stream \"", stream_id, "\" has no snapshot"));
+  }
+  SnapshotRecord r;
+  r.last_frame_index = s->ColumnInt64(0);
+  r.created_at_us = s->ColumnInt64(1);
+  r.blob = s->ColumnBlob(2);
+  return r;
+}
+
+absl::StatusOr<int64_t> SqliteTrackStore::Impl::DatabaseBytes() {
+  MOANA_ASSIGN_OR_RETURN(Lease conn, Borrow());
+  MOANA_ASSIGN_OR_RETURN(int64_t pages, conn->QueryInt64("PRAGMA page_count"));
+  MOANA_ASSIGN_OR_RETURN(int64_t size, conn->QueryInt64("PRAGMA page_size"));
+  return pages * size;
+}
+
+// ---------------------------------------------------------------------------
+// Public wrapper.
+
+absl::StatusOr<std::unique_ptr<SqliteTrackStore>> SqliteTrackStore::Open(
+    const SqliteTrackStoreOptions& options) {
+  MOANA_RETURN_IF_ERROR(options.Validate());
+  auto impl = std::make_unique<Impl>(options);
+  MOANA_RETURN_IF_ERROR(impl->Init());
+  return std::unique_ptr<SqliteTrackStore>(new SqliteTrackStore(std::move(impl)));
+}
+
+SqliteTrackStore::SqliteTrackStore(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+SqliteTrackStore::~SqliteTrackStore() = default;
+
+absl::StatusOr<Ticket> SqliteTrackStore::OpenStream(const StreamInfo& info) {
+  MOANA_RETURN_IF_ERROR(CheckStreamId(info.stream_id, "stream_id"));
+  if (!Finite(info.frame_rate_hz) || info.frame_rate_hz < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("frame_rate_hz is ", info.frame_rate_hz, " (must be finite and >= 0)"));
+  }
+  if (info.image_width < 0 || info.image_height < 0) {
+    return absl::InvalidArgumentError(absl::StrCat("image size ", info.image_width, "x",
+                                                   info.image_height, " is negative"));
+  }
+  Op op;
+  op.kind = Op::Kind::kOpenStream;
+  op.stream_id = info.stream_id;
+  op.info = info;
+  op.info.closed_at_us.reset();
+  return impl_->Enqueue(std::move(op), 0);
+}
+
+absl::StatusOr<Ticket> SqliteTrackStore::CloseStream(absl::string_view stream_id,
+                                                     int64_t closed_at_us) {
+  MOANA_RETURN_IF_ERROR(CheckStreamId(stream_id, "stream_id"));
+  Op op;
+  op.kind = Op::Kind::kCloseStream;
+  op.stream_id = std::string(stream_id);
+  op.timestamp_us = closed_at_us;
+  return impl_->Enqueue(std::move(op), 0);
+}
+
+absl::StatusOr<Ticket> SqliteTrackStore::AppendPoints(absl::string_view stream_id,
+                                                      absl::Span<const PointRecord> points) {
+  MOANA_RETURN_IF_ERROR(CheckStreamId(stream_id, "stream_id"));
+  for (size_t i = 0; i < points.size(); ++i) MOANA_RETURN_IF_ERROR(CheckPoint(points[i], i));
+  Op op;
+  op.kind = Op::Kind::kPoints;
+  op.stream_id = std::string(stream_id);
+  op.points.assign(points.begin(), points.end());
+  const size_t n = op.points.size();
+  return impl_->Enqueue(std::move(op), n);
+}
+
+absl::StatusOr<Ticket> SqliteTrackStore::UpdateTrackState(absl::string_view stream_id,
+                                                          int64_t track_id, TrackState state,
+                                                          int64_t timestamp_us) {
+  MOANA_RETURN_IF_ERROR(CheckStreamId(stream_id, "stream_id"));
+  if (track_id <= 0) {
+    return absl::InvalidArgumentError(absl::StrCat("track_id is ", track_id, " (must be > 0)"));
+  }
+  if (state != TrackState::kActive && state != TrackState::kLost &&
+      state != TrackState::kDeleted) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("state is ", static_cast<int32_t>(state), " (not a TrackState)"));
+  }
+  Op op;
+  op.kind = Op::Kind::kTrackState;
+  op.stream_id = std::string(stream_id);
+  op.track_id = track_id;
+  op.state = state;
+  op.timestamp_us = timestamp_us;
+  return impl_->Enqueue(std::move(op), 0);
+}
+
+absl::StatusOr<Ticket> SqliteTrackStore::PutGallery(absl::string_view stream_id,
+                                                    const GalleryEntry& entry) {
+  MOANA_RETURN_IF_ERROR(CheckStreamId(stream_id, "stream_id"));
+  if (entry.track_id <= 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("gallery track_id is ", entry.track_id, " (must be > 0)"));
+  }
+  if (entry.model.empty()) return absl::InvalidArgumentError("gallery model is empty");
+  Op op;
+  op.kind = Op::Kind::kGallery;
+  op.stream_id = std::string(stream_id);
+  op.gallery = entry;
+  return impl_->Enqueue(std::move(op), 0);
+}
+
+absl::StatusOr<Ticket> SqliteTrackStore::PutSnapshot(absl::string_view stream_id,
+                                                     const SnapshotRecord& snapshot) {
+  MOANA_RETURN_IF_ERROR(CheckStreamId(stream_id, "stream_id"));
+  Op op;
+  op.kind = Op::Kind::kSnapshot;
+  op.stream_id = std::string(stream_id);
+  op.snapshot = snapshot;
+  return impl_->Enqueue(std::move(op), 0);
+}
+
+absl::Status SqliteTrackStore::WaitDurable(Ticket ticket, absl::Time deadline) {
+  return impl_->WaitDurable(ticket, deadline);
+}
+absl::Status SqliteTrackStore::Flush(absl::Time deadline) { return impl_->Flush(deadline); }
+Ticket SqliteTrackStore::durable_through() const { return impl_->durable_through(); }
+absl::StatusOr<int64_t> SqliteTrackStore::DurableFrameIndex(absl::string_view stream_id) const {
+  return impl_->DurableFrameIndex(stream_id);
+}
+StoreHealth SqliteTrackStore::health() const { return impl_->health(); }
+absl::StatusOr<PointPage> SqliteTrackStore::QueryPoints(const PointQuery& query) {
+  return impl_->QueryPoints(query);
+}
+absl::StatusOr<std::vector<PointRecord>> SqliteTrackStore::GetTrackPoints(
+    absl::string_view stream_id, int64_t track_id) {
+  return impl_->GetTrackPoints(stream_id, track_id);
+}
+absl::StatusOr<TrackInfo> SqliteTrackStore::GetTrack(absl::string_view stream_id,
+                                                     int64_t track_id) {
+  return impl_->GetTrack(stream_id, track_id);
+}
+absl::StatusOr<std::vector<TrackInfo>> SqliteTrackStore::TracksActiveAt(
+    absl::string_view stream_id, int64_t timestamp_us) {
+  return impl_->TracksActiveAt(stream_id, timestamp_us);
+}
+absl::StatusOr<std::vector<GalleryEntry>> SqliteTrackStore::GetGallery(
+    absl::string_view stream_id, int64_t track_id) {
+  return impl_->GetGallery(stream_id, track_id);
+}
+absl::StatusOr<std::vector<StreamInfo>> SqliteTrackStore::ListStreams(absl::string_view site) {
+  return impl_->ListStreams(site);
+}
+absl::StatusOr<StreamInfo> SqliteTrackStore::GetStream(absl::string_view stream_id) {
+  return impl_->GetStream(stream_id);
+}
+absl::StatusOr<SnapshotRecord> SqliteTrackStore::LatestSnapshot(absl::string_view stream_id) {
+  return impl_->LatestSnapshot(stream_id);
+}
+absl::Status SqliteTrackStore::Close(absl::Time deadline) { return impl_->Close(deadline); }
+absl::StatusOr<int64_t> SqliteTrackStore::RunRetention(absl::Time deadline) {
+  return impl_->RunRetention(deadline);
+}
+absl::StatusOr<int64_t> SqliteTrackStore::DatabaseBytes() { return impl_->DatabaseBytes(); }
+const SqliteTrackStoreOptions& SqliteTrackStore::options() const { return impl_->options(); }
+
+}  // namespace moana::storage

@@ -1,0 +1,98 @@
+// Shared helpers of the server integration tests: an in-process server on
+// 127.0.0.1:0, the synthetic "ci" sequence, the offline reference result.
+#ifndef MOANA_TESTS_SERVER_SERVER_TEST_UTIL_H_
+#define MOANA_TESTS_SERVER_SERVER_TEST_UTIL_H_
+
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <sstream>
+#include <string>
+
+#include "absl/strings/str_cat.h"
+#include "client/tracker_client.h"
+#include "core/cli/track_command.h"
+#include "core/mot/mot_io.h"
+#include "core/synth/synth.h"
+#include "server/moana_server.h"
+
+namespace moana::testing {
+
+inline std::string TestDir(const std::string& name) {
+  const std::string dir = absl::StrCat(MOANA_TEST_TMPDIR, "/server/", name);
+  std::filesystem::create_directories(dir);
+  return dir;
+}
+
+inline std::string ReadAll(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// The "ci" synthetic sequence (320x240, 10 fps, 60 frames), generated once.
+inline absl::StatusOr<std::string> CiSequenceDir() {
+  static const std::string dir = TestDir("SYNTH-CI");
+  if (!std::filesystem::exists(dir + "/seqinfo.ini")) {
+    absl::StatusOr<core::SynthOptions> options = core::SynthPreset("ci");
+    if (!options.ok()) return options.status();
+    options->overwrite = true;
+    absl::Status st = core::GenerateSequence(*options, dir);
+    if (!st.ok()) return st;
+  }
+  return dir;
+}
+
+// What `moana track SEQ -o OUT [--no-images]` writes, as bytes.
+inline absl::StatusOr<std::string> OfflineResult(const core::Sequence& seq,
+                                                 core::TrackerOptions options, bool use_images,
+                                                 const std::string& out_path) {
+  options.frame_rate_hz = seq.info.frame_rate;
+  if (!use_images) options.use_appearance = false;
+  std::string how;
+  absl::StatusOr<std::shared_ptr<const core::Camera>> camera = cli::ChooseCamera(seq, "", &how);
+  if (!camera.ok()) return camera.status();
+  absl::StatusOr<cli::OfflineRun> run =
+      cli::TrackSequence(seq, options, *camera, use_images, /*progress=*/false);
+  if (!run.ok()) return run.status();
+  absl::Status st = core::WriteMotFile(out_path, run->rows);
+  if (!st.ok()) return st;
+  return ReadAll(out_path);
+}
+
+struct TestServer {
+  std::shared_ptr<server::InMemoryResultSink> sink;
+  std::unique_ptr<server::MoanaServer> server;
+  std::string address;
+
+  absl::StatusOr<std::unique_ptr<client::TrackerClient>> Client(const std::string& token = "") {
+    client::ClientOptions options;
+    options.address = address;
+    options.token = token;
+    return client::TrackerClient::Connect(options);
+  }
+};
+
+inline server::ServerOptions TestOptions() {
+  server::ServerOptions options;
+  options.listen_address = "127.0.0.1:0";
+  options.worker_threads = 2;
+  options.shutdown_deadline_s = 3;
+  return options;
+}
+
+inline absl::StatusOr<TestServer> StartServer(server::ServerOptions options = TestOptions()) {
+  TestServer t;
+  t.sink = std::make_shared<server::InMemoryResultSink>();
+  absl::StatusOr<std::unique_ptr<server::MoanaServer>> s =
+      server::MoanaServer::Start(options, t.sink);
+  if (!s.ok()) return s.status();
+  t.server = *std::move(s);
+  t.address = absl::StrCat("127.0.0.1:", t.server->port());
+  return t;
+}
+
+}  // namespace moana::testing
+
+#endif  // MOANA_TESTS_SERVER_SERVER_TEST_UTIL_H_

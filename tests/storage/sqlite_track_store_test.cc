@@ -1,0 +1,633 @@
+#include "storage/sqlite_track_store.h"
+
+#include <sqlite3.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <set>
+#include <thread>
+#include <tuple>
+
+#include "absl/strings/str_cat.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "tests/testing/status_matchers.h"
+
+namespace moana::storage {
+namespace {
+
+using ::moana::testing::IsOk;
+using ::moana::testing::StatusIs;
+using ::testing::ElementsAre;
+using ::testing::HasSubstr;
+using ::testing::SizeIs;
+
+constexpr int64_t kT0 = 1'700'000'000'000'000;  // an epoch time in microseconds
+absl::Time Deadline() { return absl::Now() + absl::Seconds(30); }
+
+std::string TempDir() {
+  std::filesystem::path dir = std::filesystem::path(MOANA_TEST_TMPDIR) /
+                              absl::StrCat("storage_", getpid(), "_",
+                                           ::testing::UnitTest::GetInstance()
+                                               ->current_test_info()
+                                               ->name());
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  return dir.string();
+}
+
+StreamInfo Stream(const std::string& id, const std::string& site = "site-a") {
+  StreamInfo s;
+  s.stream_id = id;
+  s.site = site;
+  s.camera_id = id + "-cam";
+  s.calibration = "tsai 1 2 3";
+  s.options = std::string("\x01\x00\x02", 3);
+  s.frame_rate_hz = 10;
+  s.image_width = 768;
+  s.image_height = 576;
+  s.opened_at_us = kT0;
+  return s;
+}
+
+PointRecord Point(int64_t track, int64_t ts_us, double x = 0, double y = 0,
+                  bool interpolated = false) {
+  PointRecord p;
+  p.track_id = track;
+  p.timestamp_us = ts_us;
+  p.frame_index = (ts_us - kT0) / 100'000;
+  p.box = {10.0 + track, 20, 30, 60};
+  p.ground_x_m = x;
+  p.ground_y_m = y;
+  p.confidence = 0.5;
+  p.interpolated = interpolated;
+  return p;
+}
+
+std::unique_ptr<SqliteTrackStore> OpenOrDie(SqliteTrackStoreOptions options) {
+  auto store = SqliteTrackStore::Open(options);
+  EXPECT_THAT(store, IsOk());
+  return store.ok() ? std::move(*store) : nullptr;
+}
+
+std::vector<StoredPoint> QueryAll(TrackStore& store, PointQuery q, int* pages = nullptr) {
+  std::vector<StoredPoint> all;
+  int n = 0;
+  do {
+    absl::StatusOr<PointPage> page = store.QueryPoints(q);
+    EXPECT_THAT(page, IsOk());
+    if (!page.ok()) break;
+    EXPECT_LE(static_cast<int>(page->points.size()), q.page_size);
+    all.insert(all.end(), page->points.begin(), page->points.end());
+    q.page_token = page->next_page_token;
+    ++n;
+  } while (!q.page_token.empty());
+  if (pages != nullptr) *pages = n;
+  return all;
+}
+
+using Key = std::tuple<int64_t, std::string, int64_t>;
+
+class SqliteTrackStoreTest : public ::testing::TestWithParam<bool> {
+ protected:
+  // Param: true = temp file, false = ":memory:".
+  SqliteTrackStoreOptions Options() {
+    SqliteTrackStoreOptions o;
+    o.path = GetParam() ? TempDir() + "/tracks.db" : ":memory:";
+    o.batch_max_delay = absl::Milliseconds(5);
+    return o;
+  }
+};
+
+TEST_P(SqliteTrackStoreTest, RoundTripsStreamsPointsAndMarksInterpolated) {
+  auto store = OpenOrDie(Options());
+  ASSERT_NE(store, nullptr);
+  ASSERT_OK(store->OpenStream(Stream("cam-1")).status());
+  std::vector<PointRecord> points = {Point(1, kT0, 1.5, 2.5), Point(2, kT0, 3, 4),
+                                     Point(1, kT0 + 100'000, 1.6, 2.6, /*interpolated=*/true)};
+  ASSERT_OK_AND_ASSIGN(Ticket t, store->AppendPoints("cam-1", points));
+  ASSERT_OK(store->WaitDurable(t, Deadline()));
+  EXPECT_GE(store->durable_through(), t);
+  ASSERT_OK_AND_ASSIGN(int64_t frame, store->DurableFrameIndex("cam-1"));
+  EXPECT_EQ(frame, 1);
+
+  ASSERT_OK_AND_ASSIGN(StreamInfo info, store->GetStream("cam-1"));
+  EXPECT_EQ(info.site, "site-a");
+  EXPECT_EQ(info.calibration, "tsai 1 2 3");
+  EXPECT_EQ(info.options, std::string("\x01\x00\x02", 3));
+  EXPECT_EQ(info.image_width, 768);
+  EXPECT_FALSE(info.closed_at_us.has_value());
+
+  PointQuery q;
+  q.stream_ids = {"cam-1"};
+  std::vector<StoredPoint> got = QueryAll(*store, q);
+  ASSERT_THAT(got, SizeIs(3));
+  EXPECT_EQ(got[0].point.track_id, 1);
+  EXPECT_EQ(got[1].point.track_id, 2);
+  EXPECT_EQ(got[2].point.timestamp_us, kT0 + 100'000);
+  EXPECT_TRUE(got[2].point.interpolated);
+  EXPECT_FALSE(got[0].point.interpolated);
+  EXPECT_EQ(got[0].stream_id, "cam-1");
+  EXPECT_EQ(got[0].point.box, points[0].box);
+  EXPECT_DOUBLE_EQ(got[0].point.ground_x_m, 1.5);
+  EXPECT_DOUBLE_EQ(got[0].point.ground_y_m, 2.5);
+
+  ASSERT_OK_AND_ASSIGN(TrackInfo track, store->GetTrack("cam-1", 1));
+  EXPECT_EQ(track.first_seen_us, kT0);
+  EXPECT_EQ(track.last_seen_us, kT0 + 100'000);
+  EXPECT_EQ(track.length, 2);
+  EXPECT_EQ(track.state, TrackState::kActive);
+
+  ASSERT_OK(store->CloseStream("cam-1", kT0 + 5).status());
+  ASSERT_OK(store->Flush(Deadline()));
+  ASSERT_OK_AND_ASSIGN(info, store->GetStream("cam-1"));
+  EXPECT_EQ(info.closed_at_us, kT0 + 5);
+  EXPECT_OK(store->Close(Deadline()));
+}
+
+TEST_P(SqliteTrackStoreTest, PagesInOrderWithoutDuplicatesOrGapsAcrossStreams) {
+  auto store = OpenOrDie(Options());
+  ASSERT_NE(store, nullptr);
+  ASSERT_OK(store->OpenStream(Stream("a")).status());
+  ASSERT_OK(store->OpenStream(Stream("b")).status());
+  ASSERT_OK(store->OpenStream(Stream("other", "site-b")).status());
+  std::set<Key> expected;
+  for (int f = 0; f < 50; ++f) {
+    std::vector<PointRecord> pa, pb;
+    for (int tr = 1; tr <= 7; ++tr) {
+      pa.push_back(Point(tr, kT0 + f * 1000));
+      expected.insert({kT0 + f * 1000, "a", tr});
+      if (tr % 2 == 0) {
+        pb.push_back(Point(tr, kT0 + f * 1000));
+        expected.insert({kT0 + f * 1000, "b", tr});
+      }
+    }
+    ASSERT_OK(store->AppendPoints("a", pa).status());
+    ASSERT_OK(store->AppendPoints("b", pb).status());
+    ASSERT_OK(store->AppendPoints("other", pb).status());
+  }
+  ASSERT_OK(store->Flush(Deadline()));
+
+  for (int page_size : {1, 7, 13, 1000}) {
+    PointQuery q;
+    q.site = "site-a";
+    q.page_size = page_size;
+    int pages = 0;
+    std::vector<StoredPoint> got = QueryAll(*store, q, &pages);
+    std::vector<Key> keys;
+    for (const StoredPoint& p : got) keys.emplace_back(p.point.timestamp_us, p.stream_id,
+                                                       p.point.track_id);
+    // Ordered by (time, stream in creation order, track): "a" before "b".
+    EXPECT_TRUE(std::is_sorted(keys.begin(), keys.end())) << "page_size " << page_size;
+    std::set<Key> unique(keys.begin(), keys.end());
+    EXPECT_EQ(unique.size(), keys.size()) << "duplicates at page_size " << page_size;
+    EXPECT_EQ(unique, expected) << "page_size " << page_size;
+    EXPECT_EQ(pages, (static_cast<int>(expected.size()) + page_size - 1) / page_size);
+  }
+  // Explicit stream list gives the same as the site.
+  PointQuery q;
+  q.stream_ids = {"b", "a"};
+  q.page_size = 10;
+  EXPECT_THAT(QueryAll(*store, q), SizeIs(expected.size()));
+}
+
+TEST_P(SqliteTrackStoreTest, FiltersByTimeWindowTrackAndRegion) {
+  auto store = OpenOrDie(Options());
+  ASSERT_NE(store, nullptr);
+  ASSERT_OK(store->OpenStream(Stream("s")).status());
+  // A 10 x 10 grid of tracks at integer positions, 20 time steps.
+  for (int f = 0; f < 20; ++f) {
+    std::vector<PointRecord> pts;
+    for (int i = 0; i < 100; ++i) pts.push_back(Point(i + 1, kT0 + f * 1000, i % 10, i / 10));
+    ASSERT_OK(store->AppendPoints("s", pts).status());
+  }
+  ASSERT_OK(store->Flush(Deadline()));
+  PointQuery q;
+  q.stream_ids = {"s"};
+  q.start_us = kT0 + 5000;
+  q.end_us = kT0 + 8000;  // steps 5, 6, 7
+  q.page_size = 33;
+  std::vector<StoredPoint> window = QueryAll(*store, q);
+  ASSERT_THAT(window, SizeIs(300));
+  for (const StoredPoint& p : window) {
+    EXPECT_GE(p.point.timestamp_us, kT0 + 5000);
+    EXPECT_LT(p.point.timestamp_us, kT0 + 8000);
+  }
+
+  PointQuery rect = q;
+  rect.rect = GroundRect{1.5, 2.5, 3.5, 4.5};  // x in {2, 3}, y in {3, 4}
+  std::vector<StoredPoint> in_rect = QueryAll(*store, rect);
+  ASSERT_THAT(in_rect, SizeIs(3 * 4));
+  for (const StoredPoint& p : in_rect) {
+    EXPECT_TRUE(p.point.ground_x_m == 2 || p.point.ground_x_m == 3);
+    EXPECT_TRUE(p.point.ground_y_m == 3 || p.point.ground_y_m == 4);
+  }
+
+  // A triangle (0,0)-(9.5,0)-(0,9.5): cells with x + y < 9.5, 55 of them.
+  PointQuery tri = q;
+  tri.polygon = {{-0.5, -0.5}, {9.7, -0.5}, {-0.5, 9.7}};
+  std::vector<StoredPoint> in_tri = QueryAll(*store, tri);
+  EXPECT_THAT(in_tri, SizeIs(3 * 55));
+  for (const StoredPoint& p : in_tri) EXPECT_LE(p.point.ground_x_m + p.point.ground_y_m, 9);
+
+  PointQuery one = q;
+  one.track_id = 42;
+  std::vector<StoredPoint> track = QueryAll(*store, one);
+  ASSERT_THAT(track, SizeIs(3));
+  for (const StoredPoint& p : track) EXPECT_EQ(p.point.track_id, 42);
+
+  ASSERT_OK_AND_ASSIGN(std::vector<PointRecord> whole, store->GetTrackPoints("s", 42));
+  ASSERT_THAT(whole, SizeIs(20));
+  for (size_t i = 1; i < whole.size(); ++i) {
+    EXPECT_LT(whole[i - 1].timestamp_us, whole[i].timestamp_us);
+  }
+  EXPECT_THAT(store->GetTrackPoints("s", 4242), StatusIs(absl::StatusCode::kNotFound, HasSubstr("4242")));
+}
+
+TEST_P(SqliteTrackStoreTest, RejectsBadQueriesAndTokens) {
+  auto store = OpenOrDie(Options());
+  ASSERT_NE(store, nullptr);
+  ASSERT_OK(store->OpenStream(Stream("s")).status());
+  ASSERT_OK(store->AppendPoints("s", {Point(1, kT0), Point(2, kT0)}).status());
+  ASSERT_OK(store->Flush(Deadline()));
+  PointQuery q;
+  q.stream_ids = {"s"};
+  q.page_size = 1;
+  ASSERT_OK_AND_ASSIGN(PointPage first, store->QueryPoints(q));
+  ASSERT_FALSE(first.next_page_token.empty());
+
+  PointQuery other = q;
+  other.track_id = 1;
+  other.page_token = first.next_page_token;
+  EXPECT_THAT(store->QueryPoints(other),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("page_token")));
+  PointQuery junk = q;
+  junk.page_token = "garbage!";
+  EXPECT_THAT(store->QueryPoints(junk),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("page_token")));
+  PointQuery bad = q;
+  bad.page_size = 0;
+  EXPECT_THAT(store->QueryPoints(bad),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("page_size")));
+  bad = q;
+  bad.polygon = {{0, 0}, {1, 1}};
+  EXPECT_THAT(store->QueryPoints(bad),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("polygon")));
+  bad = q;
+  bad.stream_ids = {"nope"};
+  EXPECT_THAT(store->QueryPoints(bad), StatusIs(absl::StatusCode::kNotFound, HasSubstr("nope")));
+
+  // Bad writes.
+  EXPECT_THAT(store->AppendPoints("nope", {Point(1, kT0)}),
+              StatusIs(absl::StatusCode::kNotFound, HasSubstr("nope")));
+  PointRecord nan = Point(1, kT0);
+  nan.ground_x_m = std::nan("");
+  EXPECT_THAT(store->AppendPoints("s", {Point(1, kT0), nan}),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("points[1].ground_x_m")));
+  EXPECT_THAT(store->AppendPoints("s", {Point(0, kT0)}),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("track_id")));
+  EXPECT_THAT(store->WaitDurable(99999, Deadline()),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("99999")));
+}
+
+TEST_P(SqliteTrackStoreTest, TracksStatesGalleriesAndSnapshots) {
+  auto store = OpenOrDie(Options());
+  ASSERT_NE(store, nullptr);
+  ASSERT_OK(store->OpenStream(Stream("s")).status());
+  ASSERT_OK(store->AppendPoints("s", {Point(1, kT0), Point(2, kT0 + 10)}).status());
+  ASSERT_OK(store->AppendPoints("s", {Point(1, kT0 + 20), Point(3, kT0 + 30)}).status());
+  ASSERT_OK(store->UpdateTrackState("s", 2, TrackState::kLost, kT0 + 15).status());
+  ASSERT_OK(store->UpdateTrackState("s", 9, TrackState::kDeleted, kT0 + 40).status());
+  ASSERT_OK(store->PutGallery("s", {1, kT0 + 5, 3, "model-a"}).status());
+  ASSERT_OK(store->PutGallery("s", {1, kT0 + 2, 3, "model-b"}).status());
+  ASSERT_OK(store->PutSnapshot("s", {100, kT0, "snap-100"}).status());
+  ASSERT_OK(store->PutSnapshot("s", {250, kT0 + 1, "snap-250"}).status());
+  ASSERT_OK(store->PutSnapshot("s", {200, kT0 + 2, "snap-200-late"}).status());
+  ASSERT_OK(store->Flush(Deadline()));
+
+  ASSERT_OK_AND_ASSIGN(std::vector<TrackInfo> at, store->TracksActiveAt("s", kT0 + 10));
+  std::vector<int64_t> ids;
+  for (const TrackInfo& t : at) ids.push_back(t.track_id);
+  EXPECT_THAT(ids, ElementsAre(1, 2));
+  ASSERT_OK_AND_ASSIGN(TrackInfo t2, store->GetTrack("s", 2));
+  EXPECT_EQ(t2.state, TrackState::kLost);
+  EXPECT_EQ(t2.last_seen_us, kT0 + 10);
+  ASSERT_OK_AND_ASSIGN(TrackInfo t9, store->GetTrack("s", 9));
+  EXPECT_EQ(t9.state, TrackState::kDeleted);
+  EXPECT_EQ(t9.length, 0);
+
+  ASSERT_OK_AND_ASSIGN(std::vector<GalleryEntry> gallery, store->GetGallery("s", 1));
+  ASSERT_THAT(gallery, SizeIs(2));
+  EXPECT_EQ(gallery[0].model, "model-b");  // oldest first
+  EXPECT_EQ(gallery[1].model, "model-a");
+  EXPECT_EQ(gallery[1].format_version, 3);
+  ASSERT_OK_AND_ASSIGN(std::vector<GalleryEntry> none, store->GetGallery("s", 2));
+  EXPECT_THAT(none, SizeIs(0));
+
+  ASSERT_OK_AND_ASSIGN(SnapshotRecord snap, store->LatestSnapshot("s"));
+  EXPECT_EQ(snap.last_frame_index, 250);
+  EXPECT_EQ(snap.blob, "snap-250");
+
+  ASSERT_OK(store->OpenStream(Stream("t", "site-b")).status());
+  ASSERT_OK(store->Flush(Deadline()));
+  EXPECT_THAT(store->LatestSnapshot("t"), StatusIs(absl::StatusCode::kNotFound, HasSubstr("t")));
+  ASSERT_OK_AND_ASSIGN(std::vector<StreamInfo> all, store->ListStreams(""));
+  EXPECT_THAT(all, SizeIs(2));
+  ASSERT_OK_AND_ASSIGN(std::vector<StreamInfo> b, store->ListStreams("site-b"));
+  ASSERT_THAT(b, SizeIs(1));
+  EXPECT_EQ(b[0].stream_id, "t");
+}
+
+TEST_P(SqliteTrackStoreTest, RetentionDeletesOldRowsOnly) {
+  SqliteTrackStoreOptions o = Options();
+  o.retention = absl::Hours(1);
+  o.retention_batch_rows = 7;  // many small transactions
+  const absl::Time now = absl::FromUnixMicros(kT0) + absl::Hours(10);
+  o.clock = [now] { return now; };
+  auto store = OpenOrDie(o);
+  ASSERT_NE(store, nullptr);
+  ASSERT_OK(store->OpenStream(Stream("s")).status());
+  const int64_t old_us = absl::ToUnixMicros(now - absl::Hours(2));
+  const int64_t new_us = absl::ToUnixMicros(now - absl::Minutes(10));
+  std::vector<PointRecord> old_pts, new_pts;
+  for (int i = 1; i <= 50; ++i) {
+    old_pts.push_back(Point(i, old_us + i));
+    new_pts.push_back(Point(100 + i, new_us + i));
+  }
+  ASSERT_OK(store->AppendPoints("s", old_pts).status());
+  ASSERT_OK(store->AppendPoints("s", new_pts).status());
+  ASSERT_OK(store->PutGallery("s", {1, old_us, 1, "old"}).status());
+  ASSERT_OK(store->PutGallery("s", {101, new_us, 1, "new"}).status());
+  ASSERT_OK(store->Flush(Deadline()));
+
+  ASSERT_OK_AND_ASSIGN(int64_t deleted, store->RunRetention(Deadline()));
+  EXPECT_EQ(deleted, 50 + 1 + 50);  // points, gallery entry, track summaries
+  PointQuery q;
+  q.stream_ids = {"s"};
+  std::vector<StoredPoint> left = QueryAll(*store, q);
+  ASSERT_THAT(left, SizeIs(50));
+  for (const StoredPoint& p : left) EXPECT_GT(p.point.track_id, 100);
+  ASSERT_OK_AND_ASSIGN(std::vector<GalleryEntry> g1, store->GetGallery("s", 1));
+  EXPECT_THAT(g1, SizeIs(0));
+  ASSERT_OK_AND_ASSIGN(std::vector<GalleryEntry> g101, store->GetGallery("s", 101));
+  EXPECT_THAT(g101, SizeIs(1));
+  EXPECT_THAT(store->GetTrack("s", 1), StatusIs(absl::StatusCode::kNotFound, HasSubstr("1")));
+  EXPECT_OK(store->GetTrack("s", 101).status());
+  EXPECT_EQ(store->health().retention_deleted_rows, 101);
+  // Inserts still work after a pass.
+  ASSERT_OK(store->AppendPoints("s", {Point(7, new_us + 1000)}).status());
+  EXPECT_OK(store->Flush(Deadline()));
+}
+
+TEST_P(SqliteTrackStoreTest, FullDatabaseIsReportedNotSilentlyLost) {
+  SqliteTrackStoreOptions o = Options();
+  o.max_page_count = 40;  // 40 x 4 KiB
+  o.max_batch_attempts = 2;
+  o.retry_backoff = absl::Milliseconds(1);
+  auto store = OpenOrDie(o);
+  ASSERT_NE(store, nullptr);
+  ASSERT_OK(store->OpenStream(Stream("s")).status());
+  ASSERT_OK(store->Flush(Deadline()));
+  std::vector<PointRecord> pts;
+  for (int i = 1; i <= 20000; ++i) pts.push_back(Point(i, kT0 + i));
+  ASSERT_OK_AND_ASSIGN(Ticket t, store->AppendPoints("s", pts));
+  absl::Status s = store->WaitDurable(t, Deadline());
+  EXPECT_THAT(s, StatusIs(absl::StatusCode::kResourceExhausted, HasSubstr(o.path)));
+  EXPECT_THAT(store->Flush(Deadline()),
+              StatusIs(absl::StatusCode::kResourceExhausted, HasSubstr("full")));
+  StoreHealth h = store->health();
+  EXPECT_THAT(h.last_error, StatusIs(absl::StatusCode::kResourceExhausted, HasSubstr(o.path)));
+  EXPECT_EQ(h.failed_items, 1);
+  EXPECT_EQ(h.failed_points, 20000);
+  // The store keeps working for writes that fit.
+  ASSERT_OK_AND_ASSIGN(Ticket small, store->AppendPoints("s", {Point(1, kT0)}));
+  EXPECT_OK(store->WaitDurable(small, Deadline()));
+  PointQuery q;
+  q.stream_ids = {"s"};
+  EXPECT_THAT(QueryAll(*store, q), SizeIs(1));
+}
+
+TEST_P(SqliteTrackStoreTest, FullQueueReturnsResourceExhausted) {
+  SqliteTrackStoreOptions o = Options();
+  o.max_queue_items = 2;
+  o.batch_max_delay = absl::Seconds(30);  // the writer holds its batch open
+  o.batch_max_items = 1000;
+  auto store = OpenOrDie(o);
+  ASSERT_NE(store, nullptr);
+  ASSERT_OK(store->OpenStream(Stream("s")).status());
+  // The writer may have taken the first write already; fill until refused.
+  absl::Status refused;
+  for (int i = 0; i < 5 && refused.ok(); ++i) {
+    refused = store->AppendPoints("s", {Point(1, kT0 + i)}).status();
+  }
+  EXPECT_THAT(refused, StatusIs(absl::StatusCode::kResourceExhausted, HasSubstr("queue is full")));
+  EXPECT_GE(store->health().rejected_full, 1);
+  EXPECT_OK(store->Flush(Deadline()));  // Flush does not wait for the batch timer
+  EXPECT_OK(store->AppendPoints("s", {Point(1, kT0 + 99)}).status());
+  EXPECT_OK(store->Close(Deadline()));
+  EXPECT_THAT(store->AppendPoints("s", {Point(1, kT0 + 100)}),
+              StatusIs(absl::StatusCode::kUnavailable, HasSubstr("closed")));
+}
+
+TEST_P(SqliteTrackStoreTest, ConcurrentQueriesDuringInserts) {
+  auto store = OpenOrDie(Options());
+  ASSERT_NE(store, nullptr);
+  ASSERT_OK(store->OpenStream(Stream("s")).status());
+  ASSERT_OK(store->Flush(Deadline()));
+  constexpr int kFrames = 400;
+  std::atomic<bool> done{false};
+  std::atomic<int> failures{0};
+  std::vector<std::thread> readers;
+  for (int r = 0; r < 3; ++r) {
+    readers.emplace_back([&] {
+      while (!done.load()) {
+        PointQuery q;
+        q.stream_ids = {"s"};
+        q.page_size = 50;
+        std::vector<Key> keys;
+        do {
+          absl::StatusOr<PointPage> page = store->QueryPoints(q);
+          if (!page.ok()) {
+            ++failures;
+            return;
+          }
+          for (const StoredPoint& p : page->points) {
+            keys.emplace_back(p.point.timestamp_us, p.stream_id, p.point.track_id);
+          }
+          q.page_token = page->next_page_token;
+        } while (!q.page_token.empty());
+        if (!std::is_sorted(keys.begin(), keys.end()) ||
+            std::set<Key>(keys.begin(), keys.end()).size() != keys.size()) {
+          ++failures;
+        }
+      }
+    });
+  }
+  for (int f = 0; f < kFrames; ++f) {
+    std::vector<PointRecord> pts;
+    for (int tr = 1; tr <= 5; ++tr) pts.push_back(Point(tr, kT0 + f * 1000));
+    ASSERT_OK(store->AppendPoints("s", pts).status());
+  }
+  ASSERT_OK(store->Flush(Deadline()));
+  done = true;
+  for (std::thread& t : readers) t.join();
+  EXPECT_EQ(failures.load(), 0);
+  PointQuery q;
+  q.stream_ids = {"s"};
+  EXPECT_THAT(QueryAll(*store, q), SizeIs(kFrames * 5));
+}
+
+INSTANTIATE_TEST_SUITE_P(FileAndMemory, SqliteTrackStoreTest, ::testing::Bool(),
+                         [](const ::testing::TestParamInfo<bool>& info) {
+                           return info.param ? "File" : "Memory";
+                         });
+
+// ---------------------------------------------------------------------------
+// File-only behaviour: persistence, schema checks, bad files.
+
+class SqliteTrackStoreFileTest : public ::testing::Test {
+ protected:
+  void SetUp() override { dir_ = TempDir(); }
+  std::string dir_;
+};
+
+TEST_F(SqliteTrackStoreFileTest, DataSurvivesReopen) {
+  SqliteTrackStoreOptions o;
+  o.path = dir_ + "/tracks.db";
+  {
+    auto store = OpenOrDie(o);
+    ASSERT_NE(store, nullptr);
+    ASSERT_OK(store->OpenStream(Stream("s")).status());
+    ASSERT_OK(store->AppendPoints("s", {Point(1, kT0), Point(2, kT0)}).status());
+    ASSERT_OK(store->Close(Deadline()));  // Close commits what is queued
+  }
+  auto store = OpenOrDie(o);
+  ASSERT_NE(store, nullptr);
+  PointQuery q;
+  q.stream_ids = {"s"};
+  EXPECT_THAT(QueryAll(*store, q), SizeIs(2));
+  // The reopened store knows the stream without OpenStream.
+  EXPECT_OK(store->AppendPoints("s", {Point(3, kT0)}).status());
+}
+
+TEST_F(SqliteTrackStoreFileTest, CommittedDataSurvivesAProcessCrash) {
+  SqliteTrackStoreOptions o;
+  o.path = dir_ + "/crash.db";
+  // The child commits two points and dies without closing anything.
+  EXPECT_EXIT(
+      {
+        auto store = SqliteTrackStore::Open(o);
+        if (!store.ok()) _exit(2);
+        if (!(*store)->OpenStream(Stream("s")).ok()) _exit(3);
+        auto t = (*store)->AppendPoints("s", {Point(1, kT0), Point(2, kT0)});
+        if (!t.ok() || !(*store)->WaitDurable(*t, Deadline()).ok()) _exit(4);
+        _exit(0);
+      },
+      ::testing::ExitedWithCode(0), "");
+  EXPECT_TRUE(std::filesystem::exists(o.path + "-wal"));
+  auto store = OpenOrDie(o);
+  ASSERT_NE(store, nullptr);
+  PointQuery q;
+  q.stream_ids = {"s"};
+  EXPECT_THAT(QueryAll(*store, q), SizeIs(2));
+  ASSERT_OK_AND_ASSIGN(TrackInfo t1, store->GetTrack("s", 1));
+  EXPECT_EQ(t1.length, 1);
+}
+
+void RawExec(const std::string& path, const std::string& sql) {
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  char* err = nullptr;
+  EXPECT_EQ(sqlite3_exec(db, sql.c_str(), nullptr, nullptr, &err), SQLITE_OK) << err;
+  sqlite3_free(err);
+  sqlite3_close(db);
+}
+
+TEST_F(SqliteTrackStoreFileTest, RefusesNewerSchemaVersion) {
+  SqliteTrackStoreOptions o;
+  o.path = dir_ + "/tracks.db";
+  {
+    auto store = OpenOrDie(o);
+    ASSERT_NE(store, nullptr);
+    ASSERT_OK(store->Close(Deadline()));
+  }
+  RawExec(o.path, absl::StrCat("PRAGMA user_version = ", kSchemaVersion + 1));
+  EXPECT_THAT(SqliteTrackStore::Open(o),
+              StatusIs(absl::StatusCode::kFailedPrecondition,
+                       ::testing::AllOf(HasSubstr(o.path), HasSubstr("newer"),
+                                        HasSubstr(absl::StrCat("version ", kSchemaVersion + 1)))));
+}
+
+TEST_F(SqliteTrackStoreFileTest, RefusesForeignDatabases) {
+  SqliteTrackStoreOptions o;
+  o.path = dir_ + "/foreign.db";
+  RawExec(o.path, "CREATE TABLE customers(id INTEGER, name TEXT); PRAGMA user_version = 7;");
+  EXPECT_THAT(SqliteTrackStore::Open(o),
+              StatusIs(absl::StatusCode::kFailedPrecondition,
+                       ::testing::AllOf(HasSubstr(o.path), HasSubstr("not a moana"))));
+  o.path = dir_ + "/foreign0.db";
+  RawExec(o.path, "CREATE TABLE customers(id INTEGER);");
+  EXPECT_THAT(SqliteTrackStore::Open(o),
+              StatusIs(absl::StatusCode::kFailedPrecondition, HasSubstr("customers")));
+}
+
+TEST_F(SqliteTrackStoreFileTest, CorruptFileIsDataLossNamingThePath) {
+  SqliteTrackStoreOptions o;
+  o.path = dir_ + "/notes.db";
+  {
+    std::ofstream f(o.path);
+    for (int i = 0; i < 200; ++i) f << "this is a text file, not a database\n";
+  }
+  EXPECT_THAT(SqliteTrackStore::Open(o),
+              StatusIs(absl::StatusCode::kDataLoss, HasSubstr(o.path)));
+}
+
+TEST_F(SqliteTrackStoreFileTest, UnwritablePathIsAClearError) {
+  SqliteTrackStoreOptions o;
+  // /proc refuses new files even to root.
+  o.path = "/proc/self/moana-tracks.db";
+  absl::StatusOr<std::unique_ptr<SqliteTrackStore>> store = SqliteTrackStore::Open(o);
+  EXPECT_FALSE(store.ok());
+  EXPECT_THAT(store.status().message(), HasSubstr(o.path));
+  o.path = dir_ + "/no/such/folder/tracks.db";
+  EXPECT_THAT(SqliteTrackStore::Open(o),
+              StatusIs(absl::StatusCode::kNotFound, HasSubstr(o.path)));
+}
+
+TEST_F(SqliteTrackStoreFileTest, ReadOnlyFileIsPermissionDenied) {
+  if (geteuid() == 0) {
+    GTEST_SKIP() << "running as root: file permissions do not apply (the /proc case in "
+                    "UnwritablePathIsAClearError covers an unwritable path)";
+  }
+  SqliteTrackStoreOptions o;
+  o.path = dir_ + "/ro.db";
+  {
+    auto store = OpenOrDie(o);
+    ASSERT_NE(store, nullptr);
+    ASSERT_OK(store->Close(Deadline()));
+  }
+  std::filesystem::permissions(o.path, std::filesystem::perms::owner_read);
+  EXPECT_THAT(SqliteTrackStore::Open(o),
+              StatusIs(absl::StatusCode::kPermissionDenied, HasSubstr(o.path)));
+  std::filesystem::permissions(o.path, std::filesystem::perms::owner_all);
+}
+
+TEST(SqliteTrackStoreOptionsTest, ValidateNamesTheField) {
+  SqliteTrackStoreOptions o;
+  EXPECT_THAT(o.Validate(), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("path")));
+  o.path = ":memory:";
+  EXPECT_OK(o.Validate());
+  o.batch_max_points = 0;
+  EXPECT_THAT(o.Validate(),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("batch_max_points")));
+  o.batch_max_points = 10;
+  o.read_connections = 0;
+  EXPECT_THAT(SqliteTrackStore::Open(o),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("read_connections")));
+}
+
+}  // namespace
+}  // namespace moana::storage
