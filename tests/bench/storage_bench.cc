@@ -1,0 +1,330 @@
+// storage_bench: sustained insert rate and query latency of SqliteTrackStore.
+//
+// Builds a database of --points trajectory points (default 10 million) over
+// --streams streams (default 16) in a temporary folder under --dir, deletes
+// it afterwards, and prints:
+//   - inserts/s through the writer (batched), while --query_threads threads
+//     run one-hour window queries (back to back, or --query_interval_ms
+//     apart), and those queries' first-page latency;
+//   - after the load: first-page latency (p50/p99) of a one-hour window
+//     query on one stream (page 1000), the throughput of streaming that whole
+//     window page by page, the latency of a region (rectangle) query, and
+//     database bytes per point.
+//
+// Synthetic data: each stream has --tracks people (default 10) seen at 10 Hz,
+// walking in a 50 m x 50 m area; timestamps start 2023-11-14.
+//
+//   storage_bench --points=10000000
+//   storage_bench --points=1000000 --dir=/tmp
+//
+// A plain main (not Google Benchmark): the figures are of one long run.
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cinttypes>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <mutex>
+#include <random>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "storage/sqlite_track_store.h"
+
+namespace moana::storage {
+namespace {
+
+constexpr int64_t kT0 = 1'700'000'000'000'000;
+constexpr int64_t kFrameUs = 100'000;  // 10 Hz
+constexpr int64_t kHourUs = 3'600'000'000;
+
+struct Flags {
+  int64_t points = 10'000'000;
+  int streams = 16;
+  int tracks = 10;
+  int query_threads = 1;
+  int queries = 200;
+  int query_interval_ms = 0;  // pause between queries of a query thread (0: back to back)
+  std::string dir = "/tmp";
+};
+
+bool ParseFlag(const char* arg, const char* name, std::string* value) {
+  const size_t n = std::strlen(name);
+  if (std::strncmp(arg, name, n) == 0 && arg[n] == '=') {
+    *value = arg + n + 1;
+    return true;
+  }
+  return false;
+}
+
+double Seconds(std::chrono::steady_clock::duration d) {
+  return std::chrono::duration<double>(d).count();
+}
+
+double Percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  const size_t i = std::min(v.size() - 1, static_cast<size_t>(std::ceil(p * v.size())) - 1);
+  return v[i];
+}
+
+std::string StreamName(int s) { return absl::StrCat("cam-", s); }
+
+PointRecord MakePoint(int64_t frame, int track, int stream) {
+  PointRecord p;
+  p.track_id = track + 1;
+  p.frame_index = frame;
+  p.timestamp_us = kT0 + frame * kFrameUs;
+  // Each person walks a slow Lissajous path in a 50 x 50 m square.
+  const double t = frame * 0.1;
+  const double phase = track * 0.7 + stream * 0.3;
+  p.ground_x_m = 25 + 24 * std::sin(0.01 * t + phase);
+  p.ground_y_m = 25 + 24 * std::cos(0.013 * t + 2 * phase);
+  p.box = {p.ground_x_m * 15, 100 + p.ground_y_m * 5, 40, 100};
+  p.confidence = 0.8;
+  p.interpolated = (frame % 50) == 7;
+  return p;
+}
+
+int Run(const Flags& f) {
+  const std::string dir =
+      absl::StrCat(f.dir, "/moana_storage_bench_", getpid());
+  std::filesystem::create_directories(dir);
+  const std::string path = dir + "/bench.db";
+  std::printf("storage_bench --points=%" PRId64
+              " --streams=%d --tracks=%d --query_threads=%d --query_interval_ms=%d\n",
+              f.points, f.streams, f.tracks, f.query_threads, f.query_interval_ms);
+  std::printf("database: %s (deleted at the end)\n", path.c_str());
+  char host[256] = {0};
+  gethostname(host, sizeof(host) - 1);
+  std::printf("machine: %s, %u hardware threads\n", host, std::thread::hardware_concurrency());
+
+  SqliteTrackStoreOptions options;
+  options.path = path;
+  options.enqueue_wait = absl::Seconds(10);  // the producers block when the queue is full
+  auto opened = SqliteTrackStore::Open(options);
+  if (!opened.ok()) {
+    std::fprintf(stderr, "open: %s\n", opened.status().ToString().c_str());
+    return 1;
+  }
+  std::unique_ptr<SqliteTrackStore> store = std::move(*opened);
+  for (int s = 0; s < f.streams; ++s) {
+    StreamInfo info;
+    info.stream_id = StreamName(s);
+    info.site = "site-a";
+    info.camera_id = info.stream_id;
+    info.frame_rate_hz = 10;
+    info.image_width = 768;
+    info.image_height = 576;
+    info.opened_at_us = kT0;
+    if (!store->OpenStream(info).ok()) return 1;
+  }
+  if (!store->Flush(absl::Now() + absl::Seconds(30)).ok()) return 1;
+
+  const int64_t per_stream = f.points / f.streams;
+  const int64_t frames = per_stream / f.tracks;
+  const int64_t total = frames * f.tracks * f.streams;
+  const int64_t span_us = frames * kFrameUs;
+  std::printf("data: %" PRId64 " points, %" PRId64 " frames per stream (%.2f h at 10 Hz)\n",
+              total, frames, span_us / 3.6e9);
+
+  // Queries while inserting: one-hour windows over what is committed so far.
+  std::atomic<bool> loading{true};
+  std::mutex lat_mu;
+  std::vector<double> during_ms;
+  std::atomic<int64_t> query_errors{0};
+  std::vector<std::thread> queriers;
+  for (int qt = 0; qt < f.query_threads; ++qt) {
+    queriers.emplace_back([&, qt] {
+      std::mt19937_64 rng(100 + qt);
+      while (loading.load()) {
+        PointQuery q;
+        q.stream_ids = {StreamName(static_cast<int>(rng() % f.streams))};
+        const int64_t durable_frame = std::max<int64_t>(
+            0, store->DurableFrameIndex(q.stream_ids[0]).value_or(0));
+        q.start_us = kT0 + static_cast<int64_t>(rng() % (durable_frame + 1)) * kFrameUs;
+        q.end_us = q.start_us + kHourUs;
+        const auto t0 = std::chrono::steady_clock::now();
+        absl::StatusOr<PointPage> page = store->QueryPoints(q);
+        const double ms = Seconds(std::chrono::steady_clock::now() - t0) * 1e3;
+        if (!page.ok()) {
+          if (query_errors++ == 0) {
+            std::fprintf(stderr, "query during load: %s\n", page.status().ToString().c_str());
+          }
+          continue;
+        }
+        {
+          std::lock_guard<std::mutex> l(lat_mu);
+          during_ms.push_back(ms);
+        }
+        if (f.query_interval_ms > 0) {
+          std::this_thread::sleep_for(std::chrono::milliseconds(f.query_interval_ms));
+        }
+      }
+    });
+  }
+
+  // Producers: one thread per 4 streams, one AppendPoints call per frame.
+  const int producers = std::max(1, f.streams / 4);
+  std::atomic<int64_t> insert_errors{0};
+  const auto load_start = std::chrono::steady_clock::now();
+  std::vector<std::thread> threads;
+  for (int pt = 0; pt < producers; ++pt) {
+    threads.emplace_back([&, pt] {
+      std::vector<PointRecord> pts(f.tracks);
+      for (int64_t fr = 0; fr < frames; ++fr) {
+        for (int s = pt; s < f.streams; s += producers) {
+          for (int tr = 0; tr < f.tracks; ++tr) pts[tr] = MakePoint(fr, tr, s);
+          absl::StatusOr<Ticket> t = store->AppendPoints(StreamName(s), pts);
+          if (!t.ok()) {
+            if (insert_errors++ == 0) std::fprintf(stderr, "%s\n", t.status().ToString().c_str());
+          }
+        }
+      }
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  absl::Status flushed = store->Flush(absl::Now() + absl::Minutes(10));
+  const double load_s = Seconds(std::chrono::steady_clock::now() - load_start);
+  loading = false;
+  for (std::thread& t : queriers) t.join();
+  if (!flushed.ok()) std::fprintf(stderr, "flush: %s\n", flushed.ToString().c_str());
+  StoreHealth h = store->health();
+  std::printf("\ninsert: %" PRId64 " points in %.1f s = %.0f points/s (batches %" PRId64
+              ", failed %" PRId64 ", enqueue errors %" PRId64 ")\n",
+              h.committed_points, load_s, h.committed_points / load_s, h.committed_batches,
+              h.failed_points, insert_errors.load());
+  std::printf("  queries during the load: %zu, first page p50 %.2f ms, p99 %.2f ms, errors %" PRId64
+              "\n",
+              during_ms.size(), Percentile(during_ms, 0.5), Percentile(during_ms, 0.99),
+              query_errors.load());
+
+  // First page of a one-hour window on one stream.
+  std::mt19937_64 rng(7);
+  const int64_t max_start = std::max<int64_t>(1, span_us - kHourUs);
+  std::vector<double> first_ms;
+  for (int i = 0; i < f.queries; ++i) {
+    PointQuery q;
+    q.stream_ids = {StreamName(static_cast<int>(rng() % f.streams))};
+    q.start_us = kT0 + static_cast<int64_t>(rng() % max_start);
+    q.end_us = q.start_us + kHourUs;
+    const auto t0 = std::chrono::steady_clock::now();
+    absl::StatusOr<PointPage> page = store->QueryPoints(q);
+    first_ms.push_back(Seconds(std::chrono::steady_clock::now() - t0) * 1e3);
+    if (!page.ok() || page->points.size() != 1000) {
+      std::fprintf(stderr, "first page: %s, %zu points\n", page.status().ToString().c_str(),
+                   page.ok() ? page->points.size() : 0);
+    }
+  }
+  std::printf("\none-hour window, first page of 1000 (%d queries): p50 %.2f ms, p99 %.2f ms, "
+              "max %.2f ms\n",
+              f.queries, Percentile(first_ms, 0.5), Percentile(first_ms, 0.99),
+              Percentile(first_ms, 1.0));
+
+  // Stream whole one-hour windows.
+  int64_t streamed = 0;
+  int pages = 0;
+  const auto s0 = std::chrono::steady_clock::now();
+  for (int i = 0; i < 3; ++i) {
+    PointQuery q;
+    q.stream_ids = {StreamName(i % f.streams)};
+    q.start_us = kT0 + static_cast<int64_t>(rng() % max_start);
+    q.end_us = q.start_us + kHourUs;
+    do {
+      absl::StatusOr<PointPage> page = store->QueryPoints(q);
+      if (!page.ok()) {
+        std::fprintf(stderr, "stream: %s\n", page.status().ToString().c_str());
+        break;
+      }
+      streamed += static_cast<int64_t>(page->points.size());
+      ++pages;
+      q.page_token = page->next_page_token;
+    } while (!q.page_token.empty());
+  }
+  const double stream_s = Seconds(std::chrono::steady_clock::now() - s0);
+  std::printf("one-hour window streamed whole: %" PRId64 " points in %d pages, %.2f s = %.0f "
+              "points/s\n",
+              streamed, pages, stream_s, streamed / stream_s);
+
+  // Region: a 10 m x 10 m square, one-hour window, one stream; whole answer.
+  std::vector<double> region_first_ms, region_all_ms;
+  int64_t region_points = 0;
+  for (int i = 0; i < 20; ++i) {
+    PointQuery q;
+    q.stream_ids = {StreamName(static_cast<int>(rng() % f.streams))};
+    q.start_us = kT0 + static_cast<int64_t>(rng() % max_start);
+    q.end_us = q.start_us + kHourUs;
+    q.rect = GroundRect{20, 20, 30, 30};
+    const auto t0 = std::chrono::steady_clock::now();
+    bool first = true;
+    do {
+      absl::StatusOr<PointPage> page = store->QueryPoints(q);
+      if (!page.ok()) break;
+      if (first) {
+        region_first_ms.push_back(Seconds(std::chrono::steady_clock::now() - t0) * 1e3);
+        first = false;
+      }
+      region_points += static_cast<int64_t>(page->points.size());
+      q.page_token = page->next_page_token;
+    } while (!q.page_token.empty());
+    region_all_ms.push_back(Seconds(std::chrono::steady_clock::now() - t0) * 1e3);
+  }
+  std::printf("region 10 m x 10 m, one-hour window: first page p50 %.2f ms p99 %.2f ms; whole "
+              "answer p50 %.1f ms (%.0f points per query)\n",
+              Percentile(region_first_ms, 0.5), Percentile(region_first_ms, 0.99),
+              Percentile(region_all_ms, 0.5), region_points / 20.0);
+
+  absl::Status closed = store->Close(absl::Now() + absl::Minutes(5));
+  if (!closed.ok()) std::fprintf(stderr, "close: %s\n", closed.ToString().c_str());
+  int64_t bytes = 0;
+  for (const auto& entry : std::filesystem::directory_iterator(dir)) {
+    bytes += static_cast<int64_t>(entry.file_size());
+  }
+  std::printf("\ndatabase: %.1f MiB on disk after close = %.1f bytes per point\n",
+              bytes / 1048576.0, static_cast<double>(bytes) / std::max<int64_t>(1, total));
+  store.reset();
+  std::filesystem::remove_all(dir);
+  return (flushed.ok() && closed.ok() && insert_errors == 0) ? 0 : 1;
+}
+
+}  // namespace
+}  // namespace moana::storage
+
+int main(int argc, char** argv) {
+  moana::storage::Flags f;
+  for (int i = 1; i < argc; ++i) {
+    std::string v;
+    if (moana::storage::ParseFlag(argv[i], "--points", &v)) {
+      f.points = std::atoll(v.c_str());
+    } else if (moana::storage::ParseFlag(argv[i], "--streams", &v)) {
+      f.streams = std::atoi(v.c_str());
+    } else if (moana::storage::ParseFlag(argv[i], "--tracks", &v)) {
+      f.tracks = std::atoi(v.c_str());
+    } else if (moana::storage::ParseFlag(argv[i], "--query_threads", &v)) {
+      f.query_threads = std::atoi(v.c_str());
+    } else if (moana::storage::ParseFlag(argv[i], "--queries", &v)) {
+      f.queries = std::atoi(v.c_str());
+    } else if (moana::storage::ParseFlag(argv[i], "--query_interval_ms", &v)) {
+      f.query_interval_ms = std::atoi(v.c_str());
+    } else if (moana::storage::ParseFlag(argv[i], "--dir", &v)) {
+      f.dir = v;
+    } else {
+      std::fprintf(stderr,
+                   "usage: storage_bench [--points=N] [--streams=N] [--tracks=N] "
+                   "[--query_threads=N] [--query_interval_ms=N] [--queries=N] [--dir=PATH]\n");
+      return 2;
+    }
+  }
+  if (f.points < 1 || f.streams < 1 || f.tracks < 1 || f.query_threads < 0 || f.queries < 1) {
+    std::fprintf(stderr, "flags must be positive\n");
+    return 2;
+  }
+  return moana::storage::Run(f);
+}
