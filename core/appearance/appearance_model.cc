@@ -149,6 +149,29 @@ int32_t AccumulateRow(const uint8_t* __restrict row, int32_t* __restrict columns
   return sum;
 }
 
+// m[u] = (first ? x : max(m[u], x)) with x = sqrtf(min(d2, 65535)) - tau,
+// d2 the squared distance of `n` channels between the planes at o and s.
+void GroupExcess(const uint8_t* __restrict o, size_t os, const uint8_t* __restrict s, size_t ss,
+                 int n, float tau, bool first, int units, float* __restrict m) {
+  for (int u = 0; u < units; ++u) {
+    int32_t d2 = 0;
+    for (int c = 0; c < n; ++c) {
+      const int32_t d = static_cast<int32_t>(o[c * os + u]) - static_cast<int32_t>(s[c * ss + u]);
+      d2 += d * d;
+    }
+    const float x = std::sqrt(static_cast<float>(std::min<int32_t>(d2, 65535))) - tau;
+    m[u] = first ? x : std::max(m[u], x);
+  }
+}
+
+// e[u] = min(e[u], m[u]) where sample k exists (counts[u] > k).
+void MinWhereStored(const float* __restrict m, const uint8_t* __restrict counts, int k, int units,
+                    float* __restrict e) {
+  for (int u = 0; u < units; ++u) {
+    e[u] = counts[u] > k ? std::min(e[u], m[u]) : e[u];
+  }
+}
+
 bool Finite(const Box& b) {
   return std::isfinite(b.left) && std::isfinite(b.top) && std::isfinite(b.width) &&
          std::isfinite(b.height);
@@ -557,8 +580,18 @@ double AppearanceModel::Similarity(const Observation& obs) const {
       }
     }
   }
-  return static_cast<double>(matches) /
-         (static_cast<double>(obs.visible_units_) * static_cast<double>(n_));
+  double denominator = static_cast<double>(obs.visible_units_) * static_cast<double>(n_);
+  if (options_.normalize_by_stored) {
+    uint64_t stored = 0;
+    if (options_.representation == Representation::kPixelTemplate) {
+      const uint8_t* mask = obs.mask_.data();
+      for (int u = 0; u < units_; ++u) stored += mask[u] ? counts_[u] : 0;
+    } else {
+      for (int u = 0; u < units_; ++u) stored += counts_[u];
+    }
+    denominator = static_cast<double>(stored);
+  }
+  return denominator > 0 ? static_cast<double>(matches) / denominator : 0.0;
 }
 
 void AppearanceModel::Update(const Observation& obs, common::Rng& rng) {
@@ -630,26 +663,22 @@ void AppearanceModel::Update(const Observation& obs, common::Rng& rng) {
         ai::MinKey(ai::ActiveKernel(), v, MakeSpec(options_, l), key.data());
         for (int u = 0; u < units_; ++u) e[u] = std::sqrt(static_cast<float>(key[u])) - tau;
       } else {
-        auto d2 = [&](int u, int k, int first, int n) {
-          uint32_t s = 0;
-          for (int c = first; c < first + n; ++c) {
-            const int d = obs.data_[c * ostride + u] -
-                          samples_[(static_cast<size_t>(k) * channels_ + c) * plane_stride_ + u];
-            s += static_cast<uint32_t>(d * d);
+        // Sample-major, unit-inner loops over contiguous planes (the compiler
+        // vectorises GroupExcess; sqrtf is exact in SIMD too).
+        std::fill(e.begin(), e.end(), INFINITY);
+        std::vector<float> m(stride_);
+        for (int k = 0; k < max_count_; ++k) {
+          const uint8_t* sk = &samples_[static_cast<size_t>(k) * channels_ * plane_stride_];
+          bool first = true;
+          const std::pair<int, std::pair<int, float>> groups[] = {
+              {l.color, {3, tc}}, {l.lbp, {1, tl}}, {l.grad, {2, tg}}};
+          for (const auto& [channel, spec] : groups) {
+            if (channel < 0) continue;
+            GroupExcess(obs.data_.data() + channel * ostride, ostride, sk + channel * plane_stride_,
+                        plane_stride_, spec.first, spec.second, first, units_, m.data());
+            first = false;
           }
-          return static_cast<float>(std::min<uint32_t>(s, 65535));
-        };
-        for (int u = 0; u < units_; ++u) {
-          if (!mask[u]) continue;
-          float best = INFINITY;
-          for (int k = 0; k < counts_[u]; ++k) {
-            float m = -INFINITY;
-            if (l.color >= 0) m = std::max(m, std::sqrt(d2(u, k, l.color, 3)) - tc);
-            if (l.lbp >= 0) m = std::max(m, std::sqrt(d2(u, k, l.lbp, 1)) - tl);
-            if (l.grad >= 0) m = std::max(m, std::sqrt(d2(u, k, l.grad, 2)) - tg);
-            best = std::min(best, m);
-          }
-          e[u] = best;
+          MinWhereStored(m.data(), counts_.data(), k, units_, e.data());
         }
       }
     }

@@ -7,6 +7,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "core/common/logging.h"
 #include "core/common/random.h"
 #include "core/common/status_macros.h"
 #include "core/tracker/hungarian.h"
@@ -522,6 +523,8 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
         if (d / (gap * obs[j].wd) >= options_.tau_p_m) continue;
         const double s = options_.use_appearance ? Similarity(t, frame, j, obs) : 1.0;
         const double sr = s * gap * obs[j].wd / d;
+        MOANA_LOG(DEBUG) << "reid frame " << frame.frame_index << " track " << t.id << " det " << j
+                         << " s=" << s << " gap=" << gap << " d=" << d << " s_r=" << sr;
         if (sr > options_.tau_s) {
           cost(l, e) = -sr;
           any = true;

@@ -64,6 +64,7 @@ Observation Extract(const AppearanceOptions& o, const cv::Mat& img, const Box& b
 // Deterministic options: every visible cell learns on every update.
 AppearanceOptions AlwaysLearn(int n) {
   AppearanceOptions o;
+  o.normalize_by_stored = false;  // eq. 10 exactly as printed (dn)
   o.samples = n;
   o.adaptive_update = false;
   o.spatial_weighting = false;
@@ -74,6 +75,7 @@ TEST(AppearanceOptionsTest, DefaultsAreValid) { EXPECT_OK(AppearanceOptions().Va
 
 TEST(AppearanceOptionsTest, ValidateNamesTheField) {
   AppearanceOptions o;
+  o.normalize_by_stored = false;  // eq. 10 exactly as printed (dn)
   o.template_width = 0;
   EXPECT_THAT(o.Validate(), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("template_width")));
   o = {};
@@ -183,6 +185,7 @@ TEST(FeatureExtractorTest, FullyOccludedGivesEmptyObservationThatChangesNothing)
   EXPECT_TRUE(hidden.empty());
   EXPECT_EQ(hidden.visible_fraction(), 0.0);
   AppearanceOptions o;
+  o.normalize_by_stored = false;  // eq. 10 exactly as printed (dn)
   AppearanceModel model(o);
   common::Rng rng(7);
   model.Update(Extract(o, img), rng);
@@ -196,6 +199,7 @@ TEST(FeatureExtractorTest, FullyOccludedGivesEmptyObservationThatChangesNothing)
 
 TEST(AppearanceModelTest, EmptyModelHasZeroSimilarity) {
   AppearanceOptions o;
+  o.normalize_by_stored = false;  // eq. 10 exactly as printed (dn)
   AppearanceModel model(o);
   EXPECT_TRUE(model.empty());
   EXPECT_EQ(model.Similarity(Extract(o, SmoothImage(6))), 0.0);
@@ -228,6 +232,7 @@ TEST(AppearanceModelTest, VeryDifferentImageHasZeroSimilarity) {
 
 TEST(AppearanceModelTest, SimilarityStaysInUnitInterval) {
   AppearanceOptions o;
+  o.normalize_by_stored = false;  // eq. 10 exactly as printed (dn)
   o.samples = 6;
   AppearanceModel model(o);
   common::Rng rng(11);
@@ -243,6 +248,7 @@ TEST(AppearanceModelTest, SimilarityStaysInUnitInterval) {
 
 TEST(AppearanceModelTest, AdaptiveRateLearnsMatchesAndRarelyOutliers) {
   AppearanceOptions o;
+  o.normalize_by_stored = false;  // eq. 10 exactly as printed (dn)
   o.samples = 10;
   o.spatial_weighting = false;
   const cv::Mat a = SmoothImage(10);
@@ -324,6 +330,7 @@ TEST(AppearanceModelTest, FullCellsReplaceARandomSample) {
 
 TEST(AppearanceModelTest, SameSeedSameModel) {
   AppearanceOptions o;
+  o.normalize_by_stored = false;  // eq. 10 exactly as printed (dn)
   o.samples = 8;
   const cv::Mat base = SmoothImage(13);
   auto build = [&](uint64_t seed) {
@@ -338,6 +345,7 @@ TEST(AppearanceModelTest, SameSeedSameModel) {
 
 TEST(AppearanceModelTest, RawPixelTemplateKeepsTheLastObservation) {
   AppearanceOptions o;
+  o.normalize_by_stored = false;  // eq. 10 exactly as printed (dn)
   o.raw_pixel_template = true;
   const Observation a = Extract(o, SmoothImage(14)), b = Extract(o, SmoothImage(15));
   AppearanceModel model(o);
@@ -374,6 +382,7 @@ TEST(AppearanceModelTest, HistogramModeIgnoresLayout) {
 
   // All groups, adaptive: stays in range and recognises itself best.
   AppearanceOptions h;
+  h.normalize_by_stored = false;  // eq. 10 exactly as printed (dn)
   h.representation = AppearanceOptions::Representation::kHistogram;
   h.use_gradient = true;
   h.samples = 5;
@@ -390,6 +399,7 @@ TEST(AppearanceModelTest, HistogramModeIgnoresLayout) {
 
 TEST(AppearanceModelTest, SerializeRoundTripsAndRejectsCorruption) {
   AppearanceOptions o;
+  o.normalize_by_stored = false;  // eq. 10 exactly as printed (dn)
   o.samples = 7;
   AppearanceModel model(o);
   common::Rng rng(4);
@@ -454,6 +464,7 @@ struct KernelCase {
 std::vector<KernelCase> KernelCases() {
   std::vector<KernelCase> cases;
   AppearanceOptions o;
+  o.normalize_by_stored = false;  // eq. 10 exactly as printed (dn)
   cases.push_back({"default_rgb_lbp", o});
   o.samples = 75;
   cases.push_back({"n75", o});
@@ -583,6 +594,28 @@ TEST(AppearanceKernelTest, ActiveKernelIsSupported) {
   EXPECT_TRUE(ai::KernelSupported(ai::ActiveKernel()));
   EXPECT_TRUE(ai::KernelSupported(ai::Kernel::kScalar));
   std::printf("active appearance kernel: %s\n", ai::KernelName(ai::ActiveKernel()));
+}
+
+}  // namespace
+}  // namespace moana::core
+
+namespace moana::core {
+namespace {
+
+TEST(AppearanceModelTest, StoredNormalisationScoresTheFractionOfStoredSamplesThatMatch) {
+  AppearanceOptions o = AlwaysLearn(5);
+  o.normalize_by_stored = true;
+  const Observation same = Extract(o, SmoothImage(7));
+  AppearanceModel model(o);
+  common::Rng rng(3);
+  model.Update(same, rng);
+  // One stored sample per visible cell, all matching: 1, where the paper's
+  // dn normalisation would give 1/5.
+  EXPECT_DOUBLE_EQ(model.Similarity(same), 1.0);
+  model.Update(same, rng);
+  EXPECT_DOUBLE_EQ(model.Similarity(same), 1.0);
+  // A different image still scores low.
+  EXPECT_LT(model.Similarity(Extract(o, NoiseImage(11))), 0.2);
 }
 
 }  // namespace
