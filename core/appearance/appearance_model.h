@@ -74,13 +74,13 @@ struct AppearanceOptions {
   // that vary from the past are more likely to be updated"),
   // alpha = G / (1 + exp(tau - min_k d)).
   bool learn_novel = false;
-  // Denominator of eq. 10. false: the paper's visible cells x n, so a young
+  // Denominator of eq. 10. false (the paper): visible cells x n, so a young
   // model (few samples stored) can never score high; true: the number of
   // samples actually stored in the visible cells, so the score is the
-  // fraction of stored samples that match, in [0, 1] at any age (our default:
-  // the paper's absolute threshold tau_s is only meaningful this way when
-  // targets are re-identified within seconds of being born).
-  bool normalize_by_stored = true;
+  // fraction of stored samples that match, in [0, 1] at any age. The tuned
+  // tracker profile uses true: with the paper's form an absolute threshold
+  // tau_s cannot re-identify a target lost within seconds of its birth.
+  bool normalize_by_stored = false;
   // Resampling of the box onto the template when shrinking: false (default)
   // cv::INTER_LINEAR; true cv::INTER_AREA (less aliasing, several times
   // slower). Enlarging always uses INTER_LINEAR.

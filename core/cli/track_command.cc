@@ -28,7 +28,9 @@ double Seconds(Clock::time_point a, Clock::time_point b) {
 }  // namespace
 
 std::string TrackerFlagsHelp() {
-  return "  --mode M         full (default) | motion (motion-only: no appearance) | baseline\n"
+ return "  --profile P      tuned (default: our values, see BENCHMARKS.md) | paper (the paper's\n"
+         "                   tau_P 2 m, tau_s 0.30, eq. 10 over d x n); flags below override\n"
+         "  --mode M         full (default) | motion (motion-only: no appearance) | baseline\n"
          "                   | no-cross | no-reid | no-adaptive | no-spatial | rpt\n"
          "  --features F     comma list of rgb, lbp, grad (default rgb,lbp)\n"
          "  --hist           histogram representation instead of pixel templates\n"
@@ -44,6 +46,8 @@ std::string TrackerFlagsHelp() {
          "  --visibility V   serious-occlusion threshold on visible fraction (0.5)\n"
          "  --reid-min-gap S floor of the time term of eq. 12 (1.0)\n"
          "  --reid-max-gap S ceiling of the time term of eq. 12 (none)\n"
+"  --pos-sigma M    ground-position measurement noise at w_D = 1, metres (0.15)\n"
+         "  --accel-sigma A  Kalman acceleration noise, m/s^2 (1.5)\n"
          "  --nms IOU        drop detections overlapping a better one by more (1 = off)\n"
          "  --occlusion P    lose (paper: occluded targets wait for re-id) | coast\n"
          "  --coast S        seconds a missed target stays active before it is lost (0)\n"
@@ -51,6 +55,17 @@ std::string TrackerFlagsHelp() {
 }
 
 absl::Status ApplyTrackerFlags(common::Args& args, core::TrackerOptions& o) {
+  const std::string profile = args.GetString("profile", "");
+  if (profile.empty()) {
+    // Keep the caller's starting point (TrackerOptions::Tuned() in our tools).
+  } else if (profile == "tuned") {
+    o = core::TrackerOptions::Tuned();
+  } else if (profile == "paper") {
+    o = core::TrackerOptions();
+  } else {
+    return absl::InvalidArgumentError(
+        absl::StrCat("flag --profile: '", profile, "' is not tuned or paper"));
+  }
   const std::string mode = args.GetString("mode", "full");
   if (mode == "full") {
   } else if (mode == "motion" || mode == "baseline") {
@@ -96,6 +111,9 @@ absl::Status ApplyTrackerFlags(common::Args& args, core::TrackerOptions& o) {
   MOANA_ASSIGN_OR_RETURN(o.reid_min_gap_s, args.GetDouble("reid-min-gap", o.reid_min_gap_s));
   MOANA_ASSIGN_OR_RETURN(o.reid_max_gap_s, args.GetDouble("reid-max-gap", o.reid_max_gap_s));
   MOANA_ASSIGN_OR_RETURN(o.nms_iou, args.GetDouble("nms", o.nms_iou));
+  MOANA_ASSIGN_OR_RETURN(o.position_sigma_m, args.GetDouble("pos-sigma", o.position_sigma_m));
+  MOANA_ASSIGN_OR_RETURN(o.kalman.acceleration_sigma,
+                         args.GetDouble("accel-sigma", o.kalman.acceleration_sigma));
   MOANA_ASSIGN_OR_RETURN(o.coast_s, args.GetDouble("coast", o.coast_s));
   const std::string occlusion = args.GetString("occlusion", "lose");
   if (occlusion == "lose") {
@@ -262,7 +280,7 @@ int RunTrackCommand(int argc, const char* const* argv) {
                  TrackerFlagsHelp().c_str());
     return args.GetBool("help") ? 0 : 2;
   }
-  core::TrackerOptions options;
+  core::TrackerOptions options = core::TrackerOptions::Tuned();
   std::string calib, output;
   bool no_images = false, quiet = false;
   if (st.ok()) st = ApplyTrackerFlags(args, options);

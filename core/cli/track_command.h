@@ -20,7 +20,9 @@ namespace moana::cli {
 // Exit code of the command; argv excludes the program name and "track".
 int RunTrackCommand(int argc, const char* const* argv);
 
-// Applies the tracker flags (--mode, --tau-p, ...) to `options`.
+// Applies the tracker flags (--profile, --mode, --tau-p, ...) to `options`.
+// --profile replaces `options` first; without it the flags modify what the
+// caller passed (our tools start from TrackerOptions::Tuned()).
 absl::Status ApplyTrackerFlags(common::Args& args, core::TrackerOptions& options);
 std::string TrackerFlagsHelp();
 

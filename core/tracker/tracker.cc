@@ -72,6 +72,14 @@ absl::Status TrackerOptions::Validate() const {
   return absl::OkStatus();
 }
 
+TrackerOptions TrackerOptions::Tuned() {
+  TrackerOptions o;
+  o.tau_p_m = 1.5;
+  o.tau_s = 0.10;
+  o.appearance.normalize_by_stored = true;
+  return o;
+}
+
 int TrackerOptions::SamplesPerCell() const {
   const double n = std::round(appearance_seconds * frame_rate_hz);
   return static_cast<int>(std::clamp(n, 1.0, 255.0));

@@ -69,15 +69,17 @@ struct TrackerOptions {
   // (section III-D): its target leaves the active set, frozen.
   double visibility_threshold = 0.5;
   // How long a lost target waits for re-identification before it is deleted.
-  double max_lost_s = 6.0;
+  double max_lost_s = 3.0;
   // A new target is tentative until it has been observed this many times in
   // a row; tentative targets that miss a frame are dropped as false positives.
   int confirm_hits = 3;
-  // Detections with a lower score are ignored (ACF scores run 0..120).
-  double min_score = -1e300;
+  // Detections with a lower score are ignored. The defaults suit the
+  // MOTChallenge public detections (ACF scores, about 0..120) and moana
+  // synth; a detector scoring in [0, 1] needs its own values.
+  double min_score = 15;
   // Only detections scoring at least this start a new target; weaker ones
   // can only continue existing targets.
-  double birth_min_score = -1e300;
+  double birth_min_score = 40;
   // Ground-position measurement noise at w_D = 1 (m); scales with w_D.
   double position_sigma_m = 0.15;
   // Bounds on the time term (t_j - t_i') of eq. 12: the floor lets a target
@@ -88,7 +90,7 @@ struct TrackerOptions {
   // Non-maximum suppression of the input: a detection overlapping a
   // higher-scoring one by more than this IoU is a duplicate and is rejected
   // (public detectors give several boxes per person). 1 disables it.
-  double nms_iou = 1.0;
+  double nms_iou = 0.4;
   // What happens to a target whose observation is seriously occluded:
   // kLose (paper, section III-D): it leaves the active set, model frozen, and
   // comes back only by re-identification; kCoast: it stays active for
@@ -105,6 +107,13 @@ struct TrackerOptions {
   int max_targets = 5000;
   // Seed of the stream's random generator (appearance updates).
   uint64_t seed = 1;
+
+  // The options as tuned on PETS09-S2L1 and TUD-Stadtmitte together (see
+  // BENCHMARKS.md): the defaults above (the paper's parameters) except
+  // tau_P = 1.5 m, tau_s = 0.10 and eq. 10 normalised by the stored samples
+  // (AppearanceOptions::normalize_by_stored). What the tools use unless told
+  // --profile paper.
+  static TrackerOptions Tuned();
 
   // INVALID_ARGUMENT naming the field when a value is out of range.
   absl::Status Validate() const;

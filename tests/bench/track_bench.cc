@@ -85,7 +85,7 @@ int main(int argc, char** argv) {
   if (!frames_or.ok()) return Fail(frames_or.status());
   const bool no_images = args.GetBool("no-images");
   // Tracker flags shared by every mode (the mode flag itself is per run).
-  moana::core::TrackerOptions base;
+  moana::core::TrackerOptions base = moana::core::TrackerOptions::Tuned();
   std::vector<std::string> mode_list = absl::StrSplit(modes_flag, ',');
   st = moana::cli::ApplyTrackerFlags(args, base);
   if (!st.ok()) return Fail(st);

@@ -243,8 +243,8 @@ TEST(TrackerTest, TracksInTwoDimensionsWithoutACamera) {
     FrameInput in;
     in.frame_index = f;
     in.timestamp_s = (f - 1) / 10.0;
-    in.detections.push_back({{50.0 + 4 * f, 100, 40, 100}, 10});
-    in.detections.push_back({{500.0 - 3 * f, 300, 50, 120}, 10});
+    in.detections.push_back({{50.0 + 4 * f, 100, 40, 100}, 60});
+    in.detections.push_back({{500.0 - 3 * f, 300, 50, 120}, 60});
     auto r = (*tracker)->Step(in);
     ASSERT_THAT(r, IsOk());
     if (r->detections[0].track_id) ids_a.insert(r->detections[0].track_id);
