@@ -51,6 +51,13 @@ v1::TrackerOptions TrackerOptionsToProto(const core::TrackerOptions& o) {
   p.set_assumed_person_height_m(o.assumed_person_height_m);
   p.set_max_targets(o.max_targets);
   p.set_seed(o.seed);
+  p.set_birth_min_score(o.birth_min_score);
+  p.set_nms_iou(o.nms_iou);
+  p.set_reid_max_gap_s(o.reid_max_gap_s);
+  p.set_coast_s(o.coast_s);
+  p.set_occlusion_policy(o.occlusion_policy == core::TrackerOptions::OcclusionPolicy::kCoast
+                             ? v1::TrackerOptions::OCCLUSION_POLICY_COAST
+                             : v1::TrackerOptions::OCCLUSION_POLICY_LOSE);
   v1::AppearanceOptions* a = p.mutable_appearance();
   a->set_template_width(o.appearance.template_width);
   a->set_template_height(o.appearance.template_height);
@@ -68,6 +75,7 @@ v1::TrackerOptions TrackerOptionsToProto(const core::TrackerOptions& o) {
   a->set_spatial_weighting(o.appearance.spatial_weighting);
   a->set_raw_pixel_template(o.appearance.raw_pixel_template);
   a->set_learn_novel(o.appearance.learn_novel);
+  a->set_normalize_by_stored(o.appearance.normalize_by_stored);
   v1::KalmanOptions* k = p.mutable_kalman();
   k->set_acceleration_sigma(o.kalman.acceleration_sigma);
   k->set_size_sigma(o.kalman.size_sigma);

@@ -123,7 +123,7 @@ struct ReplayOptions {
   std::string calib;
   bool realtime = false;     // pace frames at the sequence's frame rate
   bool send_images = true;   // false: motion-only, no image bytes sent
-  core::TrackerOptions tracker;  // frame_rate_hz is taken from the sequence
+  core::TrackerOptions tracker = core::TrackerOptions::Tuned();  // frame_rate_hz from the sequence
   bool progress = false;     // one-line progress on stderr
   bool close_at_end = true;  // CloseStream after the last frame
   int64_t stop_after_frames = 0;  // > 0: stop (half-close) after sending this many

@@ -28,6 +28,23 @@ absl::Status ApplyProtoTrackerOptions(const v1::TrackerOptions& p, core::Tracker
   MOANA_COPY_(p, *o, assumed_person_height_m);
   MOANA_COPY_(p, *o, max_targets);
   MOANA_COPY_(p, *o, seed);
+  MOANA_COPY_(p, *o, birth_min_score);
+  MOANA_COPY_(p, *o, nms_iou);
+  MOANA_COPY_(p, *o, reid_max_gap_s);
+  MOANA_COPY_(p, *o, coast_s);
+  switch (p.occlusion_policy()) {
+    case v1::TrackerOptions::OCCLUSION_POLICY_UNSPECIFIED:
+      break;
+    case v1::TrackerOptions::OCCLUSION_POLICY_LOSE:
+      o->occlusion_policy = core::TrackerOptions::OcclusionPolicy::kLose;
+      break;
+    case v1::TrackerOptions::OCCLUSION_POLICY_COAST:
+      o->occlusion_policy = core::TrackerOptions::OcclusionPolicy::kCoast;
+      break;
+    default:
+      return absl::InvalidArgumentError(absl::StrCat(
+          "open.options.occlusion_policy: unknown value ", static_cast<int>(p.occlusion_policy())));
+  }
   const v1::AppearanceOptions& pa = p.appearance();
   core::AppearanceOptions& a = o->appearance;
   MOANA_COPY_(pa, a, template_width);
@@ -42,6 +59,7 @@ absl::Status ApplyProtoTrackerOptions(const v1::TrackerOptions& p, core::Tracker
   MOANA_COPY_(pa, a, spatial_weighting);
   MOANA_COPY_(pa, a, raw_pixel_template);
   MOANA_COPY_(pa, a, learn_novel);
+  MOANA_COPY_(pa, a, normalize_by_stored);
   switch (pa.representation()) {
     case v1::AppearanceOptions::REPRESENTATION_UNSPECIFIED:
       break;

@@ -60,7 +60,7 @@ struct ServerOptions {
   int metrics_port = -1;
 
   // Defaults for the tracker options a stream's open message leaves absent.
-  core::TrackerOptions tracker_defaults;
+  core::TrackerOptions tracker_defaults = core::TrackerOptions::Tuned();
 
   // INVALID_ARGUMENT naming the field when a value is out of range or a TLS
   // file is given without its partner.

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 
@@ -212,7 +213,9 @@ absl::StatusOr<OfflineRun> TrackFrames(const core::Sequence& seq,
   for (int f = 1; f <= seq.info.seq_length; ++f) {
     core::FrameInput in;
     in.frame_index = f;
-    in.timestamp_s = (f - 1) / seq.info.frame_rate;
+    // Whole microseconds, as the service carries them, so that a replay
+    // through the server gives the same bytes.
+    in.timestamp_s = static_cast<double>(std::llround((f - 1) * 1e6 / seq.info.frame_rate)) / 1e6;
     auto it = by_frame.find(f);
     if (it != by_frame.end()) {
       for (const core::MotRow& r : it->second) {

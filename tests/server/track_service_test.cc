@@ -62,7 +62,7 @@ class TrackServiceTest : public ::testing::Test {
     std::string how;
     auto camera = cli::ChooseCamera(seq_, "", &how);
     if (camera.ok() && *camera != nullptr) open.set_calibration((*camera)->Serialize());
-    core::TrackerOptions t;
+    core::TrackerOptions t = core::TrackerOptions::Tuned();
     t.frame_rate_hz = seq_.info.frame_rate;
     *open.mutable_options() = client::TrackerOptionsToProto(t);
     return open;
@@ -70,7 +70,7 @@ class TrackServiceTest : public ::testing::Test {
 
   std::string Offline(bool use_images) {
     absl::StatusOr<std::string> r =
-        OfflineResult(seq_, core::TrackerOptions(), use_images,
+        OfflineResult(seq_, core::TrackerOptions::Tuned(), use_images,
                       TestDir("offline") + (use_images ? "/full.txt" : "/motion.txt"));
     EXPECT_TRUE(r.ok()) << r.status();
     return r.ok() ? *r : "";
@@ -120,7 +120,10 @@ TEST_F(TrackServiceTest, MotionOnlyReplayIsByteIdenticalToOfflineTrack) {
   replay.send_images = false;
   ASSERT_OK_AND_ASSIGN(client::ReplayResult r, client::ReplaySequence(*c, seq_, replay));
   EXPECT_EQ(WriteRows(r.rows, "motion.txt"), Offline(false));
-  EXPECT_NE(Offline(false), Offline(true));  // the two modes really differ
+  // The server really tracked this stream without appearance.
+  const std::vector<server::StreamRecord> opened = t.sink->opened();
+  ASSERT_EQ(opened.size(), 1u);
+  EXPECT_FALSE(opened[0].options.use_appearance);
 }
 
 TEST_F(TrackServiceTest, ConcurrentStreamsStayIndependent) {
