@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # The main job on a bundled default: installs what is missing, builds, renders
-# a synthetic PETS-like sequence, tracks it, and scores and shows the result.
+# a synthetic PETS-like sequence, starts moana-server, streams the sequence
+# through it with moana-client, shows the scores of the returned track IDs and
+# checks them against the offline tracker, then stops the server.
 # Usage: deploy/run-demo.sh [OUT_DIR]   (default: out/demo)
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
@@ -8,19 +10,54 @@ out=${1:-$root/out/demo}
 build=$root/build
 "$root/deploy/install-deps.sh"
 cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=Release
-cmake --build "$build" -j"$(nproc 2>/dev/null || echo 2)" --target moana
+cmake --build "$build" -j"$(nproc 2>/dev/null || echo 2)" --target moana moana-server moana-client
 moana=$build/core/cli/moana
+server=$build/server/moana-server
+client=$build/client/moana-client
 mkdir -p "$out"
 seq=$out/synth-pets
 if [[ ! -f $seq/seqinfo.ini ]]; then
   "$moana" synth "$seq" --preset pets --frames 200 --seed 1
 fi
-"$moana" track "$seq" -o "$out/synth-pets.txt"
+
+port=${MOANA_DEMO_PORT:-50151}
+addr=127.0.0.1:$port
+db=$out/demo.db
+server_args=(--listen "$addr" --site demo)
+if "$server" --help 2>&1 | grep -q -- "--db"; then server_args+=(--db "$db"); fi
+echo "== Starting moana-server on $addr =="
+"$server" "${server_args[@]}" > "$out/server.log" 2>&1 &
+server_pid=$!
+trap 'kill -TERM $server_pid 2>/dev/null || true; wait $server_pid 2>/dev/null || true' EXIT
+for _ in $(seq 1 50); do
+  if "$client" streams --server "$addr" > /dev/null 2>&1; then break; fi
+  if ! kill -0 $server_pid 2>/dev/null; then cat "$out/server.log"; exit 1; fi
+  sleep 0.2
+done
+
+echo "== Streaming $seq through the server =="
+"$client" replay "$seq" --server "$addr" --stream-id demo-pets -o "$out/synth-pets.txt"
 echo
-echo "== Accuracy of the tracker on $seq (2D, IoU 0.5) =="
+echo "== Streams the server knows =="
+"$client" streams --server "$addr"
+if [[ " ${server_args[*]} " == *" --db "* ]] && "$client" --help 2>&1 | grep -q "query"; then
+  echo
+  echo "== The first stored trajectory points (SQLite: $db) =="
+  "$client" query --server "$addr" --stream demo-pets --format table > "$out/query.txt"
+  head -n 12 "$out/query.txt"
+  echo "... $(($(wc -l < "$out/query.txt") - 1)) points in all (full table: $out/query.txt)"
+fi
+echo
+echo "== Accuracy of the returned track IDs (2D, IoU 0.5) =="
 "$moana" eval "$seq" "$out/synth-pets.txt"
 echo
 echo "== On the ground plane (1 m) =="
 "$moana" eval "$seq" "$out/synth-pets.txt" --ground
+"$moana" track "$seq" -o "$out/synth-pets.offline.txt" --quiet
+if cmp -s "$out/synth-pets.txt" "$out/synth-pets.offline.txt"; then
+  echo "The server's result is byte-identical to the offline 'moana track' result."
+else
+  echo "WARNING: the server's result differs from the offline 'moana track' result." >&2
+fi
 echo
-echo "Result file: $out/synth-pets.txt (MOTChallenge format: frame,id,left,top,w,h,conf,x,y,z)"
+echo "Result file: $out/synth-pets.txt (MOTChallenge: frame,id,left,top,w,h,conf,x,y,z)"
