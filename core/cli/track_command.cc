@@ -13,6 +13,7 @@
 #include "core/common/logging.h"
 #include "core/common/progress.h"
 #include "core/common/status_macros.h"
+#include "core/geometry/self_calibration.h"
 #include "opencv2/imgcodecs.hpp"
 
 namespace moana::cli {
@@ -150,7 +151,7 @@ absl::StatusOr<std::shared_ptr<const core::Camera>> ChooseCamera(const core::Seq
       if (files.size() == 1) path = files[0];
     }
   }
-  if (!path.empty() && path != "det") {
+  if (!path.empty() && path != "det" && path != "self") {
     MOANA_ASSIGN_OR_RETURN(std::unique_ptr<core::Camera> cam, core::LoadCamera(path));
     *how = absl::StrCat("file ", path, " (", cam->Describe(), ")");
     return std::shared_ptr<const core::Camera>(std::move(cam));
@@ -162,7 +163,7 @@ absl::StatusOr<std::shared_ptr<const core::Camera>> ChooseCamera(const core::Seq
       world.emplace_back(*r.world_x, *r.world_y);
     }
   }
-  if (px.size() >= 8) {
+  if (px.size() >= 8 && path != "self") {
     MOANA_ASSIGN_OR_RETURN(std::unique_ptr<core::Camera> cam,
                            core::FitCameraFromGroundPoints(px, world, seq.info.im_width,
                                                            seq.info.im_height));
@@ -174,7 +175,32 @@ absl::StatusOr<std::shared_ptr<const core::Camera>> ChooseCamera(const core::Seq
     return absl::InvalidArgumentError(
         absl::StrCat("--calib det: ", seq.dir, "/det/det.txt has no world columns"));
   }
-  *how = "none (2D mode: no calibration file and no world columns in det.txt)";
+  // Self-calibration (paper section III, refs [28], [29]) from the confident
+  // detections of the first 30 seconds: people as vertical poles of an
+  // average height. The world frame is then the camera's own (origin below
+  // it), not the benchmark's.
+  std::vector<core::Box> poles;
+  const double horizon_s = 30.0;
+  for (const core::MotRow& r : seq.detections) {
+    if (r.conf >= core::TrackerOptions().birth_min_score &&
+        (r.frame - 1) / seq.info.frame_rate <= horizon_s) {
+      poles.push_back(r.box);
+    }
+  }
+  core::SelfCalibrationOptions self_options;
+  absl::StatusOr<std::unique_ptr<core::Camera>> self =
+      core::SelfCalibrate(poles, seq.info.im_width, seq.info.im_height, self_options);
+  if (self.ok()) {
+    *how = absl::StrCat("self-calibrated from ", poles.size(), " confident detections (",
+                        (*self)->Describe(), "; world frame is the camera's own)");
+    return std::shared_ptr<const core::Camera>(*std::move(self));
+  }
+  if (path == "self") {
+    return absl::Status(self.status().code(),
+                        absl::StrCat("--calib self: ", self.status().message()));
+  }
+  *how = absl::StrCat("none (2D mode: no calibration file, no world columns in det.txt, "
+                      "self-calibration failed: ", self.status().message(), ")");
   return std::shared_ptr<const core::Camera>();
 }
 
@@ -277,7 +303,10 @@ int RunTrackCommand(int argc, const char* const* argv) {
   absl::Status st = args.Parse(argc, argv, {"hist", "no-images", "quiet", "help"});
   if (args.GetBool("help") || (st.ok() && args.positionals().size() != 1)) {
     std::fprintf(stderr,
-                 "usage: moana track SEQ_DIR -o RESULT.txt [--calib FILE|det|none] [options]\n"
+                 "usage: moana track SEQ_DIR -o RESULT.txt [--calib FILE|det|self|none] [options]\n"
+                 "  --calib          camera: a file; det (fit to det.txt world columns); self\n"
+                 "                   (self-calibrate from detections); none (2D). Default: the\n"
+                 "                   file in SEQ/calib/, else det, else self, else none\n"
                  "  --no-images      motion-only from det.txt alone (automatic without img1/)\n"
                  "  --quiet          no progress display\n%s",
                  TrackerFlagsHelp().c_str());

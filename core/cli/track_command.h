@@ -27,7 +27,9 @@ absl::Status ApplyTrackerFlags(common::Args& args, core::TrackerOptions& options
 std::string TrackerFlagsHelp();
 
 // Chooses the camera of a sequence: --calib FILE, else SEQ/calib/<one file>,
-// else a ground homography fitted to det.txt's world columns, else none (2D).
+// else a ground homography fitted to det.txt's world columns, else
+// self-calibration from confident detections, else none (2D). `calib_flag`
+// may also be "det", "self" or "none" to force one.
 // `how` says which.
 absl::StatusOr<std::shared_ptr<const core::Camera>> ChooseCamera(const core::Sequence& seq,
                                                                  const std::string& calib_flag,
