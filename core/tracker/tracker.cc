@@ -1,6 +1,9 @@
 #include "core/tracker/tracker.h"
 
 #include <algorithm>
+#include <array>
+#include <cstring>
+#include <type_traits>
 #include <cmath>
 #include <limits>
 #include <optional>
@@ -131,6 +134,9 @@ class MoanaTracker final : public Tracker {
   StepResult Finish() override;
   TrackerStats Stats() const override;
   const TrackerOptions& options() const override { return options_; }
+  std::string Snapshot() const override;
+  int64_t last_frame_index() const override { return started_ ? last_frame_ : 0; }
+  absl::Status LoadSnapshot(absl::string_view bytes);
 
  private:
   absl::Status ValidateFrame(const FrameInput& frame) const;
@@ -639,12 +645,221 @@ TrackerStats MoanaTracker::Stats() const {
   return s;
 }
 
+
+// Little-endian appends and bounds-checked reads for snapshots.
+class SnapshotWriter {
+ public:
+  template <typename T>
+  void Put(const T& v) {
+    static_assert(std::is_trivially_copyable_v<T>);
+    const char* p = reinterpret_cast<const char*>(&v);
+    out_.append(p, sizeof(T));
+  }
+  template <int R, int C>
+  void Put(const Eigen::Matrix<double, R, C>& m) {
+    for (int i = 0; i < R * C; ++i) Put(m.data()[i]);
+  }
+  void PutBytes(const std::string& b) {
+    Put<uint64_t>(b.size());
+    out_ += b;
+  }
+  std::string Take() { return std::move(out_); }
+
+ private:
+  std::string out_;
+};
+
+class SnapshotReader {
+ public:
+  explicit SnapshotReader(absl::string_view in) : in_(in) {}
+  template <typename T>
+  bool Get(T& v) {
+    if (in_.size() - pos_ < sizeof(T) || pos_ > in_.size()) return false;
+    std::memcpy(&v, in_.data() + pos_, sizeof(T));
+    pos_ += sizeof(T);
+    return true;
+  }
+  template <int R, int C>
+  bool Get(Eigen::Matrix<double, R, C>& m) {
+    for (int i = 0; i < R * C; ++i) {
+      if (!Get(m.data()[i])) return false;
+    }
+    return true;
+  }
+  bool GetBytes(std::string& b) {
+    uint64_t n = 0;
+    if (!Get(n) || n > in_.size() - pos_) return false;
+    b.assign(in_.data() + pos_, n);
+    pos_ += n;
+    return true;
+  }
+  bool done() const { return pos_ == in_.size(); }
+
+ private:
+  absl::string_view in_;
+  size_t pos_ = 0;
+};
+
+constexpr char kSnapshotMagic[4] = {'M', 'O', 'T', 'S'};
+constexpr uint32_t kSnapshotVersion = 1;
+
+void PutPoint(SnapshotWriter& w, const TrackPoint& p) {
+  w.Put(p.track_id);
+  w.Put(p.frame_index);
+  w.Put(p.timestamp_s);
+  w.Put(p.box);
+  w.Put(p.ground_m.x());
+  w.Put(p.ground_m.y());
+  w.Put(p.confidence);
+  w.Put<uint8_t>(p.interpolated);
+}
+
+bool GetPoint(SnapshotReader& r, TrackPoint& p) {
+  double gx = 0, gy = 0;
+  uint8_t interpolated = 0;
+  const bool ok = r.Get(p.track_id) && r.Get(p.frame_index) && r.Get(p.timestamp_s) &&
+                  r.Get(p.box) && r.Get(gx) && r.Get(gy) && r.Get(p.confidence) &&
+                  r.Get(interpolated);
+  p.ground_m = Eigen::Vector2d(gx, gy);
+  p.interpolated = interpolated != 0;
+  return ok;
+}
+
+std::string MoanaTracker::Snapshot() const {
+  SnapshotWriter w;
+  for (char c : kSnapshotMagic) w.Put(c);
+  w.Put(kSnapshotVersion);
+  w.Put<int32_t>(options_.use_appearance ? options_.SamplesPerCell() : 0);
+  w.Put(next_id_);
+  w.Put(last_frame_);
+  w.Put(last_t_);
+  w.Put<uint8_t>(started_);
+  w.Put(pixel_scale_);
+  w.Put(rng_.state());
+  w.Put(stats_.frames);
+  w.Put(stats_.confirmed_total);
+  w.Put(stats_.reidentifications);
+  w.Put(stats_.similarity_evaluations);
+  for (const RunningStat* st : {&properties_.speed(), &properties_.width(), &properties_.height()}) {
+    w.Put(st->count());
+    w.Put(st->mean());
+    w.Put(st->m2());
+  }
+  w.Put<uint64_t>(targets_.size());
+  for (const Target& t : targets_) {
+    w.Put(t.id);
+    w.Put<int32_t>(static_cast<int32_t>(t.state));
+    w.Put(t.kf.state());
+    w.Put(t.kf.covariance());
+    w.Put<int32_t>(t.hits);
+    w.Put(t.last_frame);
+    w.Put(t.last_t);
+    w.Put(t.last_box);
+    w.Put(t.last_ground.x());
+    w.Put(t.last_ground.y());
+    w.Put(t.last_conf);
+    w.Put<uint8_t>(t.model.has_value());
+    if (t.model) w.PutBytes(t.model->Serialize());
+    w.Put<uint64_t>(t.pending.size());
+    for (const TrackPoint& p : t.pending) PutPoint(w, p);
+  }
+  return w.Take();
+}
+
+absl::Status MoanaTracker::LoadSnapshot(absl::string_view bytes) {
+  auto bad = [](const char* what) {
+    return absl::InvalidArgumentError(absl::StrCat("tracker snapshot: ", what));
+  };
+  SnapshotReader r(bytes);
+  char magic[4];
+  for (char& c : magic) {
+    if (!r.Get(c)) return bad("truncated header");
+  }
+  if (std::memcmp(magic, kSnapshotMagic, 4) != 0) return bad("not a MOANA tracker snapshot");
+  uint32_t version = 0;
+  int32_t samples = 0;
+  if (!r.Get(version)) return bad("truncated header");
+  if (version != kSnapshotVersion) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("tracker snapshot: version ", version, " is not ", kSnapshotVersion));
+  }
+  if (!r.Get(samples)) return bad("truncated header");
+  if (samples != (options_.use_appearance ? options_.SamplesPerCell() : 0)) {
+    return bad("taken with other appearance options");
+  }
+  uint8_t started = 0;
+  std::array<uint64_t, 2> rng_state{};
+  if (!r.Get(next_id_) || !r.Get(last_frame_) || !r.Get(last_t_) || !r.Get(started) ||
+      !r.Get(pixel_scale_) || !r.Get(rng_state) || !r.Get(stats_.frames) ||
+      !r.Get(stats_.confirmed_total) || !r.Get(stats_.reidentifications) ||
+      !r.Get(stats_.similarity_evaluations)) {
+    return bad("truncated state");
+  }
+  started_ = started != 0;
+  rng_.set_state(rng_state);
+  for (RunningStat* st : {&properties_.mutable_speed(), &properties_.mutable_width(),
+                          &properties_.mutable_height()}) {
+    int64_t count = 0;
+    double mean = 0, m2 = 0;
+    if (!r.Get(count) || !r.Get(mean) || !r.Get(m2)) return bad("truncated property model");
+    st->Restore(count, mean, m2);
+  }
+  uint64_t n = 0;
+  if (!r.Get(n) || n > static_cast<uint64_t>(options_.max_targets)) return bad("bad target count");
+  targets_.clear();
+  for (uint64_t i = 0; i < n; ++i) {
+    Target t;
+    int32_t state = 0, hits = 0;
+    KalmanState x;
+    KalmanCovariance p;
+    double gx = 0, gy = 0;
+    uint8_t has_model = 0;
+    if (!r.Get(t.id) || !r.Get(state) || !r.Get(x) || !r.Get(p) || !r.Get(hits) ||
+        !r.Get(t.last_frame) || !r.Get(t.last_t) || !r.Get(t.last_box) || !r.Get(gx) ||
+        !r.Get(gy) || !r.Get(t.last_conf) || !r.Get(has_model)) {
+      return bad("truncated target");
+    }
+    if (state < 0 || state > 2) return bad("bad target state");
+    t.state = static_cast<TargetState>(state);
+    t.kf = GroundKalmanFilter(options_.kalman);
+    t.kf.set_state(x, p);
+    t.hits = hits;
+    t.last_ground = Eigen::Vector2d(gx, gy);
+    if (has_model) {
+      std::string blob;
+      if (!r.GetBytes(blob)) return bad("truncated appearance model");
+      absl::StatusOr<AppearanceModel> m = AppearanceModel::Deserialize(blob, appearance_options_);
+      if (!m.ok()) return m.status();
+      t.model.emplace(*std::move(m));
+    }
+    uint64_t pending = 0;
+    if (!r.Get(pending) || pending > 100000) return bad("bad pending count");
+    for (uint64_t k = 0; k < pending; ++k) {
+      TrackPoint pt;
+      if (!GetPoint(r, pt)) return bad("truncated pending point");
+      t.pending.push_back(pt);
+    }
+    targets_.push_back(std::move(t));
+  }
+  if (!r.done()) return bad("trailing bytes");
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 absl::StatusOr<std::unique_ptr<Tracker>> Tracker::Create(const TrackerOptions& options,
                                                          std::shared_ptr<const Camera> camera) {
   MOANA_RETURN_IF_ERROR(options.Validate());
   return std::unique_ptr<Tracker>(new MoanaTracker(options, std::move(camera)));
+}
+
+absl::StatusOr<std::unique_ptr<Tracker>> Tracker::Restore(const TrackerOptions& options,
+                                                          std::shared_ptr<const Camera> camera,
+                                                          absl::string_view snapshot) {
+  MOANA_RETURN_IF_ERROR(options.Validate());
+  auto tracker = std::make_unique<MoanaTracker>(options, std::move(camera));
+  MOANA_RETURN_IF_ERROR(tracker->LoadSnapshot(snapshot));
+  return std::unique_ptr<Tracker>(std::move(tracker));
 }
 
 }  // namespace moana::core

@@ -32,6 +32,7 @@
 #include "Eigen/Core"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
 #include "core/appearance/appearance_model.h"
 #include "core/common/types.h"
 #include "core/geometry/camera.h"
@@ -197,6 +198,22 @@ class Tracker {
 
   virtual TrackerStats Stats() const = 0;
   virtual const TrackerOptions& options() const = 0;
+
+  // The whole state (targets with their Kalman states and appearance models,
+  // the property model, the ID counter, the random generator, the last frame
+  // and time) in a versioned binary form ("MOTS", version 1). A tracker
+  // restored from it with the same options and camera continues exactly as
+  // this one would.
+  virtual std::string Snapshot() const = 0;
+  // The frame index of the last frame processed (0 before the first).
+  virtual int64_t last_frame_index() const = 0;
+
+  // Rebuilds a tracker from Snapshot(). INVALID_ARGUMENT when the bytes are
+  // truncated, of another format or version, or were taken with options that
+  // give a different appearance layout.
+  static absl::StatusOr<std::unique_ptr<Tracker>> Restore(const TrackerOptions& options,
+                                                          std::shared_ptr<const Camera> camera,
+                                                          absl::string_view snapshot);
 };
 
 }  // namespace moana::core

@@ -16,6 +16,7 @@
 #include "core/cli/track_command.h"
 #include "core/eval/mot_metrics.h"
 #include "core/synth/synth.h"
+#include "opencv2/imgcodecs.hpp"
 #include "tests/testing/status_matchers.h"
 
 namespace moana {
@@ -160,6 +161,81 @@ TEST(GoldenRealDataTest, FullMoanaOnMotChallengeStaysAboveItsFloor) {
   EXPECT_GE(s.m2d.mota, kReal.mota);
   EXPECT_GE(s.m2d.idf1, kReal.idf1);
   EXPECT_GE(s.m3d.mota, kReal.mota_3d);
+}
+
+}  // namespace
+}  // namespace moana
+
+namespace moana {
+namespace {
+
+// Runs frames [first, last] of `l` through `tracker`, appending points.
+void RunFrames(core::Tracker& tracker, const Loaded& l, int first, int last,
+               std::vector<core::TrackPoint>& points) {
+  const auto by_frame = core::GroupByFrame(l.seq.detections);
+  for (int f = first; f <= last; ++f) {
+    cv::Mat image = cv::imread(core::FramePath(l.seq, f), cv::IMREAD_COLOR);
+    ASSERT_FALSE(image.empty());
+    core::FrameInput in;
+    in.frame_index = f;
+    in.timestamp_s = (f - 1) / l.seq.info.frame_rate;
+    in.image = &image;
+    auto it = by_frame.find(f);
+    if (it != by_frame.end()) {
+      for (const core::MotRow& r : it->second) in.detections.push_back({r.box, r.conf, -1});
+    }
+    auto r = tracker.Step(in);
+    ASSERT_TRUE(r.ok()) << r.status();
+    points.insert(points.end(), r->points.begin(), r->points.end());
+  }
+}
+
+TEST(SnapshotTest, RestoredTrackerContinuesExactlyAsTheOriginal) {
+  Loaded l = Load(SynthDir(2));
+  core::TrackerOptions o = core::TrackerOptions::Tuned();
+  o.frame_rate_hz = l.seq.info.frame_rate;
+  const int n = l.seq.info.seq_length, half = n / 2;
+  ASSERT_OK_AND_ASSIGN(auto original, core::Tracker::Create(o, l.camera));
+  std::vector<core::TrackPoint> first_half, reference_rest, restored_rest;
+  RunFrames(*original, l, 1, half, first_half);
+  const std::string snapshot = original->Snapshot();
+  EXPECT_EQ(original->last_frame_index(), half);
+  RunFrames(*original, l, half + 1, n, reference_rest);
+
+  ASSERT_OK_AND_ASSIGN(auto restored, core::Tracker::Restore(o, l.camera, snapshot));
+  EXPECT_EQ(restored->last_frame_index(), half);
+  RunFrames(*restored, l, half + 1, n, restored_rest);
+  ASSERT_FALSE(reference_rest.empty());
+  ASSERT_EQ(restored_rest.size(), reference_rest.size());
+  for (size_t i = 0; i < reference_rest.size(); ++i) {
+    EXPECT_EQ(restored_rest[i].track_id, reference_rest[i].track_id) << i;
+    EXPECT_EQ(restored_rest[i].frame_index, reference_rest[i].frame_index) << i;
+    EXPECT_EQ(restored_rest[i].box, reference_rest[i].box) << i;
+    EXPECT_EQ(restored_rest[i].ground_m, reference_rest[i].ground_m) << i;
+  }
+  // The restored tracker's own snapshot is the original's state, byte for byte.
+  ASSERT_OK_AND_ASSIGN(auto again, core::Tracker::Restore(o, l.camera, snapshot));
+  EXPECT_EQ(again->Snapshot(), snapshot);
+}
+
+TEST(SnapshotTest, RejectsForeignTruncatedAndMismatchedSnapshots) {
+  Loaded l = Load(SynthDir(1));
+  core::TrackerOptions o = core::TrackerOptions::Tuned();
+  o.frame_rate_hz = l.seq.info.frame_rate;
+  ASSERT_OK_AND_ASSIGN(auto t, core::Tracker::Create(o, l.camera));
+  std::vector<core::TrackPoint> points;
+  RunFrames(*t, l, 1, 20, points);
+  const std::string snapshot = t->Snapshot();
+  using ::moana::testing::StatusIs;
+  using ::testing::HasSubstr;
+  EXPECT_THAT(core::Tracker::Restore(o, l.camera, "hello world"),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("not a MOANA")));
+  EXPECT_THAT(core::Tracker::Restore(o, l.camera, snapshot.substr(0, snapshot.size() / 2)),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("truncated")));
+  core::TrackerOptions other = o;
+  other.frame_rate_hz = 25;  // another n
+  EXPECT_THAT(core::Tracker::Restore(other, l.camera, snapshot),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("appearance options")));
 }
 
 }  // namespace
