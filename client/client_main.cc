@@ -5,13 +5,21 @@
 //                [connection flags] [tracker flags] -o RESULT.txt
 //   moana-client streams|status|metrics --server ADDR [connection flags]
 //   moana-client describe|close STREAM_ID --server ADDR [connection flags]
+//   moana-client query --server ADDR [--stream ID] [--from-us N] [--to-us N]
+//                [--track N] [--rect X0,Y0,X1,Y1] [--page-size N]
+//                [--format table|mot|csv|json] [-o FILE] [connection flags]
+//   moana-client track --server ADDR --stream ID --track N [--format ...] [-o FILE]
+//   moana-client active --server ADDR --stream ID --at-us N
 // Connection flags: --token T, --tls-ca FILE [--tls-cert FILE --tls-key FILE]
 // [--tls-server-name NAME].
 #include <algorithm>
 #include <cstdio>
 #include <string>
 
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_split.h"
 #include "client/tracker_client.h"
 #include "core/cli/track_command.h"
 #include "core/common/args.h"
@@ -28,6 +36,13 @@ void Usage() {
                "                    [--keep-open] [--quiet] [tracker flags]\n"
                "       moana-client streams|status|metrics --server ADDR\n"
                "       moana-client describe|close STREAM_ID --server ADDR\n"
+               "       moana-client query --server ADDR [--stream ID] [--from-us N] [--to-us N]\n"
+               "                    [--track N] [--rect X0,Y0,X1,Y1] [--page-size N]\n"
+               "                    [--format table|mot|csv|json] [-o FILE]\n"
+               "         stored points (server with --db) ordered by time, every page;\n"
+               "         no --stream: all streams of the token's site; window [from, to) in us\n"
+               "       moana-client track --server ADDR --stream ID --track N [--format F] [-o FILE]\n"
+               "       moana-client active --server ADDR --stream ID --at-us N\n"
                "connection: --token T --tls-ca FILE [--tls-cert F --tls-key F] "
                "[--tls-server-name N]\n"
                "tracker flags:\n%s",
@@ -43,6 +58,95 @@ void PrintStream(const v1::StreamInfo& s) {
               static_cast<long long>(s.last_frame_index()),
               static_cast<long long>(s.active_targets()), static_cast<long long>(s.lost_targets()),
               static_cast<long long>(s.confirmed_total()), s.has_camera() ? " 3d" : " 2d");
+}
+
+absl::Status WriteOutput(const std::string& text, const std::string& path) {
+  if (path.empty() || path == "-") {
+    std::fwrite(text.data(), 1, text.size(), stdout);
+    return absl::OkStatus();
+  }
+  std::FILE* f = std::fopen(path.c_str(), "wb");
+  if (f == nullptr) return absl::PermissionDeniedError(absl::StrCat("-o ", path, ": cannot be written"));
+  const bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size();
+  if (std::fclose(f) != 0 || !ok) return absl::DataLossError(absl::StrCat("-o ", path, ": write failed"));
+  return absl::OkStatus();
+}
+
+// query / track / active: the stored-trajectory commands.
+absl::Status RunQuery(const std::string& command, common::Args& args,
+                      const client::ClientOptions& conn) {
+  const std::string stream = args.GetString("stream", "");
+  const std::string format = args.GetString("format", "table");
+  const std::string output = args.GetString("output", "");
+  const std::string rect = args.GetString("rect", "");
+  MOANA_ASSIGN_OR_RETURN(int64_t from_us, args.GetInt("from-us", 0));
+  MOANA_ASSIGN_OR_RETURN(int64_t to_us, args.GetInt("to-us", 0));
+  MOANA_ASSIGN_OR_RETURN(int64_t track, args.GetInt("track", 0));
+  MOANA_ASSIGN_OR_RETURN(int64_t page_size, args.GetInt("page-size", 0));
+  MOANA_ASSIGN_OR_RETURN(int64_t at_us, args.GetInt("at-us", 0));
+  const bool has_track = args.Has("track");
+  const bool has_at = args.Has("at-us");
+  MOANA_RETURN_IF_ERROR(args.CheckAllUsed());
+  if (args.positionals().size() != 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("unexpected argument '", args.positionals()[1], "'"));
+  }
+  MOANA_ASSIGN_OR_RETURN(std::unique_ptr<client::TrackerClient> c,
+                         client::TrackerClient::Connect(conn));
+  if (command == "active") {
+    if (stream.empty() || !has_at) {
+      return absl::InvalidArgumentError("active needs --stream ID and --at-us N");
+    }
+    MOANA_ASSIGN_OR_RETURN(std::vector<v1::TrackSummary> tracks, c->TracksActiveAt(stream, at_us));
+    std::string text = absl::StrFormat("%6s %14s %14s %8s %7s\n", "track", "first_us", "last_us",
+                                       "state", "points");
+    for (const v1::TrackSummary& t : tracks) {
+      absl::StrAppend(&text, absl::StrFormat("%6d %14d %14d %8s %7d\n", t.track_id(),
+                                             t.first_seen_us(), t.last_seen_us(),
+                                             t.state() == v1::TRACK_STATE_ACTIVE ? "active"
+                                             : t.state() == v1::TRACK_STATE_LOST ? "lost"
+                                                                                 : "deleted",
+                                             t.length()));
+    }
+    return WriteOutput(text, output);
+  }
+  std::vector<v1::TrackPoint> points;
+  if (command == "track") {
+    if (stream.empty() || !has_track) {
+      return absl::InvalidArgumentError("track needs --stream ID and --track N");
+    }
+    MOANA_ASSIGN_OR_RETURN(v1::GetTrackResponse r, c->GetTrack(stream, track));
+    points.assign(r.points().begin(), r.points().end());
+  } else {
+    v1::QueryTrajectoriesRequest q;
+    q.set_stream_id(stream);
+    q.set_start_timestamp_us(from_us);
+    q.set_end_timestamp_us(to_us);
+    if (has_track) q.set_track_id(track);
+    q.set_page_size(static_cast<int32_t>(std::clamp<int64_t>(page_size, -1, INT32_MAX)));
+    if (!rect.empty()) {
+      std::vector<std::string> parts = absl::StrSplit(rect, ',');
+      double v[4];
+      if (parts.size() != 4 || !absl::SimpleAtod(parts[0], &v[0]) ||
+          !absl::SimpleAtod(parts[1], &v[1]) || !absl::SimpleAtod(parts[2], &v[2]) ||
+          !absl::SimpleAtod(parts[3], &v[3])) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("--rect '", rect, "': expected X0,Y0,X1,Y1 (metres)"));
+      }
+      v1::GroundRect* g = q.mutable_rect();
+      g->set_min_x_m(std::min(v[0], v[2]));
+      g->set_max_x_m(std::max(v[0], v[2]));
+      g->set_min_y_m(std::min(v[1], v[3]));
+      g->set_max_y_m(std::max(v[1], v[3]));
+    }
+    MOANA_ASSIGN_OR_RETURN(points, c->QueryAllPoints(q));
+  }
+  MOANA_ASSIGN_OR_RETURN(std::string text, client::FormatPoints(points, format));
+  MOANA_RETURN_IF_ERROR(WriteOutput(text, output));
+  if (!output.empty() && output != "-") {
+    std::fprintf(stderr, "moana-client: wrote %zu points to %s\n", points.size(), output.c_str());
+  }
+  return absl::OkStatus();
 }
 
 absl::Status Run(const std::string& command, common::Args& args) {
@@ -90,6 +194,9 @@ absl::Status Run(const std::string& command, common::Args& args) {
       std::fprintf(stderr, "  rejected: %s\n", r.errors[i].c_str());
     }
     return absl::OkStatus();
+  }
+  if (command == "query" || command == "track" || command == "active") {
+    return RunQuery(command, args, conn);
   }
   MOANA_RETURN_IF_ERROR(args.CheckAllUsed());
   MOANA_ASSIGN_OR_RETURN(std::unique_ptr<client::TrackerClient> c,

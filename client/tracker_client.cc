@@ -7,6 +7,8 @@
 #include <thread>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "google/protobuf/util/json_util.h"
 #include "core/cli/track_command.h"
 #include "core/common/progress.h"
 
@@ -185,6 +187,67 @@ absl::StatusOr<std::string> TrackerClient::GetMetrics() {
   return response.prometheus_text();
 }
 
+absl::StatusOr<v1::QueryTrajectoriesResponse> TrackerClient::QueryTrajectories(
+    const v1::QueryTrajectoriesRequest& request) {
+  grpc::ClientContext context;
+  Prepare(&context, true);
+  v1::QueryTrajectoriesResponse response;
+  absl::Status st = FromGrpcStatus(stub_->QueryTrajectories(&context, request, &response));
+  if (!st.ok()) return st;
+  return response;
+}
+
+absl::StatusOr<std::vector<v1::TrackPoint>> TrackerClient::QueryAllPoints(
+    v1::QueryTrajectoriesRequest request) {
+  std::vector<v1::TrackPoint> points;
+  for (;;) {
+    absl::StatusOr<v1::QueryTrajectoriesResponse> page = QueryTrajectories(request);
+    if (!page.ok()) return page.status();
+    for (v1::TrackPoint& p : *page->mutable_points()) points.push_back(std::move(p));
+    if (page->next_page_token().empty()) return points;
+    request.set_page_token(page->next_page_token());
+  }
+}
+
+absl::StatusOr<v1::GetTrackResponse> TrackerClient::GetTrack(const std::string& stream_id,
+                                                             int64_t track_id) {
+  grpc::ClientContext context;
+  Prepare(&context, true);
+  v1::GetTrackRequest request;
+  request.set_stream_id(stream_id);
+  request.set_track_id(track_id);
+  v1::GetTrackResponse response;
+  absl::Status st = FromGrpcStatus(stub_->GetTrack(&context, request, &response));
+  if (!st.ok()) return st;
+  return response;
+}
+
+absl::StatusOr<std::vector<v1::TrackSummary>> TrackerClient::TracksActiveAt(
+    const std::string& stream_id, int64_t timestamp_us) {
+  grpc::ClientContext context;
+  Prepare(&context, true);
+  v1::TracksActiveAtRequest request;
+  request.set_stream_id(stream_id);
+  request.set_timestamp_us(timestamp_us);
+  v1::TracksActiveAtResponse response;
+  absl::Status st = FromGrpcStatus(stub_->TracksActiveAt(&context, request, &response));
+  if (!st.ok()) return st;
+  return std::vector<v1::TrackSummary>(response.tracks().begin(), response.tracks().end());
+}
+
+absl::StatusOr<std::vector<v1::GalleryEntry>> TrackerClient::GetGallery(
+    const std::string& stream_id, int64_t track_id) {
+  grpc::ClientContext context;
+  Prepare(&context, true);
+  v1::GetGalleryRequest request;
+  request.set_stream_id(stream_id);
+  request.set_track_id(track_id);
+  v1::GetGalleryResponse response;
+  absl::Status st = FromGrpcStatus(stub_->GetGallery(&context, request, &response));
+  if (!st.ok()) return st;
+  return std::vector<v1::GalleryEntry>(response.entries().begin(), response.entries().end());
+}
+
 absl::StatusOr<std::unique_ptr<TrackStream>> TrackerClient::OpenStream(const v1::OpenStream& open) {
   std::unique_ptr<TrackStream> stream(new TrackStream());
   stream->context_ = std::make_unique<grpc::ClientContext>();
@@ -253,6 +316,67 @@ absl::Status TrackStream::Finish() {
 void TrackStream::Cancel() { context_->TryCancel(); }
 
 // ------------------------------------------------------------------ replay
+
+absl::StatusOr<std::string> FormatPoints(const std::vector<v1::TrackPoint>& points,
+                                         const std::string& format) {
+  std::string out;
+  if (format == "table") {
+    absl::StrAppend(&out, absl::StrFormat("%-16s %12s %7s %6s %9s %9s %8s %8s %9s %9s %6s %s\n",
+                                          "stream", "time_s", "frame", "track", "left", "top",
+                                          "width", "height", "ground_x", "ground_y", "conf",
+                                          "flags"));
+    for (const v1::TrackPoint& p : points) {
+      absl::StrAppend(
+          &out, absl::StrFormat(
+                    "%-16s %12.6f %7d %6d %9.2f %9.2f %8.2f %8.2f %9s %9s %6.2f %s\n",
+                    p.stream_id(), p.timestamp_us() / 1e6, p.frame_index(), p.track_id(),
+                    p.box().left(), p.box().top(), p.box().width(), p.box().height(),
+                    p.has_ground() ? absl::StrFormat("%.3f", p.ground_x_m()) : "-",
+                    p.has_ground() ? absl::StrFormat("%.3f", p.ground_y_m()) : "-",
+                    p.confidence(), p.interpolated() ? "interp" : ""));
+    }
+    return out;
+  }
+  if (format == "csv") {
+    out = "stream_id,timestamp_us,frame,track_id,left,top,width,height,ground_x_m,ground_y_m,"
+          "confidence,interpolated\n";
+    for (const v1::TrackPoint& p : points) {
+      absl::StrAppend(&out, p.stream_id(), ",", p.timestamp_us(), ",", p.frame_index(), ",",
+                      p.track_id(), ",", p.box().left(), ",", p.box().top(), ",", p.box().width(),
+                      ",", p.box().height(), ",", p.has_ground() ? absl::StrCat(p.ground_x_m()) : "",
+                      ",", p.has_ground() ? absl::StrCat(p.ground_y_m()) : "", ",",
+                      p.confidence(), ",", p.interpolated() ? 1 : 0, "\n");
+    }
+    return out;
+  }
+  if (format == "json") {
+    google::protobuf::util::JsonPrintOptions json;
+    json.always_print_primitive_fields = true;
+    json.preserve_proto_field_names = true;
+    for (const v1::TrackPoint& p : points) {
+      std::string line;
+      if (!google::protobuf::util::MessageToJsonString(p, &line, json).ok()) {
+        return absl::InternalError("format json: a point could not be converted");
+      }
+      absl::StrAppend(&out, line, "\n");
+    }
+    return out;
+  }
+  if (format == "mot") {
+    // Byte for byte what core::WriteMotFile writes for the same rows.
+    for (const core::MotRow& r : PointsToRows(points)) {
+      const bool world = r.world_x.has_value() && r.world_y.has_value();
+      absl::StrAppend(&out, absl::StrFormat("%d,%d,%.2f,%.2f,%.2f,%.2f,%.4f,%.4f,%.4f,%.4f\n",
+                                            r.frame, r.id, r.box.left, r.box.top, r.box.width,
+                                            r.box.height, r.conf, world ? *r.world_x : -1.0,
+                                            world ? *r.world_y : -1.0,
+                                            world ? r.world_z.value_or(0.0) : -1.0));
+    }
+    return out;
+  }
+  return absl::InvalidArgumentError(
+      absl::StrCat("format '", format, "': must be table, mot, csv or json"));
+}
 
 std::vector<core::MotRow> PointsToRows(std::vector<v1::TrackPoint> points) {
   std::sort(points.begin(), points.end(), [](const v1::TrackPoint& a, const v1::TrackPoint& b) {

@@ -62,6 +62,19 @@ class TrackerClient {
   absl::StatusOr<v1::ServerStatus> GetServerStatus();
   absl::StatusOr<std::string> GetMetrics();
 
+  // Stored trajectories (servers started with --db). One page as the server
+  // returns it; QueryAllPoints follows next_page_token until the last page
+  // (the request's page_token is the starting point) and returns every
+  // point, ordered by (timestamp, stream, track id).
+  absl::StatusOr<v1::QueryTrajectoriesResponse> QueryTrajectories(
+      const v1::QueryTrajectoriesRequest& request);
+  absl::StatusOr<std::vector<v1::TrackPoint>> QueryAllPoints(v1::QueryTrajectoriesRequest request);
+  absl::StatusOr<v1::GetTrackResponse> GetTrack(const std::string& stream_id, int64_t track_id);
+  absl::StatusOr<std::vector<v1::TrackSummary>> TracksActiveAt(const std::string& stream_id,
+                                                               int64_t timestamp_us);
+  absl::StatusOr<std::vector<v1::GalleryEntry>> GetGallery(const std::string& stream_id,
+                                                           int64_t track_id);
+
   // Starts a Track call and sends `open`; the server's StreamOpened is in
   // the returned stream's opened(). A refused open is the call's status
   // (INVALID_ARGUMENT, PERMISSION_DENIED, RESOURCE_EXHAUSTED, ABORTED, ...).
@@ -109,6 +122,15 @@ class TrackStream {
   bool finished_ = false;
   absl::Status final_status_;
 };
+
+// Output formats of `moana-client query`: "table" (aligned columns, a
+// header), "csv" (a header, then one line per point), "json" (JSON Lines:
+// one TrackPoint object per line), "mot" (MOTChallenge result rows sorted by
+// frame then track, as `moana track` writes them). Points print in the given
+// order; interpolated ones are marked ("interp" column / field). Returns
+// INVALID_ARGUMENT naming `format` for another name.
+absl::StatusOr<std::string> FormatPoints(const std::vector<v1::TrackPoint>& points,
+                                         const std::string& format);
 
 // Sorts points by frame, then track id, and converts them into result rows
 // exactly as `moana track` does (world columns only with a camera).

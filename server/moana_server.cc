@@ -9,17 +9,58 @@
 #include "grpcpp/health_check_service_interface.h"
 #include "grpcpp/security/server_credentials.h"
 #include "grpcpp/server_builder.h"
+#include "storage/sqlite_track_store.h"
 
 namespace moana::server {
 
-MoanaServer::MoanaServer(const ServerOptions& options, std::shared_ptr<ResultSink> sink)
-    : options_(options), sink_(std::move(sink)) {}
+MoanaServer::MoanaServer(const ServerOptions& options) : options_(options) {}
 
 absl::StatusOr<std::unique_ptr<MoanaServer>> MoanaServer::Start(const ServerOptions& options,
                                                                std::shared_ptr<ResultSink> sink) {
+  return Start(options, std::move(sink), nullptr);
+}
+
+absl::StatusOr<std::unique_ptr<MoanaServer>> MoanaServer::Start(
+    const ServerOptions& options, std::shared_ptr<ResultSink> sink,
+    std::shared_ptr<storage::TrackStore> store) {
+  if (sink == nullptr) return absl::InvalidArgumentError("MoanaServer::Start: sink is null");
+  std::unique_ptr<MoanaServer> s(new MoanaServer(options));
+  s->sink_ = std::move(sink);
+  s->store_sink_ = std::dynamic_pointer_cast<SqliteResultSink>(s->sink_);
+  s->store_ = std::move(store);
+  return StartImpl(std::move(s));
+}
+
+absl::StatusOr<std::unique_ptr<MoanaServer>> MoanaServer::Start(const ServerOptions& options) {
   absl::Status st = options.Validate();
   if (!st.ok()) return st;
-  if (sink == nullptr) return absl::InvalidArgumentError("MoanaServer::Start: sink is null");
+  std::unique_ptr<MoanaServer> s(new MoanaServer(options));
+  if (options.db_path.empty()) {
+    s->sink_ = std::make_shared<NullResultSink>();
+    return StartImpl(std::move(s));
+  }
+  storage::SqliteTrackStoreOptions so;
+  so.path = options.db_path;
+  so.enqueue_wait = absl::ZeroDuration();  // the sink runs on worker threads: never wait
+  absl::StatusOr<std::unique_ptr<storage::SqliteTrackStore>> db =
+      storage::SqliteTrackStore::Open(so);
+  if (!db.ok()) return db.status();
+  s->store_ = std::shared_ptr<storage::TrackStore>(*std::move(db));
+  s->owns_store_ = true;
+  s->store_sink_ = std::make_shared<SqliteResultSink>(
+      s->store_, &s->metrics_,
+      absl::Seconds(std::max(1.0, options.shutdown_deadline_s + 5)));
+  s->sink_ = s->store_sink_;
+  absl::StatusOr<std::unique_ptr<MoanaServer>> started = StartImpl(std::move(s));
+  // On failure the store is closed by its destructor (nothing was written).
+  return started;
+}
+
+absl::StatusOr<std::unique_ptr<MoanaServer>> MoanaServer::StartImpl(
+    std::unique_ptr<MoanaServer> s) {
+  const ServerOptions& options = s->options_;
+  absl::Status st = options.Validate();
+  if (!st.ok()) return st;
 
   std::shared_ptr<grpc::ServerCredentials> creds = grpc::InsecureServerCredentials();
   if (!options.tls_cert_file.empty()) {
@@ -42,14 +83,15 @@ absl::StatusOr<std::unique_ptr<MoanaServer>> MoanaServer::Start(const ServerOpti
     creds = grpc::SslServerCredentials(ssl);
   }
 
-  std::unique_ptr<MoanaServer> s(new MoanaServer(options, std::move(sink)));
   s->pool_ = std::make_unique<WorkerPool>(options.ResolvedWorkerThreads());
+  if (s->store_ != nullptr) s->query_pool_ = std::make_unique<WorkerPool>(2);
   WorkerPool* pool = s->pool_.get();
   s->registry_ = std::make_unique<SessionRegistry>(
       options, s->sink_, &s->metrics_,
       [pool](std::function<void()> task) { pool->Submit(std::move(task)); });
   s->service_ = std::make_unique<TrackerServiceImpl>(options, s->registry_.get(), pool,
                                                      &s->metrics_, s->sink_);
+  s->service_->SetStore(s->store_, options.db_path, s->store_sink_, s->query_pool_.get());
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
@@ -64,6 +106,7 @@ absl::StatusOr<std::unique_ptr<MoanaServer>> MoanaServer::Start(const ServerOpti
   s->server_ = builder.BuildAndStart();
   if (s->server_ == nullptr || s->port_ == 0) {
     s->pool_->Stop();
+    if (s->query_pool_) s->query_pool_->Stop();
     return absl::UnavailableError(
         absl::StrCat("listen_address ", options.listen_address, ": cannot listen"));
   }
@@ -74,6 +117,7 @@ absl::StatusOr<std::unique_ptr<MoanaServer>> MoanaServer::Start(const ServerOpti
     if (!http.ok()) {
       s->server_->Shutdown(std::chrono::system_clock::now());
       s->pool_->Stop();
+      if (s->query_pool_) s->query_pool_->Stop();
       return http.status();
     }
     s->http_ = *std::move(http);
@@ -85,6 +129,16 @@ absl::StatusOr<std::unique_ptr<MoanaServer>> MoanaServer::Start(const ServerOpti
                   << s->pool_->threads() << " worker threads"
                   << (options.tls_cert_file.empty() ? "" : ", TLS")
                   << (options.tokens.empty() ? "" : ", token auth");
+  if (s->store_ == nullptr) {
+    const bool null_sink = dynamic_cast<NullResultSink*>(s->sink_.get()) != nullptr;
+    MOANA_LOG(INFO) << "moana-server: no trajectory database (--db / db_path): "
+                    << (null_sink ? "results are not kept (NullResultSink) and " : "")
+                    << "the query RPCs answer FAILED_PRECONDITION";
+  } else {
+    MOANA_LOG(INFO) << "moana-server: trajectory database "
+                    << (options.db_path.empty() ? std::string("(given by the caller)")
+                                                : options.db_path);
+  }
   return s;
 }
 
@@ -132,10 +186,20 @@ void MoanaServer::Shutdown() {
     MOANA_LOG(WARNING) << "moana-server: Track calls still running after the deadline";
   }
   server_->Wait();
+  if (query_pool_) query_pool_->Stop();  // every query call has finished
   registry_->CloseAllDetached("server shutdown");
   pool_->Stop();
   absl::Status st = sink_->Flush();
   if (!st.ok()) MOANA_LOG(ERROR) << "moana-server: flushing the result sink: " << st.message();
+  if (owns_store_) {
+    st = store_->Close(absl::Now() + absl::Seconds(std::max(1.0, options_.shutdown_deadline_s)));
+    if (!st.ok()) {
+      MOANA_LOG(ERROR) << "moana-server: closing the trajectory database " << options_.db_path
+                       << ": " << st.message();
+    } else {
+      MOANA_LOG(INFO) << "moana-server: trajectory database " << options_.db_path << " closed";
+    }
+  }
   if (http_) http_->Stop();
   MOANA_LOG(INFO) << "moana-server: stopped after " << metrics_.frames_total() << " frames";
   {

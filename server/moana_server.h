@@ -8,6 +8,13 @@
 //                          MoanaServer::Start(options, std::make_shared<NullResultSink>()));
 //   ... connect to absl::StrCat("127.0.0.1:", server->port()) ...
 //   server->Shutdown();  // graceful, bounded by options.shutdown_deadline_s
+//
+// With a trajectory database (options.db_path set, or a store passed in):
+//   options.db_path = "/var/lib/moana/lobby.db";
+//   MOANA_ASSIGN_OR_RETURN(auto server, MoanaServer::Start(options));
+// every tracked step is written to the store (SqliteResultSink) and the
+// query RPCs (QueryTrajectories, GetTrack, TracksActiveAt, GetGallery) read
+// it; shutdown flushes and closes the store.
 #ifndef MOANA_SERVER_MOANA_SERVER_H_
 #define MOANA_SERVER_MOANA_SERVER_H_
 
@@ -22,9 +29,11 @@
 #include "server/metrics.h"
 #include "server/result_sink.h"
 #include "server/server_options.h"
+#include "server/sqlite_result_sink.h"
 #include "server/stream_session.h"
 #include "server/tracker_service.h"
 #include "server/worker_pool.h"
+#include "storage/track_store.h"
 
 namespace moana::server {
 
@@ -35,6 +44,18 @@ class MoanaServer {
   // listen on the address or the metrics port). `sink` must not be null.
   static absl::StatusOr<std::unique_ptr<MoanaServer>> Start(const ServerOptions& options,
                                                             std::shared_ptr<ResultSink> sink);
+  // As above, with `store` answering the query RPCs (null: they answer
+  // FAILED_PRECONDITION). The caller keeps the store open until Shutdown()
+  // has returned; `sink` usually writes into the same store.
+  static absl::StatusOr<std::unique_ptr<MoanaServer>> Start(
+      const ServerOptions& options, std::shared_ptr<ResultSink> sink,
+      std::shared_ptr<storage::TrackStore> store);
+  // The production start: with options.db_path, opens (creating or
+  // migrating) that SQLite database, writes through a SqliteResultSink and
+  // answers the queries from it; Shutdown() flushes and closes it. Without
+  // db_path: NullResultSink, no queries (said in the startup log). Errors
+  // as above, plus the store's Open errors (naming the path).
+  static absl::StatusOr<std::unique_ptr<MoanaServer>> Start(const ServerOptions& options);
   ~MoanaServer();  // Shutdown()
   MoanaServer(const MoanaServer&) = delete;
   MoanaServer& operator=(const MoanaServer&) = delete;
@@ -53,15 +74,22 @@ class MoanaServer {
   void Wait();
 
   SessionRegistry& registry() { return *registry_; }
+  // The query store (null without one).
+  storage::TrackStore* store() { return store_.get(); }
   Metrics& metrics() { return metrics_; }
   const ServerOptions& options() const { return options_; }
 
  private:
-  explicit MoanaServer(const ServerOptions& options, std::shared_ptr<ResultSink> sink);
+  explicit MoanaServer(const ServerOptions& options);
+  static absl::StatusOr<std::unique_ptr<MoanaServer>> StartImpl(std::unique_ptr<MoanaServer> s);
   void ReapLoop();
 
   const ServerOptions options_;
   std::shared_ptr<ResultSink> sink_;
+  std::shared_ptr<storage::TrackStore> store_;   // null: no queries
+  std::shared_ptr<SqliteResultSink> store_sink_;  // its counters, when the sink is one
+  bool owns_store_ = false;                      // opened by Start(options): closed by Shutdown
+  std::unique_ptr<WorkerPool> query_pool_;       // runs the query RPCs (blocking reads)
   Metrics metrics_;
   std::unique_ptr<WorkerPool> pool_;
   std::unique_ptr<SessionRegistry> registry_;

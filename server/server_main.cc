@@ -5,6 +5,7 @@
 //                [--require-client-cert]] [--max-streams N] [--max-frame-bytes N]
 //                [--max-detections N] [--idle-timeout S] [--workers N]
 //                [--shutdown-deadline S] [--metrics-port P] [--metrics-address A]
+//                [--db PATH]
 //                [tracker flags: defaults for the streams' absent options]
 // Flags override the config file. SIGINT / SIGTERM shut down gracefully.
 #include <signal.h>
@@ -31,6 +32,8 @@ void Usage() {
                "  --max-streams N (64) --max-frame-bytes N (8 MiB) --max-detections N (1000)\n"
                "  --idle-timeout S (300) --workers N (cores) --shutdown-deadline S (5)\n"
                "  --metrics-port P (-1: off) --metrics-address A (127.0.0.1)\n"
+               "  --db PATH              trajectory database (SQLite; created when missing);\n"
+               "                         without it nothing is kept and queries are refused\n"
                "tracker flags (defaults of every stream):\n%s",
                moana::cli::TrackerFlagsHelp().c_str());
 }
@@ -71,6 +74,7 @@ absl::Status ApplyFlags(moana::common::Args& args, ServerOptions* o) {
   MOANA_ASSIGN_OR_RETURN(v, args.GetInt("metrics-port", o->metrics_port));
   o->metrics_port = static_cast<int>(v);
   o->metrics_address = args.GetString("metrics-address", o->metrics_address);
+  o->db_path = args.GetString("db", o->db_path);
   MOANA_RETURN_IF_ERROR(moana::cli::ApplyTrackerFlags(args, o->tracker_defaults));
   MOANA_RETURN_IF_ERROR(args.CheckAllUsed());
   if (!args.positionals().empty()) {
@@ -105,15 +109,18 @@ int main(int argc, char** argv) {
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
   absl::StatusOr<std::unique_ptr<moana::server::MoanaServer>> server =
-      moana::server::MoanaServer::Start(options, std::make_shared<moana::server::NullResultSink>());
+      moana::server::MoanaServer::Start(options);
   if (!server.ok()) {
     std::fprintf(stderr, "moana-server: %s\n", std::string(server.status().message()).c_str());
     return 1;
   }
-  std::fprintf(stderr, "moana-server: listening on port %d%s\n", (*server)->port(),
+  std::fprintf(stderr, "moana-server: listening on port %d%s; %s\n", (*server)->port(),
                (*server)->metrics_port() >= 0
                    ? absl::StrCat(", metrics on http port ", (*server)->metrics_port()).c_str()
-                   : "");
+                   : "",
+               options.db_path.empty()
+                   ? "no database (--db): results are not kept, queries are refused"
+                   : absl::StrCat("trajectory database ", options.db_path).c_str());
   int sig = 0;
   sigwait(&signals, &sig);
   std::fprintf(stderr, "moana-server: signal %d: shutting down\n", sig);

@@ -143,6 +143,8 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& source_
     } else if (key == "metrics_port") {
       if (!get_int(&i)) return bad("an integer");
       o->metrics_port = static_cast<int>(i);
+    } else if (key == "db_path") {
+      o->db_path = value;
     } else if (absl::StartsWith(key, "tracker.")) {
       tracker_argv.push_back(absl::StrCat("--", key.substr(8)));
       if (!value.empty() && value != "true") tracker_argv.push_back(value);

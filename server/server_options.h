@@ -10,6 +10,7 @@
 //   max_streams = 64   max_frame_bytes = 8388608   max_detections = 1000
 //   idle_timeout_s = 300   worker_threads = 2   shutdown_deadline_s = 5
 //   metrics_address = 127.0.0.1   metrics_port = 9464   (-1: off)
+//   db_path = /var/lib/moana/lobby.db   (trajectory database; absent: none)
 //   tracker.<flag> = value       (a `moana track` flag, e.g. tracker.tau-s = 0.3:
 //                                 the default of every stream's absent option)
 //
@@ -58,6 +59,11 @@ struct ServerOptions {
   // Metrics over HTTP (GET /metrics); port -1 = off, 0 = any free port.
   std::string metrics_address = "127.0.0.1";
   int metrics_port = -1;
+
+  // Trajectory database (SQLite file, created when missing); empty: the
+  // server keeps nothing (NullResultSink) and the query RPCs answer
+  // FAILED_PRECONDITION. Used by MoanaServer::Start(options).
+  std::string db_path;
 
   // Defaults for the tracker options a stream's open message leaves absent.
   core::TrackerOptions tracker_defaults = core::TrackerOptions::Tuned();

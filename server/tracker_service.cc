@@ -353,6 +353,7 @@ grpc::ServerUnaryReactor* TrackerServiceImpl::GetServerStatus(
   response->set_worker_threads(pool_->threads());
   response->set_frames_total(metrics_->frames_total());
   response->set_shutting_down(shutting_down());
+  if (store_ != nullptr) FillStoreStatus(response->mutable_store());
   return FinishUnary(context, absl::OkStatus());
 }
 
@@ -365,17 +366,31 @@ grpc::ServerUnaryReactor* TrackerServiceImpl::GetMetrics(grpc::CallbackServerCon
   return FinishUnary(context, absl::OkStatus());
 }
 
-grpc::ServerUnaryReactor* TrackerServiceImpl::QueryTrajectories(
-    grpc::CallbackServerContext* context, const v1::QueryTrajectoriesRequest*,
-    v1::QueryTrajectoriesResponse*) {
-  absl::StatusOr<std::string> site = Authenticate(*context);
-  if (!site.ok()) return FinishUnary(context, site.status());
-  return FinishUnary(context, absl::UnimplementedError(
-                                  "QueryTrajectories: no trajectory store is configured yet"));
-}
-
 std::string TrackerServiceImpl::RenderMetrics() const {
-  return metrics_->RenderPrometheus(registry_->open_count(), registry_->attached_count());
+  std::string page = metrics_->RenderPrometheus(registry_->open_count(), registry_->attached_count());
+  if (store_ != nullptr) {
+    v1::StoreStatus st;
+    FillStoreStatus(&st);
+    auto add = [&page](const char* name, const char* type, const char* help, int64_t value) {
+      absl::StrAppend(&page, "# HELP moana_store_", name, " ", help, "\n# TYPE moana_store_",
+                      name, " ", type, "\nmoana_store_", name, " ", value, "\n");
+    };
+    add("queued_points", "gauge", "Points waiting in the database writer's queue.",
+        st.queued_points());
+    add("committed_points_total", "counter", "Points committed to the database.",
+        st.committed_points());
+    add("failed_points_total", "counter", "Queued points whose batch could not be committed.",
+        st.failed_points());
+    add("rejected_full_total", "counter", "Writes refused because the queue was full.",
+        st.rejected_full());
+    add("sink_write_errors_total", "counter", "Writes the server could not queue.",
+        st.sink_write_errors());
+    add("sink_dropped_points_total", "counter", "Points in writes the server could not queue.",
+        st.sink_dropped_points());
+    add("writer_up", "gauge", "1 while the database writer accepts writes.",
+        st.writer_status().empty() ? 1 : 0);
+  }
+  return page;
 }
 
 void TrackerServiceImpl::BeginShutdown() {

@@ -14,6 +14,7 @@
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <set>
@@ -24,8 +25,10 @@
 #include "server/metrics.h"
 #include "server/result_sink.h"
 #include "server/server_options.h"
+#include "server/sqlite_result_sink.h"
 #include "server/stream_session.h"
 #include "server/worker_pool.h"
+#include "storage/track_store.h"
 
 namespace moana::server {
 
@@ -53,9 +56,27 @@ class TrackerServiceImpl final : public v1::TrackerService::CallbackService {
   grpc::ServerUnaryReactor* GetMetrics(grpc::CallbackServerContext* context,
                                        const v1::GetMetricsRequest* request,
                                        v1::GetMetricsResponse* response) override;
+  // The query RPCs (query_service.cc): run on the query pool, never on a
+  // gRPC thread; FAILED_PRECONDITION when there is no store.
   grpc::ServerUnaryReactor* QueryTrajectories(grpc::CallbackServerContext* context,
                                               const v1::QueryTrajectoriesRequest* request,
                                               v1::QueryTrajectoriesResponse* response) override;
+  grpc::ServerUnaryReactor* GetTrack(grpc::CallbackServerContext* context,
+                                     const v1::GetTrackRequest* request,
+                                     v1::GetTrackResponse* response) override;
+  grpc::ServerUnaryReactor* TracksActiveAt(grpc::CallbackServerContext* context,
+                                           const v1::TracksActiveAtRequest* request,
+                                           v1::TracksActiveAtResponse* response) override;
+  grpc::ServerUnaryReactor* GetGallery(grpc::CallbackServerContext* context,
+                                       const v1::GetGalleryRequest* request,
+                                       v1::GetGalleryResponse* response) override;
+
+  // The trajectory store the queries read (null: none), its path for the
+  // status, the sink writing into it (null, or its failure counters) and the
+  // pool the queries run on (not null when `store` is set). Call before the
+  // service is registered.
+  void SetStore(std::shared_ptr<storage::TrackStore> store, std::string path,
+                std::shared_ptr<SqliteResultSink> store_sink, WorkerPool* query_pool);
 
   // The caller's site from "authorization: Bearer <token>": empty when the
   // server has no tokens; UNAUTHENTICATED when the token is missing or unknown.
@@ -75,12 +96,35 @@ class TrackerServiceImpl final : public v1::TrackerService::CallbackService {
   void ReactorDone(TrackReactor* r);
   grpc::ServerUnaryReactor* FinishUnary(grpc::CallbackServerContext* context,
                                         const absl::Status& status);
+  // Authenticates, checks that there is a store, then runs `query(site)` on
+  // the query pool and finishes the call with its status.
+  grpc::ServerUnaryReactor* RunQuery(grpc::CallbackServerContext* context, const char* rpc,
+                                     std::function<absl::Status(const std::string& site)> query);
+  // The stream's stored record after the access check: NOT_FOUND for a
+  // stream with no stored data, PERMISSION_DENIED for another site's.
+  absl::StatusOr<storage::StreamInfo> StoredStream(const std::string& stream_id,
+                                                   const std::string& caller_site) const;
+  absl::Status DoQueryTrajectories(const v1::QueryTrajectoriesRequest& request,
+                                   const std::string& caller_site,
+                                   v1::QueryTrajectoriesResponse* response) const;
+  absl::Status DoGetTrack(const v1::GetTrackRequest& request, const std::string& caller_site,
+                          v1::GetTrackResponse* response) const;
+  absl::Status DoTracksActiveAt(const v1::TracksActiveAtRequest& request,
+                                const std::string& caller_site,
+                                v1::TracksActiveAtResponse* response) const;
+  absl::Status DoGetGallery(const v1::GetGalleryRequest& request, const std::string& caller_site,
+                            v1::GetGalleryResponse* response) const;
+  void FillStoreStatus(v1::StoreStatus* out) const;
 
   const ServerOptions options_;
   SessionRegistry* registry_;
   WorkerPool* pool_;
   Metrics* metrics_;
   std::shared_ptr<ResultSink> sink_;
+  std::shared_ptr<storage::TrackStore> store_;
+  std::string store_path_;
+  std::shared_ptr<SqliteResultSink> store_sink_;
+  WorkerPool* query_pool_ = nullptr;
   const std::chrono::steady_clock::time_point start_;
   std::atomic<bool> shutting_down_{false};
 

@@ -362,8 +362,9 @@ TEST_F(TrackServiceTest, BadOpensAndUnaryCallsGetCanonicalStatuses) {
   {
     grpc::ClientContext ctx;
     v1::QueryTrajectoriesResponse resp;
+    // This test server has no database: queries say so.
     EXPECT_EQ(c->stub().QueryTrajectories(&ctx, {}, &resp).error_code(),
-              grpc::StatusCode::UNIMPLEMENTED);
+              grpc::StatusCode::FAILED_PRECONDITION);
   }
   ASSERT_OK_AND_ASSIGN(v1::ServerStatus status, c->GetServerStatus());
   EXPECT_EQ(status.open_streams(), 2);
