@@ -1,6 +1,6 @@
 // Minimum-cost rectangular assignment (the Hungarian method with shortest
-// augmenting paths, O(n^2 m)) on a dense matrix of doubles. The evaluator's
-// own copy, independent of the tracker's.
+// augmenting paths) on a dense row-major matrix of doubles: the evaluator's
+// interface to core/common/assignment.h, which the tracker uses too.
 //
 // Example:
 //   std::vector<int> col_of_row = eval::MinCostAssignment(cost, rows, cols);

@@ -13,7 +13,7 @@
 #include "core/common/logging.h"
 #include "core/common/random.h"
 #include "core/common/status_macros.h"
-#include "core/tracker/hungarian.h"
+#include "core/common/assignment.h"
 
 namespace moana::core {
 

@@ -1,4 +1,4 @@
-#include "core/tracker/hungarian.h"
+#include "core/common/assignment.h"
 
 #include <gtest/gtest.h>
 

@@ -1,13 +1,14 @@
 // Minimum-cost assignment (the Hungarian algorithm, in its shortest
 // augmenting path form with potentials, O(r^2 c)) for rectangular cost
-// matrices with forbidden pairs. Used by cross-matching (eq. 11) and for
-// resolving conflicts between free observations.
+// matrices with forbidden pairs. Used by the tracker (cross-matching, eq. 11;
+// conflicts between free observations; re-identification) and by the
+// evaluator (CLEAR MOT, Identity and HOTA matching).
 //
 //   Eigen::MatrixXd cost = ...;             // rows: targets, cols: observations
 //   cost(0, 2) = kForbidden;                // this pair may never match
 //   std::vector<int> match = SolveAssignment(cost);  // match[row] = col or -1
-#ifndef MOANA_CORE_TRACKER_HUNGARIAN_H_
-#define MOANA_CORE_TRACKER_HUNGARIAN_H_
+#ifndef MOANA_CORE_COMMON_ASSIGNMENT_H_
+#define MOANA_CORE_COMMON_ASSIGNMENT_H_
 
 #include <limits>
 #include <vector>
@@ -27,4 +28,4 @@ std::vector<int> SolveAssignment(const Eigen::MatrixXd& cost);
 
 }  // namespace moana::core
 
-#endif  // MOANA_CORE_TRACKER_HUNGARIAN_H_
+#endif  // MOANA_CORE_COMMON_ASSIGNMENT_H_
