@@ -88,7 +88,7 @@ absl::StatusOr<std::unique_ptr<MoanaServer>> MoanaServer::StartImpl(
   WorkerPool* pool = s->pool_.get();
   s->registry_ = std::make_unique<SessionRegistry>(
       options, s->sink_, &s->metrics_,
-      [pool](std::function<void()> task) { pool->Submit(std::move(task)); });
+      [pool](std::function<void()> task) { pool->Submit(std::move(task)); }, s->store_);
   s->service_ = std::make_unique<TrackerServiceImpl>(options, s->registry_.get(), pool,
                                                      &s->metrics_, s->sink_);
   s->service_->SetStore(s->store_, options.db_path, s->store_sink_, s->query_pool_.get());
@@ -137,7 +137,11 @@ absl::StatusOr<std::unique_ptr<MoanaServer>> MoanaServer::StartImpl(
   } else {
     MOANA_LOG(INFO) << "moana-server: trajectory database "
                     << (options.db_path.empty() ? std::string("(given by the caller)")
-                                                : options.db_path);
+                                                : options.db_path)
+                    << (options.snapshot_interval_frames > 0
+                            ? absl::StrCat(", tracker snapshots every ",
+                                           options.snapshot_interval_frames, " frames")
+                            : std::string(", no tracker snapshots"));
   }
   return s;
 }

@@ -14,7 +14,10 @@
 //   MOANA_ASSIGN_OR_RETURN(auto server, MoanaServer::Start(options));
 // every tracked step is written to the store (SqliteResultSink) and the
 // query RPCs (QueryTrajectories, GetTrack, TracksActiveAt, GetGallery) read
-// it; shutdown flushes and closes the store.
+// it; shutdown flushes and closes the store. Every
+// options.snapshot_interval_frames steps a stream's tracker snapshot is
+// stored too, so that after a crash (kill -9) the stream, re-opened with the
+// same id and open message, continues from it (see stream_session.h).
 #ifndef MOANA_SERVER_MOANA_SERVER_H_
 #define MOANA_SERVER_MOANA_SERVER_H_
 

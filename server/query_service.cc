@@ -86,6 +86,7 @@ void TrackerServiceImpl::SetStore(std::shared_ptr<storage::TrackStore> store, st
   store_path_ = std::move(path);
   store_sink_ = std::move(store_sink);
   query_pool_ = query_pool;
+  snapshot_interval_ = store_ != nullptr ? options_.snapshot_interval_frames : 0;
 }
 
 void TrackerServiceImpl::FillStoreStatus(v1::StoreStatus* out) const {

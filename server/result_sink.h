@@ -57,6 +57,13 @@ class ResultSink {
   virtual void OnStep(const StepRecord& step) = 0;
   // `final_step` holds the events of the tracker's Finish() (kDeleted).
   virtual void OnStreamClosed(const StreamRecord& stream, const StepRecord& final_step) = 0;
+  // A snapshot of the stream's tracker (core::Tracker::Snapshot) covering
+  // every frame up to `last_frame_index`. Called on the same thread right
+  // after that frame's OnStep (so a store's FIFO orders it after the frame's
+  // points), every ServerOptions::snapshot_interval_frames steps, only when
+  // the server has a store. Default: dropped.
+  virtual void OnSnapshot(const std::string& stream_id, int64_t last_frame_index,
+                          std::string blob) {}
   // Blocks until everything received so far is durable. Called on graceful
   // shutdown; the status is logged.
   virtual absl::Status Flush() = 0;

@@ -5,7 +5,7 @@
 //                [--require-client-cert]] [--max-streams N] [--max-frame-bytes N]
 //                [--max-detections N] [--idle-timeout S] [--workers N]
 //                [--shutdown-deadline S] [--metrics-port P] [--metrics-address A]
-//                [--db PATH]
+//                [--db PATH] [--snapshot-every N]
 //                [tracker flags: defaults for the streams' absent options]
 // Flags override the config file. SIGINT / SIGTERM shut down gracefully.
 #include <signal.h>
@@ -34,6 +34,8 @@ void Usage() {
                "  --metrics-port P (-1: off) --metrics-address A (127.0.0.1)\n"
                "  --db PATH              trajectory database (SQLite; created when missing);\n"
                "                         without it nothing is kept and queries are refused\n"
+               "  --snapshot-every N     with --db: store each stream's tracker state every N\n"
+               "                         frames (50; 0: off), to resume streams after a crash\n"
                "tracker flags (defaults of every stream):\n%s",
                moana::cli::TrackerFlagsHelp().c_str());
 }
@@ -75,6 +77,8 @@ absl::Status ApplyFlags(moana::common::Args& args, ServerOptions* o) {
   o->metrics_port = static_cast<int>(v);
   o->metrics_address = args.GetString("metrics-address", o->metrics_address);
   o->db_path = args.GetString("db", o->db_path);
+  MOANA_ASSIGN_OR_RETURN(v, args.GetInt("snapshot-every", o->snapshot_interval_frames));
+  o->snapshot_interval_frames = static_cast<int>(v);
   MOANA_RETURN_IF_ERROR(moana::cli::ApplyTrackerFlags(args, o->tracker_defaults));
   MOANA_RETURN_IF_ERROR(args.CheckAllUsed());
   if (!args.positionals().empty()) {

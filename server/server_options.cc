@@ -55,6 +55,10 @@ absl::Status ServerOptions::Validate() const {
   if (!(shutdown_deadline_s >= 0)) {
     return FieldError("shutdown_deadline_s", absl::StrCat(shutdown_deadline_s, ": must be >= 0"));
   }
+  if (snapshot_interval_frames < 0) {
+    return FieldError("snapshot_interval_frames",
+                      absl::StrCat(snapshot_interval_frames, ": must be >= 0 (0: off)"));
+  }
   if (metrics_port < -1 || metrics_port > 65535) {
     return FieldError("metrics_port", absl::StrCat(metrics_port, ": must be -1 (off) or 0..65535"));
   }
@@ -145,6 +149,9 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& source_
       o->metrics_port = static_cast<int>(i);
     } else if (key == "db_path") {
       o->db_path = value;
+    } else if (key == "snapshot_interval_frames") {
+      if (!get_int(&i)) return bad("an integer");
+      o->snapshot_interval_frames = static_cast<int>(i);
     } else if (absl::StartsWith(key, "tracker.")) {
       tracker_argv.push_back(absl::StrCat("--", key.substr(8)));
       if (!value.empty() && value != "true") tracker_argv.push_back(value);

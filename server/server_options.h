@@ -11,6 +11,7 @@
 //   idle_timeout_s = 300   worker_threads = 2   shutdown_deadline_s = 5
 //   metrics_address = 127.0.0.1   metrics_port = 9464   (-1: off)
 //   db_path = /var/lib/moana/lobby.db   (trajectory database; absent: none)
+//   snapshot_interval_frames = 50  (tracker snapshot every N steps; 0: off)
 //   tracker.<flag> = value       (a `moana track` flag, e.g. tracker.tau-s = 0.3:
 //                                 the default of every stream's absent option)
 //
@@ -64,6 +65,11 @@ struct ServerOptions {
   // server keeps nothing (NullResultSink) and the query RPCs answer
   // FAILED_PRECONDITION. Used by MoanaServer::Start(options).
   std::string db_path;
+  // With a store: every this many tracked steps of a stream its tracker's
+  // snapshot is stored (ResultSink::OnSnapshot), so that after a crash a
+  // stream re-opened with the same id continues from the newest snapshot
+  // (SessionRegistry::OpenAndAttach). 0: no snapshots.
+  int snapshot_interval_frames = 50;
 
   // Defaults for the tracker options a stream's open message leaves absent.
   core::TrackerOptions tracker_defaults = core::TrackerOptions::Tuned();

@@ -61,6 +61,7 @@ void SqliteResultSink::Refused(const std::string& what, const std::string& strea
   int64_t unlogged = 0;
   {
     std::lock_guard<std::mutex> lock(mu_);
+    lossy_.insert(stream_id);
     const auto now = std::chrono::steady_clock::now();
     if (last_log_ != std::chrono::steady_clock::time_point{} &&
         now - last_log_ < std::chrono::seconds(10)) {
@@ -84,6 +85,7 @@ void SqliteResultSink::OnStreamOpened(const StreamRecord& stream) {
   if (t.ok()) {
     std::lock_guard<std::mutex> lock(mu_);
     unopened_.erase(stream.stream_id);
+    lossy_.erase(stream.stream_id);
     return;
   }
   Refused("OpenStream", stream.stream_id, t.status(), 0);
@@ -144,6 +146,28 @@ void SqliteResultSink::OnStreamClosed(const StreamRecord& stream, const StepReco
   const int64_t closed_at = stream.closed_unix_us > 0 ? stream.closed_unix_us : NowUnixMicros();
   absl::StatusOr<storage::Ticket> t = store_->CloseStream(stream.stream_id, closed_at);
   if (!t.ok()) Refused("CloseStream", stream.stream_id, t.status(), 0);
+}
+
+void SqliteResultSink::OnSnapshot(const std::string& stream_id, int64_t last_frame_index,
+                                  std::string blob) {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (lossy_.contains(stream_id)) {
+      MOANA_LOG(WARNING) << "result store: snapshot of stream " << stream_id << " at frame "
+                         << last_frame_index
+                         << " not stored: some of its writes were refused earlier";
+      return;
+    }
+  }
+  if (!EnsureOpen(stream_id)) return;
+  storage::SnapshotRecord record;
+  record.last_frame_index = last_frame_index;
+  record.created_at_us = NowUnixMicros();
+  record.blob = std::move(blob);
+  absl::StatusOr<storage::Ticket> t = store_->PutSnapshot(stream_id, record);
+  if (!t.ok()) {
+    Refused(absl::StrCat("PutSnapshot (frame ", last_frame_index, ")"), stream_id, t.status(), 0);
+  }
 }
 
 absl::Status SqliteResultSink::Flush() { return store_->Flush(absl::Now() + flush_timeout_); }

@@ -30,6 +30,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <set>
 #include <string>
 
 #include "absl/status/status.h"
@@ -59,6 +60,12 @@ class SqliteResultSink : public ResultSink {
   void OnStreamOpened(const StreamRecord& stream) override;
   void OnStep(const StepRecord& step) override;
   void OnStreamClosed(const StreamRecord& stream, const StepRecord& final_step) override;
+  // The store's PutSnapshot. Skipped (and logged) for a stream one of whose
+  // writes the store refused since it was opened in this process: a snapshot
+  // stored after lost points would make a restore skip them for good, while
+  // the previous snapshot lets them be tracked again.
+  void OnSnapshot(const std::string& stream_id, int64_t last_frame_index,
+                  std::string blob) override;
   // The store's Flush with the deadline now + flush_timeout.
   absl::Status Flush() override;
 
@@ -84,6 +91,8 @@ class SqliteResultSink : public ResultSink {
   std::mutex mu_;
   // Streams whose OpenStream was refused, with their record for the retry.
   std::map<std::string, storage::StreamInfo> unopened_;
+  // Streams with a refused write since their OnStreamOpened: no snapshots.
+  std::set<std::string> lossy_;
   std::chrono::steady_clock::time_point last_log_{};
   int64_t unlogged_ = 0;
 };

@@ -9,9 +9,11 @@
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
 #include "core/common/logging.h"
 #include "opencv2/imgcodecs.hpp"
 #include "server/convert.h"
+#include "server/sqlite_result_sink.h"
 
 namespace moana::server {
 namespace {
@@ -91,6 +93,19 @@ int64_t StreamSession::last_frame_index() const {
 int64_t StreamSession::last_timestamp_us() const {
   std::lock_guard<std::mutex> lock(stats_mu_);
   return last_timestamp_us_;
+}
+
+bool StreamSession::SnapshotDue(int interval) {
+  if (interval <= 0) return false;
+  std::lock_guard<std::mutex> lock(stats_mu_);
+  if (++steps_since_snapshot_ < interval) return false;
+  steps_since_snapshot_ = 0;
+  return true;
+}
+
+std::string StreamSession::Snapshot(int64_t* last_frame_index) const {
+  *last_frame_index = tracker_->last_frame_index();
+  return tracker_->Snapshot();
 }
 
 absl::Status StreamSession::ProcessFrame(const v1::Frame& frame, v1::FrameResult* reply,
@@ -218,11 +233,87 @@ v1::StreamInfo StreamSession::Info() const {
 
 SessionRegistry::SessionRegistry(const ServerOptions& options, std::shared_ptr<ResultSink> sink,
                                  Metrics* metrics,
-                                 std::function<void(std::function<void()>)> run_async)
+                                 std::function<void(std::function<void()>)> run_async,
+                                 std::shared_ptr<storage::TrackStore> store)
     : options_(options),
       sink_(std::move(sink)),
       metrics_(metrics),
-      run_async_(std::move(run_async)) {}
+      run_async_(std::move(run_async)),
+      store_(std::move(store)) {}
+
+absl::StatusOr<std::unique_ptr<core::Tracker>> SessionRegistry::RestoreFromStore(
+    StreamRecord* record, const std::string& caller_site,
+    std::shared_ptr<const core::Camera> camera, int64_t* last_frame_index) {
+  const std::string& id = record->stream_id;
+  if (store_ == nullptr) return std::unique_ptr<core::Tracker>();
+  absl::StatusOr<storage::StreamInfo> stored = store_->GetStream(id);
+  if (absl::IsNotFound(stored.status())) return std::unique_ptr<core::Tracker>();
+  if (!stored.ok()) {
+    return absl::UnavailableError(
+        absl::StrCat("stream_id '", id, "': reading its stored record: ", stored.status().message()));
+  }
+  if (stored->closed_at_us.has_value()) return std::unique_ptr<core::Tracker>();  // starts fresh
+  absl::StatusOr<storage::SnapshotRecord> snapshot = store_->LatestSnapshot(id);
+  if (absl::IsNotFound(snapshot.status())) {
+    MOANA_LOG(INFO) << "stream " << id
+                    << " is stored but has no snapshot: it starts again from its first frame";
+    return std::unique_ptr<core::Tracker>();
+  }
+  if (!snapshot.ok()) {
+    return absl::UnavailableError(absl::StrCat("stream_id '", id, "': reading its snapshot: ",
+                                               snapshot.status().message()));
+  }
+  if (stored->site != record->site) {
+    if (!caller_site.empty()) {
+      return absl::PermissionDeniedError(
+          absl::StrCat("stream_id '", id, "' belongs to another site"));
+    }
+    return absl::FailedPreconditionError(
+        absl::StrCat("open.site '", record->site, "': stream_id '", id,
+                     "' is stored for site '", stored->site, "'"));
+  }
+  auto mismatch = [&id](const std::string& field, const std::string& detail) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        field, ": differs from what stream_id '", id,
+        "' was opened with before the server restarted", detail,
+        "; open it with the same values, or use another stream_id"));
+  };
+  const std::string options_text = TrackerOptionsText(record->options);
+  if (options_text != stored->options) {
+    // Name the first differing key=value.
+    const std::vector<std::string> now = absl::StrSplit(options_text, ' ');
+    const std::vector<std::string> before = absl::StrSplit(stored->options, ' ');
+    std::string detail;
+    for (size_t i = 0; i < std::max(now.size(), before.size()); ++i) {
+      const std::string a = i < now.size() ? now[i] : "";
+      const std::string b = i < before.size() ? before[i] : "";
+      if (a != b) {
+        detail = absl::StrCat(" (now ", a.empty() ? "(none)" : a, ", stored ",
+                              b.empty() ? "(none)" : b, ")");
+        break;
+      }
+    }
+    return mismatch("open.options", detail);
+  }
+  if (record->calibration != stored->calibration) return mismatch("open.calibration", "");
+  if (record->image_width != stored->image_width || record->image_height != stored->image_height) {
+    return mismatch("open.image_width x open.image_height",
+                    absl::StrCat(" (now ", record->image_width, "x", record->image_height,
+                                 ", stored ", stored->image_width, "x", stored->image_height, ")"));
+  }
+  absl::StatusOr<std::unique_ptr<core::Tracker>> tracker =
+      core::Tracker::Restore(record->options, std::move(camera), snapshot->blob);
+  if (!tracker.ok()) {
+    return absl::DataLossError(absl::StrCat("stream_id '", id, "': its snapshot at frame ",
+                                            snapshot->last_frame_index,
+                                            " cannot be restored: ", tracker.status().message()));
+  }
+  record->opened_unix_us = stored->opened_at_us;
+  *last_frame_index = snapshot->last_frame_index;
+  MOANA_LOG(INFO) << "stream " << id << " restored from its snapshot at frame "
+                  << snapshot->last_frame_index;
+  return tracker;
+}
 
 absl::StatusOr<SessionRegistry::Attached> SessionRegistry::OpenAndAttach(
     const v1::OpenStream& open, const std::string& caller_site) {
@@ -297,8 +388,15 @@ absl::StatusOr<SessionRegistry::Attached> SessionRegistry::OpenAndAttach(
     return absl::InvalidArgumentError(absl::StrCat("open.options: ", tracker.status().message()));
   }
   record.opened_unix_us = NowUnixMicros();
+  int64_t restored_frame = 0;
+  absl::StatusOr<std::unique_ptr<core::Tracker>> restored =
+      RestoreFromStore(&record, caller_site, camera, &restored_frame);
+  if (!restored.ok()) return restored.status();
+  const bool is_restored = *restored != nullptr;
+  if (is_restored) tracker = std::move(restored);
   auto session = std::make_shared<StreamSession>(record, std::move(*tracker), camera != nullptr,
                                                  options_.max_frame_bytes, options_.max_detections);
+  session->last_frame_index_ = restored_frame;
   {
     std::lock_guard<std::mutex> lock(mu_);
     if (shutting_down_) return absl::UnavailableError("server is shutting down");
@@ -315,7 +413,7 @@ absl::StatusOr<SessionRegistry::Attached> SessionRegistry::OpenAndAttach(
   // Before any OnStep of this stream: the caller processes frames only after
   // this returns.
   sink_->OnStreamOpened(record);
-  return Attached{session, false};
+  return Attached{session, is_restored};
 }
 
 void SessionRegistry::Detach(const std::shared_ptr<StreamSession>& session) {

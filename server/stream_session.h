@@ -7,6 +7,16 @@
 // continue after the last processed one). A session detached for longer than
 // the idle timeout is closed, as is one named by CloseStream.
 //
+// Crash safety (with a store and ServerOptions::snapshot_interval_frames > 0):
+// every N-th step the tracker's snapshot goes to the sink (SnapshotDue,
+// Snapshot). Opening an id that has no session in memory but is stored, not
+// closed, with a snapshot, restores the tracker from the newest snapshot:
+// the open is answered resumed, last_frame_index = the snapshot's frame, and
+// the client sends the frames after it again (their points are rewritten
+// identically: the tracker is deterministic). A stream closed in the store
+// (CloseStream, idle timeout, graceful shutdown) starts fresh, as it does
+// within one process; so does one without a snapshot.
+//
 // Threading: a session's tracking state is only touched by the one call it is
 // attached to (ProcessFrame, on a worker thread), or by the closer once it is
 // detached. Everything else is thread-safe.
@@ -33,6 +43,7 @@
 #include "server/metrics.h"
 #include "server/result_sink.h"
 #include "server/server_options.h"
+#include "storage/track_store.h"
 
 namespace moana::server {
 
@@ -61,6 +72,12 @@ class StreamSession {
 
   int64_t last_frame_index() const;
   int64_t last_timestamp_us() const;
+  // Counts one tracked step; true on every `interval`-th step since the
+  // session was created (never when interval <= 0). Attached call only.
+  bool SnapshotDue(int interval);
+  // The tracker's snapshot (core::Tracker::Snapshot) and the last frame it
+  // covers. Attached call only, between frames.
+  std::string Snapshot(int64_t* last_frame_index) const;
   // A snapshot for ListStreams / DescribeStream. Thread-safe.
   v1::StreamInfo Info() const;
 
@@ -80,6 +97,7 @@ class StreamSession {
   bool has_timestamp_ = false;
   int64_t frames_ = 0;
   int64_t frame_errors_ = 0;
+  int64_t steps_since_snapshot_ = 0;
   core::TrackerStats stats_;
 
   // Guarded by the registry's mutex.
@@ -94,8 +112,11 @@ class SessionRegistry {
  public:
   // `run_async` runs blocking work (closing a session: Finish + the sink)
   // off the caller's thread; the server passes its worker pool.
+  // `store` (may be null) is where streams unknown in memory are looked up
+  // for a restore.
   SessionRegistry(const ServerOptions& options, std::shared_ptr<ResultSink> sink,
-                  Metrics* metrics, std::function<void(std::function<void()>)> run_async);
+                  Metrics* metrics, std::function<void(std::function<void()>)> run_async,
+                  std::shared_ptr<storage::TrackStore> store = nullptr);
 
   struct Attached {
     std::shared_ptr<StreamSession> session;
@@ -110,7 +131,13 @@ class SessionRegistry {
   //                     another site's;
   //   ABORTED           the stream is attached to another Track call;
   //   RESOURCE_EXHAUSTED max_streams sessions are alive;
-  //   UNAVAILABLE       the server is shutting down.
+  //   UNAVAILABLE       the server is shutting down, or the store cannot
+  //                     be read;
+  //   FAILED_PRECONDITION a stored stream to restore was opened with other
+  //                     open.options / open.calibration / open.image_* /
+  //                     open.site (the field is named);
+  //   DATA_LOSS         its stored snapshot cannot be restored.
+  // A restored session is answered like a resumed one (resumed = true).
   // May parse a calibration and create a tracker: call it off reactor threads.
   absl::StatusOr<Attached> OpenAndAttach(const v1::OpenStream& open,
                                          const std::string& caller_site);
@@ -148,10 +175,18 @@ class SessionRegistry {
   // already out of the map.
   void CloseNow(const std::shared_ptr<StreamSession>& session, const std::string& reason);
 
+  // Looks `record.stream_id` up in the store: a restored tracker when the
+  // stream is stored, not closed and has a snapshot (`*last_frame_index` set,
+  // `record->opened_unix_us` the stored one); null when it starts fresh.
+  absl::StatusOr<std::unique_ptr<core::Tracker>> RestoreFromStore(
+      StreamRecord* record, const std::string& caller_site,
+      std::shared_ptr<const core::Camera> camera, int64_t* last_frame_index);
+
   const ServerOptions options_;
   std::shared_ptr<ResultSink> sink_;
   Metrics* metrics_;
   std::function<void(std::function<void()>)> run_async_;
+  std::shared_ptr<storage::TrackStore> store_;
 
   mutable std::mutex mu_;
   std::map<std::string, std::shared_ptr<StreamSession>> sessions_;

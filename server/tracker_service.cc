@@ -116,7 +116,7 @@ class TrackReactor final : public grpc::ServerBidiReactor<v1::TrackRequest, v1::
           // The tracker has advanced: the store must see the step even though
           // the reply cannot be delivered.
           lock.unlock();
-          service_->sink_->OnStep(step);
+          Report(step);
           lock.lock();
         }
         busy_ = false;
@@ -131,7 +131,7 @@ class TrackReactor final : public grpc::ServerBidiReactor<v1::TrackRequest, v1::
       StartWrite(&response_);
       // The reply is queued: now the step may go to the sink (blocking is
       // allowed here, never on a reactor thread).
-      if (tracked) service_->sink_->OnStep(step);
+      if (tracked) Report(step);
       lock.lock();
       if (frame_pending_ && !finish_pending_) {
         frame_pending_ = false;
@@ -141,6 +141,22 @@ class TrackReactor final : public grpc::ServerBidiReactor<v1::TrackRequest, v1::
       TryFinish(lock);
       return;
     }
+  }
+
+  // Hands a tracked step to the sink, then, when one is due, the tracker's
+  // snapshot (after the step: the store orders it after the frame's points).
+  // On the worker, while busy_: the tracker is not stepped meanwhile.
+  void Report(const StepRecord& step) {
+    service_->sink_->OnStep(step);
+    std::shared_ptr<StreamSession> session;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      session = session_;
+    }
+    if (session == nullptr || !session->SnapshotDue(service_->snapshot_interval_)) return;
+    int64_t last_frame = 0;
+    std::string blob = session->Snapshot(&last_frame);
+    service_->sink_->OnSnapshot(session->id(), last_frame, std::move(blob));
   }
 
   // Handles request_, filling response_; a non-OK `fatal` ends the call.

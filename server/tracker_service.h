@@ -73,8 +73,10 @@ class TrackerServiceImpl final : public v1::TrackerService::CallbackService {
 
   // The trajectory store the queries read (null: none), its path for the
   // status, the sink writing into it (null, or its failure counters) and the
-  // pool the queries run on (not null when `store` is set). Call before the
-  // service is registered.
+  // pool the queries run on (not null when `store` is set). With a store,
+  // every options.snapshot_interval_frames steps of a stream the tracker's
+  // snapshot goes to the sink after the step. Call before the service is
+  // registered.
   void SetStore(std::shared_ptr<storage::TrackStore> store, std::string path,
                 std::shared_ptr<SqliteResultSink> store_sink, WorkerPool* query_pool);
 
@@ -125,6 +127,7 @@ class TrackerServiceImpl final : public v1::TrackerService::CallbackService {
   std::string store_path_;
   std::shared_ptr<SqliteResultSink> store_sink_;
   WorkerPool* query_pool_ = nullptr;
+  int snapshot_interval_ = 0;  // options_.snapshot_interval_frames with a store, else 0
   const std::chrono::steady_clock::time_point start_;
   std::atomic<bool> shutting_down_{false};
 

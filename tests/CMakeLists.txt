@@ -39,6 +39,9 @@ foreach(_area storage server)
                             moana::core GTest::gmock_main)
     endif()
     target_include_directories(${_name} PRIVATE ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
+    if(_area STREQUAL "server" AND TARGET moana-server)
+      add_dependencies(${_name} moana-server)  # some tests run the real binary
+    endif()
     target_compile_definitions(${_name} PRIVATE
       MOANA_DATA_DIR="${MOANA_DATA_DIR}"
       MOANA_TEST_TMPDIR="${CMAKE_CURRENT_BINARY_DIR}/tmp"

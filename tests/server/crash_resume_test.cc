@@ -1,0 +1,304 @@
+// Crash safety of the real `moana-server` binary: it runs as a child process
+// with a SQLite database and a tracker snapshot every 10 frames; a replay of
+// the synthetic "ci" sequence is interrupted after frame 35 by SIGKILL; the
+// server restarted on the same database restores the stream from its
+// snapshot at frame 30 and the replay finishes. The stored points, and the
+// points the client received (up to the snapshot from the first server, the
+// rest from the second), are then exactly those of an uninterrupted offline
+// run.
+#include <signal.h>
+#include <sys/types.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "tests/server/server_test_util.h"
+#include "tests/testing/status_matchers.h"
+
+namespace moana::testing {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+constexpr int kSnapshotEvery = 10;
+
+class CrashResumeTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    binary_ = absl::StrCat(MOANA_BINARY_DIR, "/server/moana-server");
+    ASSERT_TRUE(std::filesystem::exists(binary_))
+        << binary_ << " is missing: build the moana-server target before this test";
+    absl::StatusOr<std::string> dir = CiSequenceDir();
+    ASSERT_TRUE(dir.ok()) << dir.status();
+    absl::StatusOr<core::Sequence> seq = core::LoadSequence(*dir);
+    ASSERT_TRUE(seq.ok()) << seq.status();
+    seq_ = *std::move(seq);
+    // One folder per test: ctest may run the tests of this file in parallel.
+    dir_ = TestDir(absl::StrCat("crash_resume/",
+                                ::testing::UnitTest::GetInstance()->current_test_info()->name()));
+    db_path_ = absl::StrCat(dir_, "/x.db");
+    for (const char* suffix : {"", "-wal", "-shm"}) {
+      std::filesystem::remove(absl::StrCat(db_path_, suffix));
+    }
+  }
+
+  void TearDown() override { KillServer(); }
+
+  // Starts the server on 127.0.0.1:0 with the database and returns its port,
+  // read from its startup line ("listening on port N"); -1 on failure (with a
+  // test failure saying why).
+  int StartServer(const std::string& log_name) {
+    const std::string log = absl::StrCat(dir_, "/", log_name);
+    std::filesystem::remove(log);
+    const std::vector<std::string> args = {
+        binary_,      "--listen", "127.0.0.1:0", "--db", db_path_, "--snapshot-every",
+        absl::StrCat(kSnapshotEvery), "--workers", "2", "--shutdown-deadline", "1"};
+    const pid_t pid = fork();
+    if (pid < 0) {
+      ADD_FAILURE() << "fork failed";
+      return -1;
+    }
+    if (pid == 0) {
+      FILE* out = std::fopen(log.c_str(), "w");
+      if (out != nullptr) {
+        dup2(fileno(out), STDOUT_FILENO);
+        dup2(fileno(out), STDERR_FILENO);
+      }
+      std::vector<char*> argv;
+      for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+      argv.push_back(nullptr);
+      execv(binary_.c_str(), argv.data());
+      _exit(127);
+    }
+    pid_ = pid;
+    const auto deadline = Clock::now() + std::chrono::seconds(30);
+    const std::string marker = "listening on port ";
+    while (Clock::now() < deadline) {
+      const std::string text = ReadAll(log);
+      const size_t at = text.find(marker);
+      if (at != std::string::npos) {
+        int port = 0;
+        if (std::sscanf(text.c_str() + at + marker.size(), "%d", &port) == 1 && port > 0) {
+          return port;
+        }
+      }
+      int wstatus = 0;
+      if (waitpid(pid_, &wstatus, WNOHANG) == pid_) {
+        pid_ = -1;
+        ADD_FAILURE() << "moana-server exited before listening; its log:\n" << text;
+        return -1;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    ADD_FAILURE() << "moana-server did not start listening within 30 s; its log:\n"
+                  << ReadAll(log);
+    KillServer();
+    return -1;
+  }
+
+  void KillServer() {
+    if (pid_ <= 0) return;
+    kill(pid_, SIGKILL);
+    int wstatus = 0;
+    waitpid(pid_, &wstatus, 0);
+    pid_ = -1;
+  }
+
+  // SIGTERM, then waits up to 20 s for the exit (SIGKILL after that).
+  bool StopServerGracefully() {
+    if (pid_ <= 0) return false;
+    kill(pid_, SIGTERM);
+    const auto deadline = Clock::now() + std::chrono::seconds(20);
+    while (Clock::now() < deadline) {
+      int wstatus = 0;
+      if (waitpid(pid_, &wstatus, WNOHANG) == pid_) {
+        pid_ = -1;
+        return WIFEXITED(wstatus) && WEXITSTATUS(wstatus) == 0;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    ADD_FAILURE() << "moana-server did not stop within 20 s of SIGTERM";
+    KillServer();
+    return false;
+  }
+
+  static absl::StatusOr<std::unique_ptr<client::TrackerClient>> Connect(int port) {
+    client::ClientOptions options;
+    options.address = absl::StrCat("127.0.0.1:", port);
+    options.rpc_timeout_s = 10;
+    return client::TrackerClient::Connect(options);
+  }
+
+  static v1::QueryTrajectoriesRequest AllOf(const std::string& stream_id) {
+    v1::QueryTrajectoriesRequest q;
+    q.set_stream_id(stream_id);
+    return q;
+  }
+
+  // Largest frame index among the stream's stored points (0 when none).
+  static int64_t StoredMaxFrame(client::TrackerClient& c, const std::string& stream_id) {
+    absl::StatusOr<std::vector<v1::TrackPoint>> points = c.QueryAllPoints(AllOf(stream_id));
+    if (!points.ok()) return 0;
+    int64_t max_frame = 0;
+    for (const v1::TrackPoint& p : *points) max_frame = std::max(max_frame, p.frame_index());
+    return max_frame;
+  }
+
+  std::string MotBytes(const std::vector<core::MotRow>& rows, const std::string& name) {
+    const std::string path = absl::StrCat(dir_, "/", name);
+    EXPECT_OK(core::WriteMotFile(path, rows));
+    return ReadAll(path);
+  }
+
+  std::string binary_;
+  core::Sequence seq_;
+  std::string dir_;
+  std::string db_path_;
+  pid_t pid_ = -1;
+};
+
+TEST_F(CrashResumeTest, KilledServerResumesFromItsSnapshotAndStoresEveryPointOnce) {
+  const std::string id = "ci-crash";
+  const int64_t kSnapshotFrame = 3 * kSnapshotEvery;  // the newest snapshot before the kill
+  const int64_t kKillAfter = kSnapshotFrame + 5;
+  ASSERT_GT(seq_.info.seq_length, kKillAfter + 10);
+  ASSERT_OK_AND_ASSIGN(
+      const std::string offline,
+      OfflineResult(seq_, core::TrackerOptions::Tuned(), /*use_images=*/true,
+                    absl::StrCat(dir_, "/offline.txt")));
+
+  const int port1 = StartServer("server1.log");
+  ASSERT_GT(port1, 0);
+  ASSERT_OK_AND_ASSIGN(auto c1, Connect(port1));
+  client::ReplayOptions replay;
+  replay.stream_id = id;
+  // Frames 1..30: these replies are the client's part of the final result.
+  replay.stop_after_frames = kSnapshotFrame;
+  ASSERT_OK_AND_ASSIGN(client::ReplayResult part1, client::ReplaySequence(*c1, seq_, replay));
+  EXPECT_FALSE(part1.opened.resumed());
+  ASSERT_EQ(part1.frames_sent, kSnapshotFrame);
+  ASSERT_EQ(part1.frames_rejected, 0);
+
+  // Frames 31..35 on the same server (an in-process resume), then, with the
+  // call still open before frame 36, SIGKILL. Their replies are lost with the
+  // server's state after the snapshot: the restarted server tracks them again.
+  bool killed = false;
+  replay.stop_after_frames = 0;
+  replay.before_frame = [&](int64_t f) {
+    if (f <= kKillAfter) return true;
+    // Once a point of a frame after the snapshot is committed, the snapshot
+    // (queued before it in the store's FIFO) is committed too.
+    const auto deadline = Clock::now() + std::chrono::seconds(20);
+    while (StoredMaxFrame(*c1, id) <= kSnapshotFrame && Clock::now() < deadline) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    KillServer();
+    killed = true;
+    return false;  // cancels the call
+  };
+  absl::StatusOr<client::ReplayResult> part2 = client::ReplaySequence(*c1, seq_, replay);
+  ASSERT_TRUE(killed) << part2.status();
+  EXPECT_FALSE(part2.ok());
+
+  // Restart on the same database; the same replay continues after the
+  // snapshot.
+  const int port2 = StartServer("server2.log");
+  ASSERT_GT(port2, 0);
+  ASSERT_OK_AND_ASSIGN(auto c2, Connect(port2));
+  replay.before_frame = nullptr;
+  replay.close_at_end = false;
+  ASSERT_OK_AND_ASSIGN(client::ReplayResult part3, client::ReplaySequence(*c2, seq_, replay));
+  EXPECT_TRUE(part3.opened.resumed());
+  EXPECT_EQ(part3.opened.last_frame_index(), kSnapshotFrame);
+  EXPECT_EQ(part3.frames_sent, seq_.info.seq_length - kSnapshotFrame);
+  EXPECT_EQ(part3.frames_rejected, 0);
+
+  // (b) What the client received is the uninterrupted result.
+  std::vector<v1::TrackPoint> combined = part1.points;
+  combined.insert(combined.end(), part3.points.begin(), part3.points.end());
+  EXPECT_EQ(MotBytes(client::PointsToRows(combined), "combined.txt"), offline);
+
+  // (a) The database holds every point exactly once: wait until the last
+  // frame's step is committed (points of the last frame appear), then compare.
+  int64_t last_frame = 0;
+  for (const v1::TrackPoint& p : part3.points) last_frame = std::max(last_frame, p.frame_index());
+  const auto deadline = Clock::now() + std::chrono::seconds(20);
+  while (StoredMaxFrame(*c2, id) < last_frame && Clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  ASSERT_OK_AND_ASSIGN(std::vector<v1::TrackPoint> stored, c2->QueryAllPoints(AllOf(id)));
+  ASSERT_OK_AND_ASSIGN(std::string stored_mot, client::FormatPoints(stored, "mot"));
+  EXPECT_EQ(stored_mot, offline);
+  EXPECT_EQ(stored.size(), client::PointsToRows(combined).size());
+
+  // A stream closed by CloseStream starts fresh after a restart: the
+  // graceful stop (SIGTERM) flushes the close into the store first.
+  ASSERT_OK(c2->CloseStream(id).status());
+  ASSERT_TRUE(StopServerGracefully());
+  const int port3 = StartServer("server3.log");
+  ASSERT_GT(port3, 0);
+  ASSERT_OK_AND_ASSIGN(auto c3, Connect(port3));
+  replay.stop_after_frames = 1;
+  ASSERT_OK_AND_ASSIGN(client::ReplayResult fresh, client::ReplaySequence(*c3, seq_, replay));
+  EXPECT_FALSE(fresh.opened.resumed());
+  EXPECT_EQ(fresh.opened.last_frame_index(), 0);
+}
+
+TEST_F(CrashResumeTest, RestoreWithOtherOptionsIsRefusedNamingTheField) {
+  const std::string id = "ci-mismatch";
+  const int port1 = StartServer("mismatch1.log");
+  ASSERT_GT(port1, 0);
+  ASSERT_OK_AND_ASSIGN(auto c1, Connect(port1));
+  client::ReplayOptions replay;
+  replay.stream_id = id;
+  replay.stop_after_frames = kSnapshotEvery + 2;
+  ASSERT_OK_AND_ASSIGN(client::ReplayResult part1, client::ReplaySequence(*c1, seq_, replay));
+  ASSERT_EQ(part1.frames_rejected, 0);
+  const auto deadline = Clock::now() + std::chrono::seconds(20);
+  while (StoredMaxFrame(*c1, id) <= kSnapshotEvery && Clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  KillServer();
+
+  const int port2 = StartServer("mismatch2.log");
+  ASSERT_GT(port2, 0);
+  ASSERT_OK_AND_ASSIGN(auto c2, Connect(port2));
+  client::ReplayOptions other = replay;
+  other.stop_after_frames = 1;
+  other.tracker.tau_s += 0.05;
+  EXPECT_THAT(client::ReplaySequence(*c2, seq_, other),
+              StatusIs(absl::StatusCode::kFailedPrecondition,
+                       ::testing::AllOf(::testing::HasSubstr("open.options"),
+                                        ::testing::HasSubstr("tau_s="))));
+  // With the stored options it resumes from the snapshot.
+  replay.stop_after_frames = 1;
+  ASSERT_OK_AND_ASSIGN(client::ReplayResult again, client::ReplaySequence(*c2, seq_, replay));
+  EXPECT_TRUE(again.opened.resumed());
+  EXPECT_EQ(again.opened.last_frame_index(), kSnapshotEvery);
+}
+
+TEST(SnapshotOptionTest, ConfigKeyAndValidation) {
+  server::ServerOptions options;
+  EXPECT_EQ(options.snapshot_interval_frames, 50);
+  ASSERT_OK(server::ApplyConfigText("snapshot_interval_frames = 7\n", "site.conf", &options));
+  EXPECT_EQ(options.snapshot_interval_frames, 7);
+  EXPECT_THAT(server::ApplyConfigText("snapshot_interval_frames = x\n", "site.conf", &options),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       ::testing::HasSubstr("site.conf:1: key 'snapshot_interval_frames'")));
+  options.snapshot_interval_frames = 0;
+  EXPECT_OK(options.Validate());
+  options.snapshot_interval_frames = -1;
+  EXPECT_THAT(options.Validate(), StatusIs(absl::StatusCode::kInvalidArgument,
+                                           ::testing::HasSubstr("snapshot_interval_frames")));
+}
+
+}  // namespace
+}  // namespace moana::testing
