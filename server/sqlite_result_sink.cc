@@ -133,6 +133,18 @@ void SqliteResultSink::WriteStep(const StepRecord& step) {
       Refused(absl::StrCat("UpdateTrackState (track ", e.track_id, ")"), step.stream_id,
               t.status(), 0);
     }
+    if (!e.appearance_model.empty()) {
+      storage::GalleryEntry entry;
+      entry.track_id = e.track_id;
+      entry.updated_at_us = storage::ToMicros(e.timestamp_s);
+      entry.format_version = 1;  // AppearanceModel::Serialize, "MOAM" version 1
+      entry.model = e.appearance_model;
+      absl::StatusOr<storage::Ticket> g = store_->PutGallery(step.stream_id, entry);
+      if (!g.ok()) {
+        Refused(absl::StrCat("PutGallery (track ", e.track_id, ")"), step.stream_id, g.status(),
+                0);
+      }
+    }
   }
 }
 

@@ -373,6 +373,8 @@ absl::StatusOr<SessionRegistry::Attached> SessionRegistry::OpenAndAttach(
   absl::Status st = ApplyProtoTrackerOptions(open.options(), &record.options);
   if (!st.ok()) return st;
   record.options.frame_rate_hz = open.frame_rate_hz();
+  // With a store, lost and deleted targets' models go to the galleries.
+  record.options.export_galleries = store_ != nullptr;
   st = record.options.Validate();
   if (!st.ok()) return absl::InvalidArgumentError(absl::StrCat("open.options: ", st.message()));
   std::shared_ptr<const core::Camera> camera;

@@ -148,6 +148,8 @@ class MoanaTracker final : public Tracker {
   void Observe(Target& t, const FrameInput& frame, int j, std::vector<Obs>& obs,
                bool kalman_mode, StepResult& result);
   TrackPoint MakePoint(const Target& t, const FrameInput& frame, const Detection& det) const;
+  TrackEvent GalleryEvent(TrackEventType type, const Target& t, int64_t frame_index,
+                          double timestamp_s) const;
   void EmitOrHold(Target& t, TrackPoint point, StepResult& result);
 
   TrackerOptions options_;
@@ -322,6 +324,15 @@ TrackPoint MoanaTracker::MakePoint(const Target& t, const FrameInput& frame,
   p.ground_m = t.kf.state().head<2>();
   p.confidence = det.score;
   return p;
+}
+
+TrackEvent MoanaTracker::GalleryEvent(TrackEventType type, const Target& t, int64_t frame_index,
+                                      double timestamp_s) const {
+  TrackEvent e{type, t.id, frame_index, timestamp_s, {}};
+  if (options_.export_galleries && t.model && !t.model->empty()) {
+    e.appearance_model = t.model->Serialize();
+  }
+  return e;
 }
 
 void MoanaTracker::EmitOrHold(Target& t, TrackPoint point, StepResult& result) {
@@ -499,7 +510,8 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
       remove[live[a]] = true;
     } else {
       t.state = TargetState::kLost;
-      result.events.push_back({TrackEventType::kLost, t.id, frame.frame_index, frame.timestamp_s});
+      result.events.push_back(
+          GalleryEvent(TrackEventType::kLost, t, frame.frame_index, frame.timestamp_s));
     }
   }
 
@@ -606,8 +618,8 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
     Target& t = targets_[i];
     if (t.state == TargetState::kLost && frame.timestamp_s - t.last_t > options_.max_lost_s) {
       remove[i] = true;
-      result.events.push_back({TrackEventType::kDeleted, t.id, frame.frame_index,
-                               frame.timestamp_s});
+      result.events.push_back(
+          GalleryEvent(TrackEventType::kDeleted, t, frame.frame_index, frame.timestamp_s));
     }
   }
   size_t w = 0;
@@ -625,7 +637,7 @@ StepResult MoanaTracker::Finish() {
   StepResult result;
   for (const Target& t : targets_) {
     if (t.id > 0) {
-      result.events.push_back({TrackEventType::kDeleted, t.id, last_frame_, last_t_});
+      result.events.push_back(GalleryEvent(TrackEventType::kDeleted, t, last_frame_, last_t_));
     }
   }
   targets_.clear();

@@ -108,6 +108,10 @@ struct TrackerOptions {
   int max_targets = 5000;
   // Seed of the stream's random generator (appearance updates).
   uint64_t seed = 1;
+  // Attach each lost or deleted target's appearance model to its event
+  // (TrackEvent::appearance_model). Costs a copy of the model per event; does
+  // not change the tracking.
+  bool export_galleries = false;
 
   // The options as tuned on PETS09-S2L1 and TUD-Stadtmitte together (see
   // BENCHMARKS.md): the defaults above (the paper's parameters) except
@@ -159,6 +163,10 @@ struct TrackEvent {
   int64_t track_id = 0;
   int64_t frame_index = 0;
   double timestamp_s = 0;
+  // kLost and kDeleted, when TrackerOptions::export_galleries: the target's
+  // appearance model as it was frozen (AppearanceModel::Serialize), for the
+  // re-identification gallery. Empty otherwise or when it has none.
+  std::string appearance_model;
 };
 
 struct StepResult {

@@ -206,8 +206,12 @@ TEST_F(StorageIntegrationTest, ReplayIsStoredAndQueryable) {
     }
   }
   EXPECT_FALSE(active_ids.empty());
+  // Every confirmed track was deleted when the stream closed: its appearance
+  // model is in the gallery, and it deserialises.
   ASSERT_OK_AND_ASSIGN(std::vector<v1::GalleryEntry> gallery, c->GetGallery("ci-db", track));
-  EXPECT_TRUE(gallery.empty());  // the server stores no galleries yet
+  ASSERT_FALSE(gallery.empty());
+  EXPECT_EQ(gallery.back().format_version(), 1);
+  EXPECT_EQ(gallery.back().model().substr(0, 4), "MOAM");
 
   // The status and the metrics show the store.
   ASSERT_OK_AND_ASSIGN(v1::ServerStatus status, c->GetServerStatus());
