@@ -36,9 +36,7 @@ class CrashResumeTest : public ::testing::Test {
     binary_ = absl::StrCat(MOANA_BINARY_DIR, "/server/moana-server");
     ASSERT_TRUE(std::filesystem::exists(binary_))
         << binary_ << " is missing: build the moana-server target before this test";
-    absl::StatusOr<std::string> dir = CiSequenceDir();
-    ASSERT_TRUE(dir.ok()) << dir.status();
-    absl::StatusOr<core::Sequence> seq = core::LoadSequence(*dir);
+    absl::StatusOr<core::Sequence> seq = LoadCiSequence();
     ASSERT_TRUE(seq.ok()) << seq.status();
     seq_ = *std::move(seq);
     // One folder per test: ctest may run the tests of this file in parallel.

@@ -44,6 +44,13 @@ inline absl::StatusOr<std::string> CiSequenceDir() {
   return dir;
 }
 
+// The ci sequence (rendered once by CiSequenceDir), loaded.
+inline absl::StatusOr<core::Sequence> LoadCiSequence() {
+  absl::StatusOr<std::string> dir = CiSequenceDir();
+  if (!dir.ok()) return dir.status();
+  return core::LoadSequence(*dir);
+}
+
 // What `moana track SEQ -o OUT [--no-images]` writes, as bytes.
 inline absl::StatusOr<std::string> OfflineResult(const core::Sequence& seq,
                                                  core::TrackerOptions options, bool use_images,

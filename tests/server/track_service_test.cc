@@ -27,9 +27,7 @@ using ::testing::SizeIs;
 class TrackServiceTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    absl::StatusOr<std::string> dir = CiSequenceDir();
-    ASSERT_TRUE(dir.ok()) << dir.status();
-    absl::StatusOr<core::Sequence> seq = core::LoadSequence(*dir);
+    absl::StatusOr<core::Sequence> seq = LoadCiSequence();
     ASSERT_TRUE(seq.ok()) << seq.status();
     seq_ = *std::move(seq);
   }
