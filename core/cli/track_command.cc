@@ -99,8 +99,10 @@ absl::Status ApplyTrackerFlags(common::Args& args, core::TrackerOptions& o) {
   }
   MOANA_ASSIGN_OR_RETURN(o.tau_p_m, args.GetDouble("tau-p", o.tau_p_m));
   MOANA_ASSIGN_OR_RETURN(o.tau_s, args.GetDouble("tau-s", o.tau_s));
-  MOANA_ASSIGN_OR_RETURN(double tau_f, args.GetDouble("tau-f", o.appearance.tau_color));
-  o.appearance.tau_color = o.appearance.tau_lbp = o.appearance.tau_gradient = tau_f;
+  if (args.Has("tau-f")) {
+    MOANA_ASSIGN_OR_RETURN(double tau_f, args.GetDouble("tau-f", o.appearance.tau_color));
+    o.appearance.tau_color = o.appearance.tau_lbp = o.appearance.tau_gradient = tau_f;
+  }
   MOANA_ASSIGN_OR_RETURN(o.appearance_seconds, args.GetDouble("n-seconds", o.appearance_seconds));
   MOANA_ASSIGN_OR_RETURN(o.eta_d, args.GetDouble("eta-d", o.eta_d));
   MOANA_ASSIGN_OR_RETURN(o.c_d, args.GetDouble("c-d", o.c_d));
