@@ -80,6 +80,19 @@ void MinKeyScalar(const PlanarView& v, const MatchSpec& s, uint16_t* key) {
   }
 }
 
+inline uint32_t RateScalar(uint32_t gx, uint32_t gy, uint32_t t, uint8_t mask) {
+  const uint32_t g = (gx * gy + (1u << 14)) >> 15;
+  return mask != 0 ? g * t : 0;
+}
+
+void LearningRatesScalar(const uint32_t* gx, const uint32_t* gy, int w, int h, const uint32_t* t,
+                         const uint8_t* mask, uint32_t* alpha) {
+  for (int y = 0; y < h; ++y) {
+    const size_t row = static_cast<size_t>(y) * w;
+    for (int x = 0; x < w; ++x) alpha[row + x] = RateScalar(gx[x], gy[y], t[row + x], mask[row + x]);
+  }
+}
+
 // ---------------------------------------------------------------- AVX2
 
 // Squared distance of `n` channels over 16 units, saturated to 65535.
@@ -166,6 +179,29 @@ MOANA_AVX2 void MinKeyAvx2(const PlanarView& v, const MatchSpec& s, uint16_t* ke
       const __m256i old = _mm256_loadu_si256(kp);
       _mm256_storeu_si256(kp, _mm256_blendv_epi8(old, _mm256_min_epu16(old, m), valid));
     }
+  }
+}
+
+MOANA_AVX2 void LearningRatesAvx2(const uint32_t* gx, const uint32_t* gy, int w, int h,
+                                  const uint32_t* t, const uint8_t* mask, uint32_t* alpha) {
+  const __m256i half = _mm256_set1_epi32(1 << 14);
+  const __m256i zero = _mm256_setzero_si256();
+  for (int y = 0; y < h; ++y) {
+    const size_t row = static_cast<size_t>(y) * w;
+    const __m256i gyv = _mm256_set1_epi32(static_cast<int>(gy[y]));
+    int x = 0;
+    for (; x + 8 <= w; x += 8) {
+      const __m256i gxv = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(gx + x));
+      const __m256i g = _mm256_srli_epi32(_mm256_add_epi32(_mm256_mullo_epi32(gxv, gyv), half), 15);
+      const __m256i tv = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(t + row + x));
+      uint64_t m8;
+      std::memcpy(&m8, mask + row + x, 8);
+      const __m256i mv = _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(static_cast<int64_t>(m8)));
+      const __m256i visible = _mm256_xor_si256(_mm256_cmpeq_epi32(mv, zero), _mm256_set1_epi32(-1));
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(alpha + row + x),
+                          _mm256_and_si256(_mm256_mullo_epi32(g, tv), visible));
+    }
+    for (; x < w; ++x) alpha[row + x] = RateScalar(gx[x], gy[y], t[row + x], mask[row + x]);
   }
 }
 
@@ -361,6 +397,16 @@ void MinKey(Kernel kernel, const PlanarView& view, const MatchSpec& spec, uint16
     return;
   }
   DispatchGroups<MinKeyFn>(spec, kernel, view, spec, key);
+}
+
+void LearningRates(Kernel kernel, const uint32_t* gx, const uint32_t* gy, int w, int h,
+                   const uint32_t* t, const uint8_t* mask, uint32_t* alpha) {
+  // AVX-512 adds nothing here over AVX2 (a few thousand units).
+  if (kernel == Kernel::kScalar) {
+    LearningRatesScalar(gx, gy, w, h, t, mask, alpha);
+  } else {
+    LearningRatesAvx2(gx, gy, w, h, t, mask, alpha);
+  }
 }
 
 }  // namespace moana::core::appearance_internal

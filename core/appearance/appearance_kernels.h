@@ -74,9 +74,17 @@ uint64_t CountMatches(Kernel kernel, const PlanarView& view, const MatchSpec& sp
 
 // For every unit u < padded_units: key[u] = min over k < counts[u] of
 // max over enabled groups of min(d2_group, 65535); 0xFFFF when counts[u] == 0.
-// (The mask is ignored.) Used by the update when all groups share one tau:
-// then min_k max_g (sqrt(d2_g) - tau) = sqrt(key) - tau exactly.
+// (The mask is ignored: skipping invisible blocks was measured to cost more
+// than it saves.) Used by the update when all groups share one tau: then
+// min_k max_g (sqrt(d2_g) - tau) = sqrt(key) - tau exactly.
 void MinKey(Kernel kernel, const PlanarView& view, const MatchSpec& spec, uint16_t* key);
+
+// Eq. 8's learning rates of a w x h template in fixed point: for unit
+// u = y * w + x, alpha[u] = ((gx[x] * gy[y] + 2^14) >> 15) * t[u] when
+// mask[u] != 0, else 0. gx, gy and t are in [0, 2^15] (15 fractional bits),
+// so every product fits 32 bits; all kernels give the same integers.
+void LearningRates(Kernel kernel, const uint32_t* gx, const uint32_t* gy, int w, int h,
+                   const uint32_t* t, const uint8_t* mask, uint32_t* alpha);
 
 }  // namespace moana::core::appearance_internal
 

@@ -3,6 +3,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <map>
+#include <memory>
+#include <mutex>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -201,41 +204,65 @@ uint8_t Scaled(uint64_t part, uint64_t whole) {
   return static_cast<uint8_t>(std::min(255L, std::lround(v)));
 }
 
-// The learning term t(e) = 1 / (1 + exp(e)), tabulated on a grid of step
-// 1/4 over [-kGridLimit, kGridLimit] so that most decisions r < g * t(e)
-// need no exp(): t falls with e, so t(e_{i+1}) <= t(e) <= t(e_i) between grid
-// points (up to an ulp of exp), and only an r between the two bounds
-// computes t(e) itself. Same decisions as always calling exp().
-constexpr double kGridLimit = 256;
-constexpr int kGridSteps = 4;
+// Eq. 8's learning rate alpha = G * t(e), t(e) = 1 / (1 + exp(e)), is used
+// in fixed point: G and t as round(x * 2^15) (so 1 is exact), their product
+// is alpha * 2^30, and a unit learns when 30 random bits r satisfy
+// r < alpha * 2^30. All integer, so every kernel path decides the same, and
+// 32-bit products, so the per-unit loop vectorises.
+constexpr int kFixedBits = 15;
+constexpr uint32_t kFixedOne = uint32_t{1} << kFixedBits;
+
+uint32_t ToFixed(double x) {  // x in [0, 1]
+  return static_cast<uint32_t>(std::lround(std::clamp(x, 0.0, 1.0) * static_cast<double>(kFixedOne)));
+}
 
 double LearnTerm(double e) { return 1.0 / (1.0 + std::exp(e)); }
 
-const double* LearnGrid() {
-  static const std::vector<double>* grid = [] {
-    auto* g = new std::vector<double>(static_cast<size_t>(2 * kGridLimit * kGridSteps) + 2);
-    for (size_t i = 0; i < g->size(); ++i) {
-      (*g)[i] = LearnTerm(-kGridLimit + static_cast<double>(i) / kGridSteps);
-    }
-    return g;
-  }();
-  return grid->data();
+// t(e) in fixed point for a unit whose min_k max_g (d_g - tau) is e.
+uint32_t LearnFixed(float e, bool learn_novel) {
+  return ToFixed(LearnTerm(learn_novel ? -static_cast<double>(e) : e));
 }
 
-// r < g * t(e), computed exactly.
-bool LearnDecision(double r, double g, double e) {
-  // Most cells are far from e = 0 (t within 2e-9 of 1 or of 0): decide
-  // those without touching the grid.
-  static const double t_lo = LearnTerm(-20), t_hi = LearnTerm(20);
-  if (e <= -20 && r < g * t_lo) return true;
-  if (e >= 20 && r >= g * t_hi) return false;
-  if (e > -kGridLimit && e < kGridLimit) {
-    const double* grid = LearnGrid();
-    const size_t i = static_cast<size_t>((e + kGridLimit) * kGridSteps);
-    if (r < g * grid[i + 1]) return true;
-    if (r >= g * grid[i]) return false;
+// With one shared tau, e = sqrtf(key) - tau for the integer key of MinKey,
+// so t is a function of the key: tabulated once per (tau, direction) for the
+// whole process. Past the table's end t rounds to 0 (or, learning novelty,
+// to 1) in fixed point, so the last entry stands for every larger key.
+struct LearnTable {
+  std::vector<uint32_t> t;
+  uint32_t at(uint32_t key) const { return t[std::min<size_t>(key, t.size() - 1)]; }
+};
+
+const LearnTable* SharedLearnTable(float tau, bool learn_novel) {
+  static std::mutex mu;
+  static auto* tables = new std::map<std::pair<float, bool>, std::unique_ptr<LearnTable>>();
+  std::lock_guard<std::mutex> lock(mu);
+  std::unique_ptr<LearnTable>& slot = (*tables)[{tau, learn_novel}];
+  if (slot == nullptr) {
+    slot = std::make_unique<LearnTable>();
+    // exp(12) > 2^17: beyond (tau + 12)^2 the fixed-point t no longer changes.
+    const double edge = (static_cast<double>(tau) + 12) * (static_cast<double>(tau) + 12);
+    const size_t size = static_cast<size_t>(std::min(65536.0, std::floor(edge) + 1));
+    slot->t.resize(size);
+    for (size_t key = 0; key < size; ++key) {
+      slot->t[key] = LearnFixed(std::sqrt(static_cast<float>(key)) - tau, learn_novel);
+    }
   }
-  return r < g * LearnTerm(e);
+  return slot.get();
+}
+
+// Whether every enabled group of a pixel-template model has the same tau
+// (the paper's setting, or one group); then *tau is it.
+bool SharedTau(const AppearanceOptions& o, float* tau) {
+  *tau = -1;
+  bool shared = true;
+  for (const auto& [on, t] : {std::pair{o.use_rgb, o.tau_color}, std::pair{o.use_lbp, o.tau_lbp},
+                              std::pair{o.use_gradient, o.tau_gradient}}) {
+    if (!on) continue;
+    const float f = static_cast<float>(t);
+    if (*tau < 0) *tau = f;
+    shared = shared && *tau == f;
+  }
+  return shared && o.representation == AppearanceOptions::Representation::kPixelTemplate;
 }
 
 constexpr char kMagic[4] = {'M', 'O', 'A', 'M'};
@@ -349,7 +376,8 @@ absl::StatusOr<Observation> FeatureExtractor::Extract(const cv::Mat& bgr, const 
   const size_t cells = static_cast<size_t>(w) * h;
   std::vector<uint8_t> visible(cells, 0);
   for (int y = ty0; y < ty1; ++y) {
-    for (int x = tx0; x < tx1; ++x) visible[static_cast<size_t>(y) * w + x] = ellipse_[static_cast<size_t>(y) * w + x];
+    const size_t row = static_cast<size_t>(y) * w;
+    std::memcpy(&visible[row + tx0], &ellipse_[row + tx0], static_cast<size_t>(tx1 - tx0));
   }
   for (const Box& o : occluders) {
     if (!(o.width > 0 && o.height > 0)) continue;
@@ -484,7 +512,16 @@ absl::StatusOr<Observation> FeatureExtractor::Extract(const cv::Mat& bgr, const 
     obs.stride_ = tl.stride;
     obs.data_ = std::move(feat);
     obs.mask_.assign(tl.stride, 0);
-    for (size_t u = 0; u < cells; ++u) obs.mask_[u] = visible[u] ? 0xFF : 0;
+    uint8_t* __restrict mask = obs.mask_.data();
+    const uint8_t* __restrict vis = visible.data();
+    size_t u = 0;
+#if defined(__SSE2__)
+    for (; u + 16 <= cells; u += 16) {  // 1 -> 0xFF
+      const __m128i v = _mm_loadu_si128(reinterpret_cast<const __m128i*>(vis + u));
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(mask + u), _mm_sub_epi8(_mm_setzero_si128(), v));
+    }
+#endif
+    for (; u < cells; ++u) mask[u] = static_cast<uint8_t>(0 - vis[u]);
     obs.visible_units_ = visible_cells;
     return obs;
   }
@@ -546,6 +583,21 @@ bool AppearanceModel::Compatible(const Observation& obs) const {
          obs.mask_.size() == static_cast<size_t>(stride_);
 }
 
+ai::PlanarView AppearanceModel::View(const Observation& obs) const {
+  ai::PlanarView v;
+  v.obs = obs.data_.data();
+  v.obs_stride = static_cast<size_t>(stride_);
+  v.mask = obs.mask_.data();
+  v.counts = counts_.data();
+  v.samples = samples_.data();
+  v.plane_stride = plane_stride_;
+  v.channels = channels_;
+  v.units = units_;
+  v.padded_units = stride_;
+  v.num_samples = max_count_;
+  return v;
+}
+
 void AppearanceModel::GrowTo(int samples) {
   const size_t need = static_cast<size_t>(samples) * channels_ * plane_stride_;
   if (samples_.size() < need) samples_.resize(need, 0);
@@ -556,17 +608,7 @@ double AppearanceModel::Similarity(const Observation& obs) const {
   const Layout l = MakeLayout(options_);
   uint64_t matches = 0;
   if (options_.representation == Representation::kPixelTemplate) {
-    ai::PlanarView v;
-    v.obs = obs.data_.data();
-    v.obs_stride = static_cast<size_t>(stride_);
-    v.mask = obs.mask_.data();
-    v.counts = counts_.data();
-    v.samples = samples_.data();
-    v.plane_stride = plane_stride_;
-    v.channels = channels_;
-    v.units = units_;
-    v.padded_units = stride_;
-    v.num_samples = max_count_;
+    const ai::PlanarView v = View(obs);
     matches = ai::CountMatches(ai::ActiveKernel(), v, MakeSpec(options_, l));
   } else {
     const ai::MatchSpec s = MakeSpec(options_, l);
@@ -584,8 +626,9 @@ double AppearanceModel::Similarity(const Observation& obs) const {
   if (options_.normalize_by_stored) {
     uint64_t stored = 0;
     if (options_.representation == Representation::kPixelTemplate) {
-      const uint8_t* mask = obs.mask_.data();
-      for (int u = 0; u < units_; ++u) stored += mask[u] ? counts_[u] : 0;
+      const uint8_t* __restrict mask = obs.mask_.data();
+      const uint8_t* __restrict counts = counts_.data();
+      for (int u = 0; u < units_; ++u) stored += mask[u] & counts[u];  // mask is 0xFF or 0
     } else {
       for (int u = 0; u < units_; ++u) stored += counts_[u];
     }
@@ -598,10 +641,14 @@ void AppearanceModel::Update(const Observation& obs, common::Rng& rng) {
   if (obs.empty() || !Compatible(obs) || obs.visible_units_ == 0) return;
   const uint8_t* mask = obs.mask_.data();
   const size_t ostride = static_cast<size_t>(stride_);
-  auto store = [&](int u, int k) {
-    for (int c = 0; c < channels_; ++c) {
-      samples_[(static_cast<size_t>(k) * channels_ + c) * plane_stride_ + u] = obs.data_[c * ostride + u];
-    }
+  // Copies unit u of the observation into sample slot k. Raw pointers and
+  // sizes by value: byte stores may alias anything, and through members the
+  // compiler would reload every pointer and size after each store.
+  auto store = [channels = channels_, plane = plane_stride_, ostride, src = obs.data_.data(),
+                this](int u, int k) {
+    uint8_t* dst = samples_.data() + static_cast<size_t>(k) * channels * plane + u;
+    const uint8_t* from = src + u;
+    for (int c = 0; c < channels; ++c) dst[c * plane] = from[c * ostride];
   };
 
   if (options_.raw_pixel_template) {
@@ -612,60 +659,50 @@ void AppearanceModel::Update(const Observation& obs, common::Rng& rng) {
       counts_[u] = 1;
     }
     max_count_ = 1;
-    return;
+      return;
   }
 
   const Layout l = MakeLayout(options_);
   const bool hist = options_.representation == Representation::kHistogram;
   const bool adaptive = options_.adaptive_update && max_count_ > 0;
+  const bool novel = options_.learn_novel;
 
-  // e(u) = min_k max_g (sqrt(d2_g) - tau_g), in float (sqrt and subtraction
-  // are correctly rounded, so every way of computing it agrees).
-  std::vector<float> e;
+  // tq[u] = t(e(u)) in fixed point, e(u) = min_k max_g (sqrt(d2_g) - tau_g)
+  // in float (sqrt and subtraction are correctly rounded, so every way of
+  // computing it agrees). Units with no stored sample keep t = 1; without
+  // the adaptive rate tq stays empty (t = 1 everywhere).
+  std::vector<uint32_t> tq;
   if (adaptive) {
-    e.assign(stride_, 0.0f);
+    tq.assign(stride_, kFixedOne);
     const float tc = static_cast<float>(options_.tau_color), tl = static_cast<float>(options_.tau_lbp),
                 tg = static_cast<float>(options_.tau_gradient);
     if (hist) {
       for (int u = 0; u < units_; ++u) {
+        if (counts_[u] == 0) continue;
         const float tau = (l.grad >= 0 && u >= l.grad) ? tg : (l.lbp >= 0 && u >= l.lbp) ? tl : tc;
         float best = INFINITY;
         for (int k = 0; k < counts_[u]; ++k) {
           const int d = obs.data_[u] - samples_[k * plane_stride_ + u];
           best = std::min(best, std::sqrt(static_cast<float>(d * d)) - tau);
         }
-        e[u] = best;
+        tq[u] = LearnFixed(best, novel);
       }
     } else {
       // One shared tau (the paper's setting, or a single group): the nearest
-      // sample by max_g d2_g gives e exactly, and the kernels find it.
-      float tau = -1;
-      bool shared = true;
-      for (const auto& [on, t] : {std::pair{options_.use_rgb, tc}, std::pair{options_.use_lbp, tl},
-                                  std::pair{options_.use_gradient, tg}}) {
-        if (!on) continue;
-        if (tau < 0) tau = t;
-        shared = shared && tau == t;
-      }
-      if (shared) {
-        ai::PlanarView v;
-        v.obs = obs.data_.data();
-        v.obs_stride = ostride;
-        v.mask = mask;
-        v.counts = counts_.data();
-        v.samples = samples_.data();
-        v.plane_stride = plane_stride_;
-        v.channels = channels_;
-        v.units = units_;
-        v.padded_units = stride_;
-        v.num_samples = max_count_;
+      // sample by max_g d2_g gives e exactly, the kernels find its key, and
+      // t is a table look-up.
+      float tau = 0;
+      if (SharedTau(options_, &tau)) {
         std::vector<uint16_t> key(stride_);
-        ai::MinKey(ai::ActiveKernel(), v, MakeSpec(options_, l), key.data());
-        for (int u = 0; u < units_; ++u) e[u] = std::sqrt(static_cast<float>(key[u])) - tau;
+        ai::MinKey(ai::ActiveKernel(), View(obs), MakeSpec(options_, l), key.data());
+        const LearnTable& table = *SharedLearnTable(tau, novel);
+        const uint8_t* __restrict counts = counts_.data();
+        uint32_t* __restrict t = tq.data();
+        for (int u = 0; u < units_; ++u) t[u] = counts[u] != 0 ? table.at(key[u]) : kFixedOne;
       } else {
         // Sample-major, unit-inner loops over contiguous planes (the compiler
         // vectorises GroupExcess; sqrtf is exact in SIMD too).
-        std::fill(e.begin(), e.end(), INFINITY);
+        std::vector<float> e(stride_, INFINITY);
         std::vector<float> m(stride_);
         for (int k = 0; k < max_count_; ++k) {
           const uint8_t* sk = &samples_[static_cast<size_t>(k) * channels_ * plane_stride_];
@@ -680,43 +717,51 @@ void AppearanceModel::Update(const Observation& obs, common::Rng& rng) {
           }
           MinWhereStored(m.data(), counts_.data(), k, units_, e.data());
         }
+        for (int u = 0; u < units_; ++u) {
+          if (counts_[u] != 0) tq[u] = LearnFixed(e[u], novel);
+        }
       }
     }
   }
 
-  // Eq. 9's Gaussian, separable: G(x, y) = gx[x] * gy[y].
+  // alpha(u) * 2^30 for every unit, 0 where not visible. Eq. 9's Gaussian is
+  // separable: G(x, y) = gx[x] * gy[y], in fixed point.
   const int w = options_.template_width, h = options_.template_height;
   const bool spatial = options_.spatial_weighting && !hist;
-  std::vector<double> gx, gy;
-  if (spatial) {
-    const double s2 = 2.0 * (static_cast<double>(w) * w + static_cast<double>(h) * h);
-    gx.resize(w);
-    gy.resize(h);
-    for (int x = 0; x < w; ++x) gx[x] = std::exp(-(x - obs.centroid_x_) * (x - obs.centroid_x_) / s2);
-    for (int y = 0; y < h; ++y) gy[y] = std::exp(-(y - obs.centroid_y_) * (y - obs.centroid_y_) / s2);
+  if (tq.empty()) tq.assign(stride_, kFixedOne);
+  std::vector<uint32_t> alpha(stride_, 0);
+  {
+    uint32_t* __restrict a = alpha.data();
+    const uint32_t* __restrict t = tq.data();
+    const uint8_t* __restrict vis = mask;
+    if (spatial) {
+      const double s2 = 2.0 * (static_cast<double>(w) * w + static_cast<double>(h) * h);
+      std::vector<uint32_t> gx(w), gy(h);
+      for (int x = 0; x < w; ++x) gx[x] = ToFixed(std::exp(-(x - obs.centroid_x_) * (x - obs.centroid_x_) / s2));
+      for (int y = 0; y < h; ++y) gy[y] = ToFixed(std::exp(-(y - obs.centroid_y_) * (y - obs.centroid_y_) / s2));
+      ai::LearningRates(ai::ActiveKernel(), gx.data(), gy.data(), w, h, t, vis, a);
+    } else {
+      for (int u = 0; u < units_; ++u) a[u] = vis[u] ? kFixedOne * t[u] : 0;
+    }
   }
 
   GrowTo(std::min(max_count_ + 1, n_));
   int max_count = max_count_;
-  for (int u = 0, x = 0, y = 0; u < units_; ++u) {
-    const int cx = x, cy = y;
-    if (++x == w) x = 0, ++y;
-    if (!mask[u]) continue;
-    const double g = spatial ? gx[cx] * gy[cy] : 1.0;
-    const double r = rng.Uniform();
-    // alpha = g * t with t <= 1, so r >= g never learns (and needs no exp).
-    if (r >= g) continue;
-    const int count = counts_[u];
-    if (adaptive && count > 0) {
-      const double ev = options_.learn_novel ? -static_cast<double>(e[u]) : static_cast<double>(e[u]);
-      if (!LearnDecision(r, g, ev)) continue;
-    }
-    if (count < n_) {
+  uint8_t* const counts = counts_.data();
+  const uint32_t* const a = alpha.data();
+  const int n = n_, units = units_;
+  for (int u = 0; u < units; ++u) {
+    if (a[u] == 0) continue;  // not visible or cannot learn: no draw
+    const uint64_t r = rng.Next();
+    if ((r >> 34) >= a[u]) continue;
+    const int count = counts[u];
+    if (count < n) {
       store(u, count);
-      counts_[u] = static_cast<uint8_t>(count + 1);
+      counts[u] = static_cast<uint8_t>(count + 1);
       max_count = std::max(max_count, count + 1);
     } else {
-      store(u, static_cast<int>(rng.Below(static_cast<uint32_t>(n_))));
+      // The low 32 bits pick the replaced sample (multiply-shift onto [0, n)).
+      store(u, static_cast<int>(((r & 0xFFFFFFFFu) * static_cast<uint64_t>(n)) >> 32));
     }
   }
   max_count_ = max_count;

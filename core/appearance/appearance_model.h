@@ -35,6 +35,10 @@
 
 namespace moana::core {
 
+namespace appearance_internal {
+struct PlanarView;
+}  // namespace appearance_internal
+
 struct AppearanceOptions {
   enum class Representation {
     kPixelTemplate,  // per-cell features of the w x h template (paper default)
@@ -162,15 +166,18 @@ class AppearanceModel {
 
   // Eqs. 8-9: for each visible cell, with probability alpha(u) add the
   // observed feature (while fewer than n are stored) or replace a random
-  // stored one. Draws from `rng` in a fixed order: for each visible unit in
-  // index order one Uniform(), then Below(n) when it replaces a sample.
-  // alpha(u) = G(u) * t(u), G as eq. 9 (1 without spatial weighting or in
-  // histogram mode), t = 1 / (1 + exp(e)) with e = min_k max_groups
-  // (d_g - tau_g) (e negated with learn_novel). A unit with no stored sample,
-  // or any unit with adaptive_update off, has t = 1 (the first sample is
-  // always learnt with probability G). Distances saturate at sqrt(65535)
-  // (t there is below 1e-90). raw_pixel_template: every visible cell's single
-  // sample is overwritten; no draws. An empty observation changes nothing.
+  // stored one. alpha(u) = G(u) * t(u), G as eq. 9 (1 without spatial
+  // weighting or in histogram mode), t = 1 / (1 + exp(e)) with e = min_k
+  // max_groups (d_g - tau_g) (e negated with learn_novel). A unit with no
+  // stored sample, or any unit with adaptive_update off, has t = 1 (the first
+  // sample is always learnt with probability G). G and t are used in fixed
+  // point (15 fractional bits, so 1 is exact), alpha to 2^-30.
+  // Draws from `rng` in a fixed order: one Next() for each visible unit
+  // with alpha > 0, in unit order; its high 30 bits decide (learn when below
+  // alpha * 2^30), its low 32 bits pick the replaced sample. Same draws and
+  // decisions on every kernel path. raw_pixel_template: every visible cell's
+  // single sample is overwritten; no draws. An empty observation changes
+  // nothing.
   void Update(const Observation& observation, common::Rng& rng);
 
   // Bytes held by this model's sample storage.
@@ -186,6 +193,8 @@ class AppearanceModel {
  private:
   // Whether `observation` has this model's layout.
   bool Compatible(const Observation& observation) const;
+  // The kernels' view of `observation` against this model's samples.
+  appearance_internal::PlanarView View(const Observation& observation) const;
   void GrowTo(int samples);
 
   AppearanceOptions options_;

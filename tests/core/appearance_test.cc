@@ -590,6 +590,35 @@ TEST(AppearanceKernelTest, RawKernelsAgreeOnRandomPlanes) {
   }
 }
 
+TEST(AppearanceKernelTest, LearningRatesAgreeAndFollowTheFormula) {
+  common::Rng rng(31);
+  for (int trial = 0; trial < 20; ++trial) {
+    const int w = 1 + static_cast<int>(rng.Below(70)), h = 1 + static_cast<int>(rng.Below(70));
+    std::vector<uint32_t> gx(w), gy(h), t(w * h);
+    std::vector<uint8_t> mask(w * h);
+    // Fixed-point values in [0, 2^15], the ends included.
+    auto fixed = [&] { return rng.Below(8) == 0 ? 32768u : static_cast<uint32_t>(rng.Below(32769)); };
+    for (auto& g : gx) g = fixed();
+    for (auto& g : gy) g = fixed();
+    for (auto& v : t) v = fixed();
+    for (auto& m : mask) m = rng.Below(3) ? 0xFF : 0;
+    std::vector<uint32_t> ref(w * h);
+    for (int y = 0; y < h; ++y) {
+      for (int x = 0; x < w; ++x) {
+        const uint64_t g = (static_cast<uint64_t>(gx[x]) * gy[y] + 16384) >> 15;
+        ref[y * w + x] = mask[y * w + x] ? static_cast<uint32_t>(g * t[y * w + x]) : 0;
+      }
+    }
+    for (ai::Kernel k : {ai::Kernel::kScalar, ai::Kernel::kAvx2, ai::Kernel::kAvx512}) {
+      if (!ai::KernelSupported(k)) continue;
+      SCOPED_TRACE(::testing::Message() << ai::KernelName(k) << " trial " << trial);
+      std::vector<uint32_t> alpha(w * h, 7);
+      ai::LearningRates(k, gx.data(), gy.data(), w, h, t.data(), mask.data(), alpha.data());
+      EXPECT_EQ(alpha, ref);
+    }
+  }
+}
+
 TEST(AppearanceKernelTest, ActiveKernelIsSupported) {
   EXPECT_TRUE(ai::KernelSupported(ai::ActiveKernel()));
   EXPECT_TRUE(ai::KernelSupported(ai::Kernel::kScalar));
