@@ -693,8 +693,9 @@ void AppearanceModel::Update(const Observation& obs, common::Rng& rng) {
       // t is a table look-up.
       float tau = 0;
       if (SharedTau(options_, &tau)) {
-        std::vector<uint16_t> key(stride_);
-        ai::MinKey(ai::ActiveKernel(), View(obs), MakeSpec(options_, l), key.data());
+        // Scratch left uninitialised: MinKey writes every unit.
+        const std::unique_ptr<uint16_t[]> key(new uint16_t[stride_]);
+        ai::MinKey(ai::ActiveKernel(), View(obs), MakeSpec(options_, l), key.get());
         const LearnTable& table = *SharedLearnTable(tau, novel);
         const uint8_t* __restrict counts = counts_.data();
         uint32_t* __restrict t = tq.data();
@@ -729,9 +730,10 @@ void AppearanceModel::Update(const Observation& obs, common::Rng& rng) {
   const int w = options_.template_width, h = options_.template_height;
   const bool spatial = options_.spatial_weighting && !hist;
   if (tq.empty()) tq.assign(stride_, kFixedOne);
-  std::vector<uint32_t> alpha(stride_, 0);
+  // Scratch left uninitialised: every real unit is written below.
+  const std::unique_ptr<uint32_t[]> alpha(new uint32_t[stride_]);
   {
-    uint32_t* __restrict a = alpha.data();
+    uint32_t* __restrict a = alpha.get();
     const uint32_t* __restrict t = tq.data();
     const uint8_t* __restrict vis = mask;
     if (spatial) {
@@ -748,7 +750,7 @@ void AppearanceModel::Update(const Observation& obs, common::Rng& rng) {
   GrowTo(std::min(max_count_ + 1, n_));
   int max_count = max_count_;
   uint8_t* const counts = counts_.data();
-  const uint32_t* const a = alpha.data();
+  const uint32_t* const a = alpha.get();
   const int n = n_, units = units_;
   for (int u = 0; u < units; ++u) {
     if (a[u] == 0) continue;  // not visible or cannot learn: no draw
