@@ -50,6 +50,7 @@ constexpr PresetEntry kPresets[] = {
     {"crowd", "1920x1080 @ 25 fps, 250 frames, ~40 people, groups and static occluders"},
     {"similar", "640x480 @ 10 fps, 150 frames, people in near-identical clothes crossing"},
     {"occlusion", "640x480 @ 10 fps, 200 frames, long occlusions behind wide pillars"},
+    {"crossing", "640x480 @ 10 fps, 200 frames, ~7 people crossing who turn back while hidden"},
     {"ci", "320x240 @ 10 fps, 60 frames, 4 people: tiny and fast, for tests"},
 };
 
@@ -107,8 +108,9 @@ class Simulator {
     }
   }
 
-  // Ground truth of the current frame, in id order.
-  std::vector<SynthTruth> Truth(int frame) const {
+  // Ground truth of the current frame; also records each person's
+  // visibility (turn_when_hidden reads it in the next Step).
+  std::vector<SynthTruth> Truth(int frame) {
     std::vector<Item> items;
     const Box image{0, 0, static_cast<double>(o_.width), static_cast<double>(o_.height)};
     for (size_t i = 0; i < persons_.size(); ++i) {
@@ -130,6 +132,7 @@ class Simulator {
       const Eigen::Vector3d fwd(std::cos(p.heading), std::sin(p.heading), 0);
       t.front_visible = fwd.dot(camera_.center - Eigen::Vector3d(p.pos.x(), p.pos.y(), 0)) > 0;
       t.visibility = Visibility(it.box, it.depth, items, it.person);
+      persons_[it.person].visibility = t.visibility;
       out.push_back(t);
     }
     return out;
@@ -310,6 +313,17 @@ class Simulator {
 
   void Walk(SynthPerson& p) {
     Rng& r = motion_rng_;
+    if (o_.turn_when_hidden > 0) {  // no draws otherwise: other presets unchanged
+      if (p.visibility > 0.8) p.turned_while_hidden = false;
+      if (p.visibility < 0.5 && !p.turned_while_hidden &&
+          r.Uniform() < 1 - std::exp(-o_.turn_when_hidden * dt_)) {
+        const double h = p.heading + kPi + (r.Uniform() - 0.5) * (2 * kPi / 3);
+        p.heading = std::remainder(h, 2 * kPi);
+        p.goal = p.pos + 100.0 * Eigen::Vector2d(std::cos(h), std::sin(h));
+        p.wander = 0;
+        p.turned_while_hidden = true;
+      }
+    }
     p.wander = std::clamp(p.wander - p.wander * dt_ / 3.0 + 0.3 * std::sqrt(dt_) * Gaussian(r), -0.6, 0.6);
     double target = std::atan2(p.goal.y() - p.pos.y(), p.goal.x() - p.pos.x()) + p.wander;
     // Steer around occluders ahead.
@@ -640,6 +654,7 @@ absl::Status SynthOptions::Validate() const {
   MOANA_RETURN_IF_ERROR(CheckRange("speed_max_mps", speed_max_mps, speed_min_mps, 5));
   MOANA_RETURN_IF_ERROR(CheckRange("group_fraction", group_fraction, 0, 1));
   MOANA_RETURN_IF_ERROR(CheckRange("lateral_fraction", lateral_fraction, 0, 1));
+  MOANA_RETURN_IF_ERROR(CheckRange("turn_when_hidden", turn_when_hidden, 0, 100));
   MOANA_RETURN_IF_ERROR(CheckRange("illumination_drift", illumination_drift, 0, 0.5));
   MOANA_RETURN_IF_ERROR(CheckRange("noise_sigma", noise_sigma, 0, 50));
   MOANA_RETURN_IF_ERROR(CheckRange("jpeg_quality", jpeg_quality, 1, 100));
@@ -740,6 +755,23 @@ absl::StatusOr<SynthOptions> SynthPreset(absl::string_view name) {
     o.pillar_width_m = 1.3;
     o.group_fraction = 0.2;
     o.lateral_fraction = 0.85;
+  } else if (name == "crossing") {
+    // Distinct clothes, paths that cross in front of each other, and people
+    // who turn back while hidden behind another: the case where motion alone
+    // swaps identities and appearance (cross-matching) should not.
+    o.name = "SYNTH-CROSSING";
+    o.width = 640;
+    o.height = 480;
+    o.fps = 10;
+    o.frames = 200;
+    o.people = 7;
+    o.camera_height_m = 4;
+    o.camera_tilt_deg = 20;
+    o.region_far_m = 16;
+    o.pillars = 0;
+    o.group_fraction = 0;
+    o.lateral_fraction = 0.9;
+    o.turn_when_hidden = 3;
   } else if (name == "ci") {
     o.name = "SYNTH-CI";
     o.width = 320;

@@ -66,6 +66,11 @@ struct SynthOptions {
   double group_fraction = 0.25;   // chance a spawn is a group of 2-3, [0, 1]
   double lateral_fraction = 0.3;  // chance a spawn walks across (X), [0, 1]
   bool similar_clothes = false;   // everybody wears near-identical clothes
+  // Rate (per second) at which a person walking alone who is hidden (under
+  // half visible in the last frame) turns back, 120-240 degrees, at once and
+  // out of sight: a constant-velocity prediction then points the wrong way
+  // when the person reappears. Once per hidden spell. [0, 100]; 0 is off.
+  double turn_when_hidden = 0;
 
   // Image effects.
   double illumination_drift = 0.12;  // amplitude of the global gain drift, [0, 0.5]
@@ -88,7 +93,7 @@ struct SynthOptions {
 };
 
 // The names of the presets, in a fixed order: pets, tud, crowd, similar,
-// occlusion, ci.
+// occlusion, crossing, ci.
 std::vector<std::string> SynthPresetNames();
 // A one-line description of a preset (empty for an unknown name).
 std::string SynthPresetDescription(absl::string_view name);

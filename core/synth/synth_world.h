@@ -96,6 +96,8 @@ struct SynthPerson {
   int leader = -1;             // index of the group leader, -1 when walking alone
   double group_offset_m = 0;   // lateral offset from the leader (left positive)
   double wander = 0;           // smooth random heading offset, radians
+  double visibility = 1;       // unoccluded in-image fraction in the last frame
+  bool turned_while_hidden = false;  // turned during the current hidden spell
   SynthLook look;
 };
 

@@ -352,9 +352,50 @@ TEST(SynthTest, PixelsDrawnBySimilarClothesPresetAreSimilar) {
   EXPECT_GT(std::max({cv::norm(c.shirt - d.shirt), cv::norm(c.shirt - e.shirt), cv::norm(d.shirt - e.shirt)}), 20);
 }
 
+// Counts walking-direction reversals (over 100 degrees within 0.5 s) in
+// the ground truth, and how many of them happened while hidden.
+std::pair<int, int> Reversals(const SynthSummary& s, double fps) {
+  std::map<int, std::vector<const SynthTruth*>> by_id;
+  for (const SynthTruth& t : s.truth) by_id[t.id].push_back(&t);
+  int reversals = 0, hidden = 0;
+  const int lag = std::max(1, static_cast<int>(std::lround(0.25 * fps)));
+  for (const auto& [id, rows] : by_id) {
+    for (size_t i = 2 * lag; i < rows.size(); ++i) {
+      const SynthTruth& a = *rows[i - 2 * lag];
+      const SynthTruth& b = *rows[i - lag];
+      const SynthTruth& c = *rows[i];
+      if (c.frame - a.frame != 2 * lag) continue;  // left the image in between
+      const double v1x = b.world_x - a.world_x, v1y = b.world_y - a.world_y;
+      const double v2x = c.world_x - b.world_x, v2y = c.world_y - b.world_y;
+      const double n1 = std::hypot(v1x, v1y), n2 = std::hypot(v2x, v2y);
+      if (n1 < 1e-6 || n2 < 1e-6) continue;
+      if ((v1x * v2x + v1y * v2y) / (n1 * n2) < std::cos(100.0 * M_PI / 180)) {
+        ++reversals;
+        if (b.visibility < 0.5) ++hidden;
+        i += 2 * lag;  // count each turn once
+      }
+    }
+  }
+  return {reversals, hidden};
+}
+
+TEST(SynthTest, CrossingPresetTurnsPeopleBackWhileHidden) {
+  ASSERT_OK_AND_ASSIGN(SynthOptions o, SynthPreset("crossing"));
+  o.write_images = false;
+  ASSERT_OK_AND_ASSIGN(SynthSummary turning, SimulateSequence(o));
+  const auto [reversals, hidden] = Reversals(turning, o.fps);
+  EXPECT_GE(reversals, 3);
+  EXPECT_GE(hidden, reversals / 2);  // they turn out of sight
+  o.turn_when_hidden = 0;
+  ASSERT_OK_AND_ASSIGN(SynthSummary straight, SimulateSequence(o));
+  EXPECT_EQ(Reversals(straight, o.fps).first, 0);
+  o.turn_when_hidden = -1;
+  EXPECT_THAT(o.Validate(), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("turn_when_hidden")));
+}
+
 TEST(SynthTest, EveryPresetIsValid) {
   const std::vector<std::string> names = SynthPresetNames();
-  EXPECT_THAT(names, ::testing::ElementsAre("pets", "tud", "crowd", "similar", "occlusion", "ci"));
+  EXPECT_THAT(names, ::testing::ElementsAre("pets", "tud", "crowd", "similar", "occlusion", "crossing", "ci"));
   for (const std::string& name : names) {
     ASSERT_OK_AND_ASSIGN(SynthOptions o, SynthPreset(name));
     EXPECT_OK(o.Validate()) << name;
