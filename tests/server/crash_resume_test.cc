@@ -6,13 +6,7 @@
 // points the client received (up to the snapshot from the first server, the
 // rest from the second), are then exactly those of an uninterrupted offline
 // run.
-#include <signal.h>
-#include <sys/types.h>
-#include <sys/wait.h>
-#include <unistd.h>
-
 #include <chrono>
-#include <cstdio>
 #include <filesystem>
 #include <string>
 #include <thread>
@@ -20,6 +14,7 @@
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "tests/server/server_process.h"
 #include "tests/server/server_test_util.h"
 #include "tests/testing/status_matchers.h"
 
@@ -33,121 +28,30 @@ constexpr int kSnapshotEvery = 10;
 class CrashResumeTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    binary_ = absl::StrCat(MOANA_BINARY_DIR, "/server/moana-server");
-    ASSERT_TRUE(std::filesystem::exists(binary_))
-        << binary_ << " is missing: build the moana-server target before this test";
+    ASSERT_TRUE(std::filesystem::exists(server_.binary()))
+        << server_.binary() << " is missing: build the moana-server target before this test";
     absl::StatusOr<core::Sequence> seq = LoadCiSequence();
     ASSERT_TRUE(seq.ok()) << seq.status();
     seq_ = *std::move(seq);
-    // One folder per test: ctest may run the tests of this file in parallel.
-    dir_ = TestDir(absl::StrCat("crash_resume/",
-                                ::testing::UnitTest::GetInstance()->current_test_info()->name()));
-    db_path_ = absl::StrCat(dir_, "/x.db");
     for (const char* suffix : {"", "-wal", "-shm"}) {
       std::filesystem::remove(absl::StrCat(db_path_, suffix));
     }
   }
 
-  void TearDown() override { KillServer(); }
-
-  // Starts the server on 127.0.0.1:0 with the database and returns its port,
-  // read from its startup line ("listening on port N"); -1 on failure (with a
-  // test failure saying why).
+  // Starts the server on 127.0.0.1:0 with the database; its port, or -1.
   int StartServer(const std::string& log_name) {
-    const std::string log = absl::StrCat(dir_, "/", log_name);
-    std::filesystem::remove(log);
-    const std::vector<std::string> args = {
-        binary_,      "--listen", "127.0.0.1:0", "--db", db_path_, "--snapshot-every",
-        absl::StrCat(kSnapshotEvery), "--workers", "2", "--shutdown-deadline", "1"};
-    const pid_t pid = fork();
-    if (pid < 0) {
-      ADD_FAILURE() << "fork failed";
-      return -1;
-    }
-    if (pid == 0) {
-      FILE* out = std::fopen(log.c_str(), "w");
-      if (out != nullptr) {
-        dup2(fileno(out), STDOUT_FILENO);
-        dup2(fileno(out), STDERR_FILENO);
-      }
-      std::vector<char*> argv;
-      for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-      argv.push_back(nullptr);
-      execv(binary_.c_str(), argv.data());
-      _exit(127);
-    }
-    pid_ = pid;
-    const auto deadline = Clock::now() + std::chrono::seconds(30);
-    const std::string marker = "listening on port ";
-    while (Clock::now() < deadline) {
-      const std::string text = ReadAll(log);
-      const size_t at = text.find(marker);
-      if (at != std::string::npos) {
-        int port = 0;
-        if (std::sscanf(text.c_str() + at + marker.size(), "%d", &port) == 1 && port > 0) {
-          return port;
-        }
-      }
-      int wstatus = 0;
-      if (waitpid(pid_, &wstatus, WNOHANG) == pid_) {
-        pid_ = -1;
-        ADD_FAILURE() << "moana-server exited before listening; its log:\n" << text;
-        return -1;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    ADD_FAILURE() << "moana-server did not start listening within 30 s; its log:\n"
-                  << ReadAll(log);
-    KillServer();
-    return -1;
+    return server_.Start(log_name, 0,
+                         {"--db", db_path_, "--snapshot-every", absl::StrCat(kSnapshotEvery),
+                          "--workers", "2", "--shutdown-deadline", "1"});
   }
-
-  void KillServer() {
-    if (pid_ <= 0) return;
-    kill(pid_, SIGKILL);
-    int wstatus = 0;
-    waitpid(pid_, &wstatus, 0);
-    pid_ = -1;
-  }
-
-  // SIGTERM, then waits up to 20 s for the exit (SIGKILL after that).
-  bool StopServerGracefully() {
-    if (pid_ <= 0) return false;
-    kill(pid_, SIGTERM);
-    const auto deadline = Clock::now() + std::chrono::seconds(20);
-    while (Clock::now() < deadline) {
-      int wstatus = 0;
-      if (waitpid(pid_, &wstatus, WNOHANG) == pid_) {
-        pid_ = -1;
-        return WIFEXITED(wstatus) && WEXITSTATUS(wstatus) == 0;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    ADD_FAILURE() << "moana-server did not stop within 20 s of SIGTERM";
-    KillServer();
-    return false;
-  }
+  void KillServer() { server_.Kill(); }
+  bool StopServerGracefully() { return server_.StopGracefully(); }
 
   static absl::StatusOr<std::unique_ptr<client::TrackerClient>> Connect(int port) {
-    client::ClientOptions options;
-    options.address = absl::StrCat("127.0.0.1:", port);
-    options.rpc_timeout_s = 10;
-    return client::TrackerClient::Connect(options);
+    return ConnectLocal(port);
   }
-
   static v1::QueryTrajectoriesRequest AllOf(const std::string& stream_id) {
-    v1::QueryTrajectoriesRequest q;
-    q.set_stream_id(stream_id);
-    return q;
-  }
-
-  // Largest frame index among the stream's stored points (0 when none).
-  static int64_t StoredMaxFrame(client::TrackerClient& c, const std::string& stream_id) {
-    absl::StatusOr<std::vector<v1::TrackPoint>> points = c.QueryAllPoints(AllOf(stream_id));
-    if (!points.ok()) return 0;
-    int64_t max_frame = 0;
-    for (const v1::TrackPoint& p : *points) max_frame = std::max(max_frame, p.frame_index());
-    return max_frame;
+    return AllPointsOf(stream_id);
   }
 
   std::string MotBytes(const std::vector<core::MotRow>& rows, const std::string& name) {
@@ -156,11 +60,12 @@ class CrashResumeTest : public ::testing::Test {
     return ReadAll(path);
   }
 
-  std::string binary_;
+  // One folder per test: ctest may run the tests of this file in parallel.
+  const std::string dir_ = TestDir(absl::StrCat(
+      "crash_resume/", ::testing::UnitTest::GetInstance()->current_test_info()->name()));
+  const std::string db_path_ = absl::StrCat(dir_, "/x.db");
+  ServerProcess server_{dir_};
   core::Sequence seq_;
-  std::string dir_;
-  std::string db_path_;
-  pid_t pid_ = -1;
 };
 
 TEST_F(CrashResumeTest, KilledServerResumesFromItsSnapshotAndStoresEveryPointOnce) {

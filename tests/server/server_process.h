@@ -1,0 +1,174 @@
+// The real `moana-server` binary as a child process, for the tests that kill
+// or stop it and start it again on the same database (crash and graceful
+// restart): start on a port (0: any) and learn it from the startup line,
+// SIGKILL, SIGTERM with the exit status.
+#ifndef MOANA_TESTS_SERVER_SERVER_PROCESS_H_
+#define MOANA_TESTS_SERVER_SERVER_PROCESS_H_
+
+#include <netinet/in.h>
+#include <signal.h>
+#include <sys/socket.h>
+#include <sys/types.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "gtest/gtest.h"
+#include "tests/server/server_test_util.h"
+
+namespace moana::testing {
+
+// A port that was free a moment ago on 127.0.0.1 (for a server that must come
+// back on the same address after a restart); -1 when none could be bound.
+inline int PickFreePort() {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  if (fd < 0) return -1;
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  addr.sin_port = 0;
+  socklen_t len = sizeof(addr);
+  int port = -1;
+  if (bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) == 0 &&
+      getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len) == 0) {
+    port = ntohs(addr.sin_port);
+  }
+  close(fd);
+  return port;
+}
+
+class ServerProcess {
+ public:
+  // Logs go to `dir`/<log name>.
+  explicit ServerProcess(std::string dir)
+      : binary_(absl::StrCat(MOANA_BINARY_DIR, "/server/moana-server")), dir_(std::move(dir)) {}
+  ~ServerProcess() { Kill(); }
+  ServerProcess(const ServerProcess&) = delete;
+  ServerProcess& operator=(const ServerProcess&) = delete;
+
+  const std::string& binary() const { return binary_; }
+  bool running() const { return pid_ > 0; }
+
+  // Starts `moana-server --listen 127.0.0.1:<port> <args>` and returns its
+  // port, read from its startup line ("listening on port N"); -1 on failure
+  // (with a test failure saying why).
+  int Start(const std::string& log_name, int port, const std::vector<std::string>& args) {
+    log_ = absl::StrCat(dir_, "/", log_name);
+    std::filesystem::remove(log_);
+    std::vector<std::string> argv_s = {binary_, "--listen", absl::StrCat("127.0.0.1:", port)};
+    argv_s.insert(argv_s.end(), args.begin(), args.end());
+    const pid_t pid = fork();
+    if (pid < 0) {
+      ADD_FAILURE() << "fork failed";
+      return -1;
+    }
+    if (pid == 0) {
+      FILE* out = std::fopen(log_.c_str(), "w");
+      if (out != nullptr) {
+        dup2(fileno(out), STDOUT_FILENO);
+        dup2(fileno(out), STDERR_FILENO);
+      }
+      std::vector<char*> argv;
+      for (const std::string& a : argv_s) argv.push_back(const_cast<char*>(a.c_str()));
+      argv.push_back(nullptr);
+      execv(binary_.c_str(), argv.data());
+      _exit(127);
+    }
+    pid_ = pid;
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+    const std::string marker = "listening on port ";
+    while (std::chrono::steady_clock::now() < deadline) {
+      const std::string text = ReadAll(log_);
+      const size_t at = text.find(marker);
+      if (at != std::string::npos) {
+        int bound = 0;
+        if (std::sscanf(text.c_str() + at + marker.size(), "%d", &bound) == 1 && bound > 0) {
+          return bound;
+        }
+      }
+      int wstatus = 0;
+      if (waitpid(pid_, &wstatus, WNOHANG) == pid_) {
+        pid_ = -1;
+        ADD_FAILURE() << "moana-server exited before listening; its log:\n" << text;
+        return -1;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    ADD_FAILURE() << "moana-server did not start listening within 30 s; its log:\n"
+                  << ReadAll(log_);
+    Kill();
+    return -1;
+  }
+
+  void Kill() {
+    if (pid_ <= 0) return;
+    kill(pid_, SIGKILL);
+    int wstatus = 0;
+    waitpid(pid_, &wstatus, 0);
+    pid_ = -1;
+  }
+
+  // SIGTERM, then waits up to 20 s for the exit (SIGKILL after that). True
+  // when it exited with status 0.
+  bool StopGracefully() {
+    if (pid_ <= 0) return false;
+    kill(pid_, SIGTERM);
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+    while (std::chrono::steady_clock::now() < deadline) {
+      int wstatus = 0;
+      if (waitpid(pid_, &wstatus, WNOHANG) == pid_) {
+        pid_ = -1;
+        return WIFEXITED(wstatus) && WEXITSTATUS(wstatus) == 0;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    ADD_FAILURE() << "moana-server did not stop within 20 s of SIGTERM; its log:\n"
+                  << ReadAll(log_);
+    Kill();
+    return false;
+  }
+
+  // The log of the latest Start.
+  std::string log() const { return ReadAll(log_); }
+
+ private:
+  const std::string binary_;
+  const std::string dir_;
+  std::string log_;
+  pid_t pid_ = -1;
+};
+
+// A client of the server on 127.0.0.1:`port`.
+inline absl::StatusOr<std::unique_ptr<client::TrackerClient>> ConnectLocal(int port) {
+  client::ClientOptions options;
+  options.address = absl::StrCat("127.0.0.1:", port);
+  options.rpc_timeout_s = 10;
+  return client::TrackerClient::Connect(options);
+}
+
+inline v1::QueryTrajectoriesRequest AllPointsOf(const std::string& stream_id) {
+  v1::QueryTrajectoriesRequest q;
+  q.set_stream_id(stream_id);
+  return q;
+}
+
+// Largest frame index among the stream's stored points (0 when none).
+inline int64_t StoredMaxFrame(client::TrackerClient& c, const std::string& stream_id) {
+  absl::StatusOr<std::vector<v1::TrackPoint>> points = c.QueryAllPoints(AllPointsOf(stream_id));
+  if (!points.ok()) return 0;
+  int64_t max_frame = 0;
+  for (const v1::TrackPoint& p : *points) max_frame = std::max(max_frame, p.frame_index());
+  return max_frame;
+}
+
+}  // namespace moana::testing
+
+#endif  // MOANA_TESTS_SERVER_SERVER_PROCESS_H_
