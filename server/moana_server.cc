@@ -191,8 +191,19 @@ void MoanaServer::Shutdown() {
   }
   server_->Wait();
   if (query_pool_) query_pool_->Stop();  // every query call has finished
-  registry_->CloseAllDetached("server shutdown");
+  // The workers first: once they have stopped no tracker is being stepped
+  // and every step has reached the sink, so a final snapshot is taken
+  // between frames and ordered after the points it covers. Closes queued by
+  // CloseStream run now too (a stream its client closed stays closed).
   pool_->Stop();
+  if (service_->KeepsStreamsOnShutdown()) {
+    const int kept = registry_->open_count();
+    const int snapshots = registry_->KeepAllForResume();
+    MOANA_LOG(INFO) << "moana-server: " << kept << " open streams kept for a resume after the "
+                    << "restart (" << snapshots << " final snapshots)";
+  } else {
+    registry_->CloseAllDetached("server shutdown");
+  }
   absl::Status st = sink_->Flush();
   if (!st.ok()) MOANA_LOG(ERROR) << "moana-server: flushing the result sink: " << st.message();
   if (owns_store_) {

@@ -17,7 +17,9 @@
 // it; shutdown flushes and closes the store. Every
 // options.snapshot_interval_frames steps a stream's tracker snapshot is
 // stored too, so that after a crash (kill -9) the stream, re-opened with the
-// same id and open message, continues from it (see stream_session.h).
+// same id and open message, continues from it (see stream_session.h); a
+// graceful shutdown stores a final snapshot at each stream's last frame, so
+// after a routine restart streams continue exactly where they stopped.
 #ifndef MOANA_SERVER_MOANA_SERVER_H_
 #define MOANA_SERVER_MOANA_SERVER_H_
 
@@ -69,9 +71,15 @@ class MoanaServer {
 
   // Graceful shutdown: health goes NOT_SERVING, new calls and streams are
   // refused (UNAVAILABLE), every open Track call finishes (UNAVAILABLE) once
-  // its in-flight frame is answered; after shutdown_deadline_s the remaining
-  // calls are cancelled. Then the sessions are closed (reported to the sink)
-  // and the sink is flushed. Idempotent and thread-safe; blocks until done.
+  // its in-flight frame (and one already received) is answered; after
+  // shutdown_deadline_s the remaining calls are cancelled. Then, with a
+  // store, every open stream gets a final snapshot at its last processed
+  // frame and stays open in the store: after the restart a client that
+  // re-opens it resumes there (the calls' status message says so). Without
+  // a store, or with options.close_streams_on_shutdown, the sessions are
+  // closed instead (reported to the sink). Streams closed by their client
+  // stay closed. Last, the sink is flushed and an owned store closed.
+  // Idempotent and thread-safe; blocks until done.
   void Shutdown();
   // Blocks until Shutdown() has completed (from another thread).
   void Wait();

@@ -5,9 +5,11 @@
 //                [--require-client-cert]] [--max-streams N] [--max-frame-bytes N]
 //                [--max-detections N] [--idle-timeout S] [--workers N]
 //                [--shutdown-deadline S] [--metrics-port P] [--metrics-address A]
-//                [--db PATH] [--snapshot-every N]
+//                [--db PATH] [--snapshot-every N] [--close-streams-on-shutdown]
 //                [tracker flags: defaults for the streams' absent options]
-// Flags override the config file. SIGINT / SIGTERM shut down gracefully.
+// Flags override the config file. SIGINT / SIGTERM shut down gracefully: with
+// --db the open streams are kept (final snapshot) and resume after the
+// restart; --close-streams-on-shutdown closes them instead. Exit status 0.
 #include <signal.h>
 
 #include <cstdio>
@@ -36,6 +38,9 @@ void Usage() {
                "                         without it nothing is kept and queries are refused\n"
                "  --snapshot-every N     with --db: store each stream's tracker state every N\n"
                "                         frames (50; 0: off), to resume streams after a crash\n"
+               "  --close-streams-on-shutdown  SIGTERM closes the open streams; without it (and\n"
+               "                         with --db) they are kept at their last frame and resume\n"
+               "                         when their clients reconnect after the restart\n"
                "tracker flags (defaults of every stream):\n%s",
                moana::cli::TrackerFlagsHelp().c_str());
 }
@@ -79,6 +84,7 @@ absl::Status ApplyFlags(moana::common::Args& args, ServerOptions* o) {
   o->db_path = args.GetString("db", o->db_path);
   MOANA_ASSIGN_OR_RETURN(v, args.GetInt("snapshot-every", o->snapshot_interval_frames));
   o->snapshot_interval_frames = static_cast<int>(v);
+  if (args.GetBool("close-streams-on-shutdown")) o->close_streams_on_shutdown = true;
   MOANA_RETURN_IF_ERROR(moana::cli::ApplyTrackerFlags(args, o->tracker_defaults));
   MOANA_RETURN_IF_ERROR(args.CheckAllUsed());
   if (!args.positionals().empty()) {
@@ -92,7 +98,8 @@ absl::Status ApplyFlags(moana::common::Args& args, ServerOptions* o) {
 
 int main(int argc, char** argv) {
   moana::common::Args args;
-  absl::Status st = args.Parse(argc - 1, argv + 1, {"require-client-cert", "hist", "help"});
+  absl::Status st = args.Parse(
+      argc - 1, argv + 1, {"require-client-cert", "close-streams-on-shutdown", "hist", "help"});
   if (args.GetBool("help")) {
     Usage();
     return 0;

@@ -152,6 +152,8 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& source_
     } else if (key == "snapshot_interval_frames") {
       if (!get_int(&i)) return bad("an integer");
       o->snapshot_interval_frames = static_cast<int>(i);
+    } else if (key == "close_streams_on_shutdown") {
+      if (!get_bool(&o->close_streams_on_shutdown)) return bad("a boolean");
     } else if (absl::StartsWith(key, "tracker.")) {
       tracker_argv.push_back(absl::StrCat("--", key.substr(8)));
       if (!value.empty() && value != "true") tracker_argv.push_back(value);

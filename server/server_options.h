@@ -12,6 +12,7 @@
 //   metrics_address = 127.0.0.1   metrics_port = 9464   (-1: off)
 //   db_path = /var/lib/moana/lobby.db   (trajectory database; absent: none)
 //   snapshot_interval_frames = 50  (tracker snapshot every N steps; 0: off)
+//   close_streams_on_shutdown = false  (true: a graceful stop closes the streams)
 //   tracker.<flag> = value       (a `moana track` flag, e.g. tracker.tau-s = 0.3:
 //                                 the default of every stream's absent option)
 //
@@ -70,6 +71,17 @@ struct ServerOptions {
   // stream re-opened with the same id continues from the newest snapshot
   // (SessionRegistry::OpenAndAttach). 0: no snapshots.
   int snapshot_interval_frames = 50;
+  // What a graceful shutdown (SIGTERM, MoanaServer::Shutdown) does with the
+  // open streams. false (default), with a store: each one keeps its session
+  // in the store, with a final snapshot at its last processed frame, so that
+  // after the restart a client re-opening it resumes exactly there (an
+  // operator's routine restart keeps every stream's track identities).
+  // true: they are closed (their targets finished, the close stored), as
+  // before this option existed: for decommissioning a site or a camera
+  // set-up that changes with the restart, where resuming would be wrong.
+  // Without a store nothing survives the process, so streams are closed
+  // either way. A stream the client closed (CloseStream) is never resumed.
+  bool close_streams_on_shutdown = false;
 
   // Defaults for the tracker options a stream's open message leaves absent.
   core::TrackerOptions tracker_defaults = core::TrackerOptions::Tuned();

@@ -103,9 +103,12 @@ bool StreamSession::SnapshotDue(int interval) {
   return true;
 }
 
-std::string StreamSession::Snapshot(int64_t* last_frame_index) const {
+std::string StreamSession::Snapshot(int64_t* last_frame_index) {
   *last_frame_index = tracker_->last_frame_index();
-  return tracker_->Snapshot();
+  std::string blob = tracker_->Snapshot();
+  std::lock_guard<std::mutex> lock(stats_mu_);
+  last_snapshot_frame_ = *last_frame_index;
+  return blob;
 }
 
 absl::Status StreamSession::ProcessFrame(const v1::Frame& frame, v1::FrameResult* reply,
@@ -253,6 +256,11 @@ absl::StatusOr<std::unique_ptr<core::Tracker>> SessionRegistry::RestoreFromStore
         absl::StrCat("stream_id '", id, "': reading its stored record: ", stored.status().message()));
   }
   if (stored->closed_at_us.has_value()) return std::unique_ptr<core::Tracker>();  // starts fresh
+  {
+    // Closed by CloseStored: the store's close may not be committed yet.
+    std::lock_guard<std::mutex> lock(mu_);
+    if (closed_in_store_.count(id) > 0) return std::unique_ptr<core::Tracker>();
+  }
   absl::StatusOr<storage::SnapshotRecord> snapshot = store_->LatestSnapshot(id);
   if (absl::IsNotFound(snapshot.status())) {
     MOANA_LOG(INFO) << "stream " << id
@@ -399,6 +407,8 @@ absl::StatusOr<SessionRegistry::Attached> SessionRegistry::OpenAndAttach(
   auto session = std::make_shared<StreamSession>(record, std::move(*tracker), camera != nullptr,
                                                  options_.max_frame_bytes, options_.max_detections);
   session->last_frame_index_ = restored_frame;
+  // The stored snapshot already covers everything up to it.
+  session->last_snapshot_frame_ = restored_frame;
   {
     std::lock_guard<std::mutex> lock(mu_);
     if (shutting_down_) return absl::UnavailableError("server is shutting down");
@@ -410,6 +420,8 @@ absl::StatusOr<SessionRegistry::Attached> SessionRegistry::OpenAndAttach(
     }
     session->attached_ = true;
     sessions_[record.stream_id] = session;
+    // Its OnStreamOpened re-opens it in the store, after any queued close.
+    closed_in_store_.erase(record.stream_id);
   }
   metrics_->RecordStreamOpened();
   // Before any OnStep of this stream: the caller processes frames only after
@@ -463,9 +475,67 @@ absl::StatusOr<v1::StreamInfo> SessionRegistry::Describe(const std::string& stre
   return info;
 }
 
+absl::StatusOr<v1::StreamInfo> SessionRegistry::CloseStored(const std::string& stream_id,
+                                                            const std::string& caller_site) {
+  auto unknown = [&stream_id] {
+    return absl::NotFoundError(absl::StrCat("stream_id '", stream_id, "': unknown stream"));
+  };
+  if (store_ == nullptr || !ValidStreamId(stream_id)) return unknown();
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (closed_in_store_.count(stream_id) > 0) return unknown();  // closed a moment ago
+  }
+  absl::StatusOr<storage::StreamInfo> stored = store_->GetStream(stream_id);
+  if (absl::IsNotFound(stored.status())) return unknown();
+  if (!stored.ok()) {
+    return absl::UnavailableError(absl::StrCat("stream_id '", stream_id,
+                                               "': reading its stored record: ",
+                                               stored.status().message()));
+  }
+  if (stored->closed_at_us.has_value()) return unknown();  // closed before: nothing to resume
+  if (!caller_site.empty() && caller_site != stored->site) {
+    return absl::PermissionDeniedError(
+        absl::StrCat("stream_id '", stream_id, "' belongs to another site"));
+  }
+  absl::StatusOr<storage::Ticket> t;
+  {
+    // Under the lock (the store only queues the write): a Track call that
+    // restores the stream either did so before (its session is closed
+    // instead) or queues its re-open after this close.
+    std::lock_guard<std::mutex> lock(mu_);
+    if (sessions_.count(stream_id) > 0) return absl::AbortedError("a session appeared");
+    t = store_->CloseStream(stream_id, NowUnixMicros());
+    // The store's reads see the close only once it is committed; until then
+    // a re-open must still start fresh.
+    if (t.ok()) closed_in_store_.insert(stream_id);
+  }
+  if (!t.ok()) {
+    return absl::UnavailableError(absl::StrCat("stream_id '", stream_id,
+                                               "': storing its close: ", t.status().message()));
+  }
+  MOANA_LOG(INFO) << "stream " << stream_id
+                  << " closed (CloseStream) while kept in the store for a resume";
+  v1::StreamInfo info;
+  info.set_stream_id(stored->stream_id);
+  info.set_camera_id(stored->camera_id);
+  info.set_site(stored->site);
+  info.set_frame_rate_hz(stored->frame_rate_hz);
+  info.set_image_width(stored->image_width);
+  info.set_image_height(stored->image_height);
+  info.set_has_camera(!stored->calibration.empty());
+  info.set_opened_unix_us(stored->opened_at_us);
+  return info;
+}
+
 absl::StatusOr<v1::StreamInfo> SessionRegistry::Close(const std::string& stream_id,
                                                       const std::string& caller_site) {
   absl::StatusOr<v1::StreamInfo> info = Describe(stream_id, caller_site);
+  if (absl::IsNotFound(info.status())) {
+    info = CloseStored(stream_id, caller_site);
+    // Lost a race with a Track call restoring it: close that session.
+    if (absl::IsAborted(info.status())) info = Describe(stream_id, caller_site);
+    else return info;
+  }
   if (!info.ok()) return info;
   std::shared_ptr<StreamSession> to_close;
   {
@@ -547,6 +617,47 @@ void SessionRegistry::CloseAllDetached(const std::string& reason) {
     }
   }
   for (const auto& s : all) CloseNow(s, reason);
+}
+
+int SessionRegistry::KeepAllForResume() {
+  std::vector<std::shared_ptr<StreamSession>> all;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    for (auto it = sessions_.begin(); it != sessions_.end();) {
+      if (it->second->attached_) {
+        // Its call outlived the shutdown deadline and a worker may still be
+        // stepping it: its tracker cannot be read safely. The store keeps its
+        // newest periodic snapshot, from which it resumes as after a crash.
+        MOANA_LOG(WARNING) << "stream " << it->first
+                           << " is still attached at shutdown: no final snapshot; it will "
+                              "resume from its last periodic snapshot";
+        ++it;
+        continue;
+      }
+      all.push_back(it->second);
+      it = sessions_.erase(it);
+    }
+  }
+  int written = 0;
+  for (const auto& s : all) {
+    int64_t last = 0, snapshot_frame = 0;
+    {
+      std::lock_guard<std::mutex> lock(s->stats_mu_);
+      last = s->last_frame_index_;
+      snapshot_frame = s->last_snapshot_frame_;
+    }
+    // Nothing tracked since the stored snapshot (or nothing tracked at all:
+    // such a stream starts fresh after the restart, which is the same).
+    if (last <= snapshot_frame) continue;
+    int64_t frame = 0;
+    std::string blob = s->Snapshot(&frame);
+    // After the stream's last OnStep (its call has ended), so the store's
+    // FIFO orders it after the points it covers.
+    sink_->OnSnapshot(s->id(), frame, std::move(blob));
+    ++written;
+    MOANA_LOG(INFO) << "stream " << s->id() << " kept for resume at frame " << frame;
+  }
+  return written;
 }
 
 int SessionRegistry::open_count() const {

@@ -14,8 +14,15 @@
 // the open is answered resumed, last_frame_index = the snapshot's frame, and
 // the client sends the frames after it again (their points are rewritten
 // identically: the tracker is deterministic). A stream closed in the store
-// (CloseStream, idle timeout, graceful shutdown) starts fresh, as it does
-// within one process; so does one without a snapshot.
+// (CloseStream, idle timeout, a shutdown with close_streams_on_shutdown)
+// starts fresh, as it does within one process; so does one without a
+// snapshot.
+//
+// Graceful restart: on shutdown (with a store, without
+// close_streams_on_shutdown) KeepAllForResume stores a final snapshot of
+// every session at its last processed frame and leaves it open in the
+// store, so after the restart the stream resumes exactly there and no frame
+// is sent twice.
 //
 // Threading: a session's tracking state is only touched by the one call it is
 // attached to (ProcessFrame, on a worker thread), or by the closer once it is
@@ -33,6 +40,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -76,8 +84,9 @@ class StreamSession {
   // session was created (never when interval <= 0). Attached call only.
   bool SnapshotDue(int interval);
   // The tracker's snapshot (core::Tracker::Snapshot) and the last frame it
-  // covers. Attached call only, between frames.
-  std::string Snapshot(int64_t* last_frame_index) const;
+  // covers; remembered as the newest snapshot. Attached call only, between
+  // frames (or the registry, once the session is detached for good).
+  std::string Snapshot(int64_t* last_frame_index);
   // A snapshot for ListStreams / DescribeStream. Thread-safe.
   v1::StreamInfo Info() const;
 
@@ -98,6 +107,7 @@ class StreamSession {
   int64_t frames_ = 0;
   int64_t frame_errors_ = 0;
   int64_t steps_since_snapshot_ = 0;
+  int64_t last_snapshot_frame_ = 0;  // frame of the newest stored snapshot (0: none)
   core::TrackerStats stats_;
 
   // Guarded by the registry's mutex.
@@ -151,7 +161,11 @@ class SessionRegistry {
   absl::StatusOr<v1::StreamInfo> Describe(const std::string& stream_id,
                                           const std::string& caller_site) const;
   // Closes the stream now (detached) or when its call's current frame is done
-  // (attached). Returns its info as of now. Errors as Describe.
+  // (attached). Returns its info as of now. Errors as Describe. A stream
+  // kept in the store for a resume (a graceful restart, a crash) and not
+  // re-opened since is closed in the store, so that it will not resume; its
+  // tracks keep their last stored state (the tracker is not restored to
+  // finish them).
   absl::StatusOr<v1::StreamInfo> Close(const std::string& stream_id,
                                        const std::string& caller_site);
   // Streams of `caller_site` (all when empty), sorted by id.
@@ -165,6 +179,14 @@ class SessionRegistry {
   // Closes every detached session (blocking); attached ones are closed when
   // they detach. For shutdown, after the calls have ended.
   void CloseAllDetached(const std::string& reason);
+  // For a graceful restart, after the calls have ended and the workers have
+  // stopped: drops every detached session from memory without closing it,
+  // first handing the sink (ResultSink::OnSnapshot) a snapshot at its last
+  // processed frame unless the newest stored one already is there. The
+  // streams stay open in the store and resume from it after the restart.
+  // A session still attached (its call outlived the deadline) is left
+  // alone, logged. Returns the number of snapshots written. Blocking.
+  int KeepAllForResume();
 
   int open_count() const;
   int attached_count() const;
@@ -175,6 +197,11 @@ class SessionRegistry {
   // already out of the map.
   void CloseNow(const std::shared_ptr<StreamSession>& session, const std::string& reason);
 
+  // Close() of a stream not in memory: closes it in the store when it is
+  // stored open (NOT_FOUND when not; ABORTED when a session for it appeared
+  // meanwhile).
+  absl::StatusOr<v1::StreamInfo> CloseStored(const std::string& stream_id,
+                                             const std::string& caller_site);
   // Looks `record.stream_id` up in the store: a restored tracker when the
   // stream is stored, not closed and has a snapshot (`*last_frame_index` set,
   // `record->opened_unix_us` the stored one); null when it starts fresh.
@@ -190,6 +217,9 @@ class SessionRegistry {
 
   mutable std::mutex mu_;
   std::map<std::string, std::shared_ptr<StreamSession>> sessions_;
+  // Streams CloseStored closed in the store and no session has re-opened
+  // since: a restore treats them as closed whatever the store says yet.
+  std::set<std::string> closed_in_store_;
   bool shutting_down_ = false;
 };
 

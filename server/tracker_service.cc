@@ -29,10 +29,12 @@ class TrackReactor final : public grpc::ServerBidiReactor<v1::TrackRequest, v1::
     StartRead(&request_);
   }
 
-  // Finishes with `status` once the in-flight frame (if any) is answered.
-  void Stop(const grpc::Status& status) {
+  // Server shutdown: finishes with UNAVAILABLE once the frame in flight (and
+  // one whose read has already completed) is answered; the status message
+  // says whether the stream can be resumed (ShutdownStatus).
+  void StopForShutdown() {
     std::unique_lock<std::mutex> lock(mu_);
-    RequestFinish(status, lock);
+    RequestShutdownFinish(lock);
   }
 
   void OnReadDone(bool ok) override {
@@ -45,7 +47,11 @@ class TrackReactor final : public grpc::ServerBidiReactor<v1::TrackRequest, v1::
       RequestFinish(grpc::Status::OK, lock);
       return;
     }
-    if (finish_pending_) {
+    // A frame already received is still tracked and answered during a
+    // shutdown, so that what the client sent before it learnt of the
+    // shutdown is not wasted (the final snapshot then covers it). Anything
+    // else that is pending finishes the call first.
+    if (finish_pending_ && !(shutdown_finish_ && session_ != nullptr)) {
       TryFinish(lock);
       return;
     }
@@ -72,7 +78,8 @@ class TrackReactor final : public grpc::ServerBidiReactor<v1::TrackRequest, v1::
                                      absl::StrCat("stream_id '", session_->id(), "' was closed"));
     }
     if (!finish_pending_ && service_->shutting_down()) {
-      finish_pending_ = grpc::Status(grpc::StatusCode::UNAVAILABLE, "server is shutting down");
+      RequestShutdownFinish(lock);
+      return;
     }
     if (finish_pending_) {
       TryFinish(lock);
@@ -133,10 +140,11 @@ class TrackReactor final : public grpc::ServerBidiReactor<v1::TrackRequest, v1::
       // allowed here, never on a reactor thread).
       if (tracked) Report(step);
       lock.lock();
-      if (frame_pending_ && !finish_pending_) {
+      if (frame_pending_ && (!finish_pending_ || shutdown_finish_)) {
         frame_pending_ = false;
         continue;  // a read completed meanwhile: this task handles it
       }
+      frame_pending_ = false;
       busy_ = false;
       TryFinish(lock);
       return;
@@ -227,12 +235,24 @@ class TrackReactor final : public grpc::ServerBidiReactor<v1::TrackRequest, v1::
     TryFinish(lock);
   }
 
+  // The status itself is made when the call finishes: it names the last
+  // frame processed, which the frame in flight may still change.
+  void RequestShutdownFinish(std::unique_lock<std::mutex>& lock) {
+    if (finished_) return;
+    if (!finish_pending_) {
+      finish_pending_ = grpc::Status(grpc::StatusCode::UNAVAILABLE, "server is shutting down");
+      shutdown_finish_ = true;
+    }
+    TryFinish(lock);
+  }
+
   // Finishes when nothing but a read is in progress. Unlocks `lock` when it
   // finishes.
   void TryFinish(std::unique_lock<std::mutex>& lock) {
     if (finished_ || !finish_pending_ || busy_ || writing_) return;
     finished_ = true;
-    const grpc::Status status = *finish_pending_;
+    grpc::Status status = *finish_pending_;
+    if (shutdown_finish_ && session_ != nullptr) status = service_->ShutdownStatus(*session_);
     if (session_ != nullptr) service_->registry_->Detach(session_);
     if (!status.ok()) {
       service_->metrics_->RecordError(static_cast<absl::StatusCode>(status.error_code()));
@@ -254,6 +274,7 @@ class TrackReactor final : public grpc::ServerBidiReactor<v1::TrackRequest, v1::
   bool frame_pending_ = false;  // a read completed while busy_
   bool cancelled_ = false;
   bool finished_ = false;
+  bool shutdown_finish_ = false;  // finish_pending_ is the server's shutdown
   std::optional<grpc::Status> finish_pending_;
   std::atomic<int> refs_{1};
 };
@@ -421,9 +442,33 @@ void TrackerServiceImpl::BeginShutdown() {
     }
   }
   for (TrackReactor* r : live) {
-    r->Stop(grpc::Status(grpc::StatusCode::UNAVAILABLE, "server is shutting down"));
+    r->StopForShutdown();
     r->Unref();
   }
+}
+
+bool TrackerServiceImpl::KeepsStreamsOnShutdown() const {
+  return store_ != nullptr && !options_.close_streams_on_shutdown;
+}
+
+grpc::Status TrackerServiceImpl::ShutdownStatus(const StreamSession& session) const {
+  const int64_t last = session.last_frame_index();
+  if (KeepsStreamsOnShutdown()) {
+    return grpc::Status(
+        grpc::StatusCode::UNAVAILABLE,
+        absl::StrCat("server is shutting down for a restart: stream_id '", session.id(),
+                     "' is kept at frame ", last,
+                     " and can be resumed: open it again with the same stream_id (and the same "
+                     "options) once the server is back, and send the frames after ",
+                     last));
+  }
+  return grpc::Status(
+      grpc::StatusCode::UNAVAILABLE,
+      absl::StrCat("server is shutting down: stream_id '", session.id(), "' is closed at frame ",
+                   last,
+                   store_ == nullptr ? " (the server has no database to keep it across a restart)"
+                                     : " (close_streams_on_shutdown)",
+                   "; opening it again starts a new stream"));
 }
 
 bool TrackerServiceImpl::WaitForReactors(std::chrono::milliseconds timeout) {

@@ -85,8 +85,17 @@ class TrackerServiceImpl final : public v1::TrackerService::CallbackService {
   absl::StatusOr<std::string> Authenticate(const grpc::CallbackServerContext& context) const;
 
   // Refuses new streams and finishes every Track call (UNAVAILABLE) once its
-  // in-flight frame has been answered.
+  // in-flight frame, and a frame whose read had already completed, have been
+  // answered. The status message says whether the stream is kept for a
+  // resume (ShutdownStatus).
   void BeginShutdown();
+  // Whether a shutdown keeps the open streams for a resume after the restart
+  // (a store, and not options.close_streams_on_shutdown), or closes them.
+  bool KeepsStreamsOnShutdown() const;
+  // What a Track call attached to `session` is told when the server shuts
+  // down: UNAVAILABLE, naming the stream and its last processed frame, and
+  // saying whether reopening it resumes there or starts a new stream.
+  grpc::Status ShutdownStatus(const StreamSession& session) const;
   // Waits until every Track reactor is done; false on timeout.
   bool WaitForReactors(std::chrono::milliseconds timeout);
   bool shutting_down() const { return shutting_down_.load(); }

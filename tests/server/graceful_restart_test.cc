@@ -1,0 +1,206 @@
+// Graceful restart: a server stopped by SIGTERM (or MoanaServer::Shutdown)
+// keeps its open streams in the store with a final snapshot at their last
+// processed frame; after the restart a client re-opening a stream resumes
+// exactly there, so nothing is sent twice and the stored points and the
+// client's result are those of an uninterrupted offline run. With
+// close_streams_on_shutdown the streams are closed instead; a stream its
+// client closed stays closed either way.
+//
+// Here: an in-process server on a database (status messages, options).
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <map>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "storage/sqlite_track_store.h"
+#include "tests/server/server_process.h"
+#include "tests/server/server_test_util.h"
+#include "tests/testing/status_matchers.h"
+
+namespace moana::testing {
+namespace {
+
+using ::testing::ElementsAre;
+using ::testing::HasSubstr;
+using Clock = std::chrono::steady_clock;
+
+constexpr int kSnapshotEvery = 10;
+
+// What a stopped server left in the database for one stream.
+struct StoredState {
+  bool closed = true;
+  int64_t snapshot_frame = -1;  // -1: no snapshot
+  int64_t max_point_frame = 0;
+};
+
+absl::StatusOr<StoredState> ReadStoredState(const std::string& db_path,
+                                            const std::string& stream_id) {
+  storage::SqliteTrackStoreOptions so;
+  so.path = db_path;
+  absl::StatusOr<std::unique_ptr<storage::SqliteTrackStore>> db =
+      storage::SqliteTrackStore::Open(so);
+  if (!db.ok()) return db.status();
+  StoredState state;
+  absl::StatusOr<storage::StreamInfo> info = (*db)->GetStream(stream_id);
+  if (!info.ok()) return info.status();
+  state.closed = info->closed_at_us.has_value();
+  absl::StatusOr<storage::SnapshotRecord> snapshot = (*db)->LatestSnapshot(stream_id);
+  if (snapshot.ok()) state.snapshot_frame = snapshot->last_frame_index;
+  storage::PointQuery q;
+  q.stream_ids = {stream_id};
+  q.page_size = 100000;
+  do {
+    absl::StatusOr<storage::PointPage> page = (*db)->QueryPoints(q);
+    if (!page.ok()) return page.status();
+    for (const storage::StoredPoint& p : page->points) {
+      state.max_point_frame = std::max(state.max_point_frame, p.point.frame_index);
+    }
+    q.page_token = page->next_page_token;
+  } while (!q.page_token.empty());
+  absl::Status st = (*db)->Close(absl::Now() + absl::Seconds(10));
+  if (!st.ok()) return st;
+  return state;
+}
+
+class GracefulRestartTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    ASSERT_TRUE(std::filesystem::exists(server_.binary()))
+        << server_.binary() << " is missing: build the moana-server target before this test";
+    absl::StatusOr<core::Sequence> seq = LoadCiSequence();
+    ASSERT_TRUE(seq.ok()) << seq.status();
+    seq_ = *std::move(seq);
+    for (const char* suffix : {"", "-wal", "-shm"}) {
+      std::filesystem::remove(absl::StrCat(db_path_, suffix));
+    }
+    absl::StatusOr<std::string> offline =
+        OfflineResult(seq_, core::TrackerOptions::Tuned(), /*use_images=*/true,
+                      absl::StrCat(dir_, "/offline.txt"));
+    ASSERT_TRUE(offline.ok()) << offline.status();
+    offline_ = *std::move(offline);
+  }
+
+  // The binary on 127.0.0.1:`port` with the database; its port, or -1.
+  int StartServer(const std::string& log_name, int port,
+                  std::vector<std::string> extra = {}) {
+    std::vector<std::string> args = {"--db", db_path_, "--snapshot-every",
+                                     absl::StrCat(kSnapshotEvery), "--workers", "2",
+                                     "--shutdown-deadline", "2"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    return server_.Start(log_name, port, args);
+  }
+
+  // An in-process server on the database.
+  absl::StatusOr<std::unique_ptr<server::MoanaServer>> StartInProcess(bool close_on_shutdown) {
+    server::ServerOptions options = TestOptions();
+    options.db_path = db_path_;
+    options.snapshot_interval_frames = kSnapshotEvery;
+    options.close_streams_on_shutdown = close_on_shutdown;
+    return server::MoanaServer::Start(options);
+  }
+
+  std::string MotBytes(const std::vector<core::MotRow>& rows, const std::string& name) {
+    const std::string path = absl::StrCat(dir_, "/", name);
+    EXPECT_OK(core::WriteMotFile(path, rows));
+    return ReadAll(path);
+  }
+
+  const std::string dir_ = TestDir(absl::StrCat(
+      "graceful_restart/", ::testing::UnitTest::GetInstance()->current_test_info()->name()));
+  const std::string db_path_ = absl::StrCat(dir_, "/x.db");
+  ServerProcess server_{dir_};
+  core::Sequence seq_;
+  std::string offline_;
+};
+
+// In process: the call attached at shutdown is told UNAVAILABLE, naming the
+// stream, its last frame and that it can be resumed; a half-closed stream is
+// kept too; a stream its client closed stays closed; a kept stream closed by
+// CloseStream after the restart (without re-opening it) does not resume.
+TEST_F(GracefulRestartTest, ShutdownTellsTheClientAndKeepsOnlyStreamsNotClosed) {
+  ASSERT_OK_AND_ASSIGN(std::unique_ptr<server::MoanaServer> s1, StartInProcess(false));
+  ASSERT_OK_AND_ASSIGN(auto c1, ConnectLocal(s1->port()));
+  client::ReplayOptions part;
+  part.close_at_end = false;
+  part.stop_after_frames = 3;
+  for (const std::string id : {"half-closed", "client-closed", "closed-after"}) {
+    part.stream_id = id;
+    ASSERT_OK(client::ReplaySequence(*c1, seq_, part).status());
+  }
+  ASSERT_OK(c1->CloseStream("client-closed").status());
+  client::ReplayOptions live;
+  live.stream_id = "live";
+  live.before_frame = [&](int64_t f) {
+    if (f == 8) s1->Shutdown();  // the call is waiting for frame 8
+    return true;
+  };
+  EXPECT_THAT(client::ReplaySequence(*c1, seq_, live),
+              StatusIs(absl::StatusCode::kUnavailable,
+                       ::testing::AllOf(HasSubstr("shutting down for a restart"),
+                                        HasSubstr("'live' is kept at frame 7"),
+                                        HasSubstr("can be resumed"))));
+  s1.reset();
+
+  ASSERT_OK_AND_ASSIGN(std::unique_ptr<server::MoanaServer> s2, StartInProcess(false));
+  ASSERT_OK_AND_ASSIGN(auto c2, ConnectLocal(s2->port()));
+  ASSERT_OK(c2->CloseStream("closed-after").status());
+  EXPECT_THAT(c2->CloseStream("client-closed"), StatusIs(absl::StatusCode::kNotFound, ::testing::_));
+  client::ReplayOptions probe;
+  probe.close_at_end = false;
+  probe.stop_after_frames = 1;
+  const std::map<std::string, int64_t> expected = {
+      {"live", 7}, {"half-closed", 3}, {"client-closed", 0}, {"closed-after", 0}};
+  for (const auto& [id, last] : expected) {
+    probe.stream_id = id;
+    ASSERT_OK_AND_ASSIGN(client::ReplayResult r, client::ReplaySequence(*c2, seq_, probe));
+    EXPECT_EQ(r.opened.resumed(), last > 0) << id;
+    EXPECT_EQ(r.opened.last_frame_index(), last) << id;
+  }
+}
+
+// close_streams_on_shutdown: the old behaviour, said in the status.
+TEST_F(GracefulRestartTest, CloseStreamsOnShutdownClosesThem) {
+  ASSERT_OK_AND_ASSIGN(std::unique_ptr<server::MoanaServer> s1, StartInProcess(true));
+  ASSERT_OK_AND_ASSIGN(auto c1, ConnectLocal(s1->port()));
+  client::ReplayOptions live;
+  live.stream_id = "closing";
+  live.before_frame = [&](int64_t f) {
+    if (f == 13) s1->Shutdown();
+    return true;
+  };
+  EXPECT_THAT(client::ReplaySequence(*c1, seq_, live),
+              StatusIs(absl::StatusCode::kUnavailable,
+                       ::testing::AllOf(HasSubstr("'closing' is closed at frame 12"),
+                                        HasSubstr("opening it again starts a new stream"))));
+  s1.reset();
+  ASSERT_OK_AND_ASSIGN(StoredState state, ReadStoredState(db_path_, "closing"));
+  EXPECT_TRUE(state.closed);
+  ASSERT_OK_AND_ASSIGN(std::unique_ptr<server::MoanaServer> s2, StartInProcess(true));
+  ASSERT_OK_AND_ASSIGN(auto c2, ConnectLocal(s2->port()));
+  client::ReplayOptions probe;
+  probe.stream_id = "closing";
+  probe.stop_after_frames = 1;
+  ASSERT_OK_AND_ASSIGN(client::ReplayResult r, client::ReplaySequence(*c2, seq_, probe));
+  EXPECT_FALSE(r.opened.resumed());
+  EXPECT_EQ(r.opened.last_frame_index(), 0);
+}
+
+TEST(CloseStreamsOnShutdownOptionTest, ConfigKey) {
+  server::ServerOptions options;
+  EXPECT_FALSE(options.close_streams_on_shutdown);
+  ASSERT_OK(server::ApplyConfigText("close_streams_on_shutdown = true\n", "site.conf", &options));
+  EXPECT_TRUE(options.close_streams_on_shutdown);
+  EXPECT_THAT(server::ApplyConfigText("close_streams_on_shutdown = maybe\n", "site.conf", &options),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       HasSubstr("site.conf:1: key 'close_streams_on_shutdown'")));
+}
+
+}  // namespace
+}  // namespace moana::testing
