@@ -2,6 +2,7 @@
 //
 //   moana-client replay SEQ_DIR --server ADDR [--stream-id ID] [--realtime]
 //                [--no-images] [--calib FILE|det|none] [--keep-open] [--quiet]
+//                [--reconnect S]
 //                [connection flags] [tracker flags] -o RESULT.txt
 //   moana-client streams|status|metrics --server ADDR [connection flags]
 //   moana-client describe|close STREAM_ID --server ADDR [connection flags]
@@ -33,7 +34,10 @@ void Usage() {
   std::fprintf(stderr,
                "usage: moana-client replay SEQ_DIR --server ADDR -o RESULT.txt [--stream-id ID]\n"
                "                    [--realtime] [--no-images] [--calib FILE|det|none]\n"
-               "                    [--keep-open] [--quiet] [tracker flags]\n"
+               "                    [--keep-open] [--quiet] [--reconnect S] [tracker flags]\n"
+               "         --reconnect S: when the server restarts (or crashes) during the\n"
+               "         replay, reconnect for up to S seconds and resume the stream after\n"
+               "         the frame the server kept; the result is that of an unbroken run\n"
                "       moana-client streams|status|metrics --server ADDR\n"
                "       moana-client describe|close STREAM_ID --server ADDR\n"
                "       moana-client query --server ADDR [--stream ID] [--from-us N] [--to-us N]\n"
@@ -169,6 +173,11 @@ absl::Status Run(const std::string& command, common::Args& args) {
     replay.send_images = !args.GetBool("no-images");
     replay.close_at_end = !args.GetBool("keep-open");
     replay.progress = !args.GetBool("quiet");
+    MOANA_ASSIGN_OR_RETURN(replay.reconnect_timeout_s, args.GetDouble("reconnect", 0));
+    if (!(replay.reconnect_timeout_s >= 0)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "--reconnect ", replay.reconnect_timeout_s, ": must be >= 0 seconds (0: off)"));
+    }
     const std::string output = args.GetString("output", "");
     MOANA_RETURN_IF_ERROR(args.CheckAllUsed());
     if (pos.size() != 2) return absl::InvalidArgumentError("replay needs one SEQ_DIR");
@@ -190,6 +199,12 @@ absl::Status Run(const std::string& command, common::Args& args) {
                  static_cast<long long>(r.frames_sent), static_cast<long long>(r.frames_rejected),
                  r.seconds, r.frames_sent / std::max(r.seconds, 1e-9), pct(0.5) * 1e3,
                  pct(0.99) * 1e3, r.rows.size(), output.c_str());
+    if (r.reconnects > 0) {
+      std::string after;
+      for (int64_t f : r.resumed_after) absl::StrAppend(&after, after.empty() ? "" : ", ", f);
+      std::fprintf(stderr, "moana-client: reconnected %d times; resumed after frames %s\n",
+                   r.reconnects, after.c_str());
+    }
     for (size_t i = 0; i < r.errors.size() && i < 5; ++i) {
       std::fprintf(stderr, "  rejected: %s\n", r.errors[i].c_str());
     }

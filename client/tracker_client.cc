@@ -99,6 +99,12 @@ absl::StatusOr<std::unique_ptr<TrackerClient>> TrackerClient::Connect(const Clie
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(64 << 20);
   args.SetMaxSendMessageSize(-1);
+  // After a server restart the channel reconnects within a second or two
+  // rather than gRPC's default backoff of up to two minutes, so a replay
+  // that reconnects (ReplayOptions::reconnect_timeout_s) resumes promptly.
+  args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
+  args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 100);
+  args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 1000);
   if (!options.tls_root_ca_file.empty()) {
     grpc::SslCredentialsOptions ssl;
     absl::StatusOr<std::string> ca = ReadFile(options.tls_root_ca_file);
@@ -425,12 +431,33 @@ absl::StatusOr<ReplayResult> ReplaySequence(TrackerClient& client, const core::S
 
   ReplayResult result;
   const auto start = Clock::now();
-  absl::StatusOr<std::unique_ptr<TrackStream>> stream = client.OpenStream(open);
+  const bool reconnect = options.reconnect_timeout_s > 0;
+  const auto reconnect_window = std::chrono::duration_cast<Clock::duration>(
+      std::chrono::duration<double>(options.reconnect_timeout_s));
+  // Opens the stream; with `reconnect`, an UNAVAILABLE open (the server is
+  // stopping, starting, or not there) is retried until the window has passed
+  // since `since`.
+  auto open_stream = [&](Clock::time_point since) -> absl::StatusOr<std::unique_ptr<TrackStream>> {
+    for (;;) {
+      absl::StatusOr<std::unique_ptr<TrackStream>> s = client.OpenStream(open);
+      if (s.ok() || !reconnect || !absl::IsUnavailable(s.status()) ||
+          Clock::now() - since >= reconnect_window) {
+        return s;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+  };
+  absl::StatusOr<std::unique_ptr<TrackStream>> stream = open_stream(start);
   if (!stream.ok()) return stream.status();
   result.opened = (*stream)->opened();
   result.has_camera = result.opened.has_camera();
   const std::map<int, std::vector<core::MotRow>> by_frame = core::GroupByFrame(seq.detections);
   const int first = static_cast<int>(result.opened.last_frame_index()) + 1;
+  // The frame whose reply brought each point of result.points: after a
+  // reconnect the replies to frames the server no longer has are dropped
+  // (a reply may carry points of earlier frames, so the point's own frame
+  // index cannot tell).
+  std::vector<int64_t> reply_frame_of_point;
   common::Progress bar(absl::StrCat("replay ", open.stream_id()),
                        std::max(0, seq.info.seq_length - first + 1), options.progress);
   for (int f = first; f <= seq.info.seq_length; ++f) {
@@ -469,6 +496,36 @@ absl::StatusOr<ReplayResult> ReplaySequence(TrackerClient& client, const core::S
     }
     const auto t0 = Clock::now();
     absl::StatusOr<v1::FrameResult> reply = (*stream)->Send(frame);
+    if (!reply.ok() && reconnect && absl::IsUnavailable(reply.status())) {
+      // The server went away (a restart: its message says the stream is
+      // kept; or a crash). Open the stream again and go on after the last
+      // frame the server has.
+      stream = open_stream(Clock::now());
+      if (!stream.ok()) {
+        return absl::Status(stream.status().code(),
+                            absl::StrCat("frame ", f, ": reconnecting after '",
+                                         reply.status().message(),
+                                         "': ", stream.status().message()));
+      }
+      const int64_t resumed = (*stream)->opened().resumed()
+                                  ? (*stream)->opened().last_frame_index()
+                                  : 0;
+      ++result.reconnects;
+      result.resumed_after.push_back(resumed);
+      size_t keep = 0;
+      for (size_t i = 0; i < result.points.size(); ++i) {
+        if (reply_frame_of_point[i] > resumed) continue;
+        if (keep != i) {
+          result.points[keep] = std::move(result.points[i]);
+          reply_frame_of_point[keep] = reply_frame_of_point[i];
+        }
+        ++keep;
+      }
+      result.points.resize(keep);
+      reply_frame_of_point.resize(keep);
+      f = static_cast<int>(resumed);  // the loop goes on with resumed + 1
+      continue;
+    }
     if (!reply.ok()) {
       return absl::Status(reply.status().code(),
                           absl::StrCat("frame ", f, ": ", reply.status().message()));
@@ -479,14 +536,25 @@ absl::StatusOr<ReplayResult> ReplaySequence(TrackerClient& client, const core::S
       ++result.frames_rejected;
       result.errors.push_back(reply->error().message());
     }
-    for (v1::TrackPoint& p : *reply->mutable_points()) result.points.push_back(std::move(p));
+    for (v1::TrackPoint& p : *reply->mutable_points()) {
+      result.points.push_back(std::move(p));
+      reply_frame_of_point.push_back(f);
+    }
     bar.Advance();
   }
   bar.Finish();
   absl::Status st = (*stream)->Finish();
   if (!st.ok()) return st;
   if (options.close_at_end && options.stop_after_frames == 0) {
+    // With `reconnect`, a server restarting just now keeps the stream: close
+    // it once it is back.
+    const auto since = Clock::now();
     absl::StatusOr<v1::StreamInfo> closed = client.CloseStream(open.stream_id());
+    while (reconnect && absl::IsUnavailable(closed.status()) &&
+           Clock::now() - since < reconnect_window) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      closed = client.CloseStream(open.stream_id());
+    }
     if (!closed.ok()) return closed.status();
   }
   result.seconds = std::chrono::duration<double>(Clock::now() - start).count();

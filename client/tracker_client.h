@@ -149,7 +149,17 @@ struct ReplayOptions {
   bool progress = false;     // one-line progress on stderr
   bool close_at_end = true;  // CloseStream after the last frame
   int64_t stop_after_frames = 0;  // > 0: stop (half-close) after sending this many
-  // Called before each frame is sent; returning false cancels the call (tests).
+  // > 0: when the call ends with UNAVAILABLE (the server is restarting, has
+  // crashed or cannot be reached), open the stream again, retrying for up to
+  // this many seconds, and go on after the frame the server says it has
+  // (StreamOpened.last_frame_index): after a graceful restart that is the
+  // last frame it answered, after a crash its newest snapshot. Replies to
+  // frames after it are dropped from the result (those frames are sent and
+  // answered again), so the result is that of an uninterrupted run. 0: the
+  // replay fails with the call's status.
+  double reconnect_timeout_s = 0;
+  // Called before each frame is sent (again for a frame resent after a
+  // reconnect); returning false cancels the call (tests).
   std::function<bool(int64_t frame_index)> before_frame;
 };
 
@@ -161,6 +171,11 @@ struct ReplayResult {
   int64_t frames_rejected = 0;          // replies with an error
   std::vector<std::string> errors;      // their messages
   std::vector<double> reply_latency_s;  // per frame: send to reply
+  int reconnects = 0;                   // calls re-opened after UNAVAILABLE
+  // Per reconnect: the frame the server resumed after (0: it started the
+  // stream afresh, e.g. one closed on shutdown; the replay then began again
+  // at frame 1).
+  std::vector<int64_t> resumed_after;
   double seconds = 0;
   bool has_camera = false;
 };
@@ -168,8 +183,11 @@ struct ReplayResult {
 // Streams the loaded sequence into the server (frames 1..seqLength, the
 // image files' bytes as they are on disk, timestamps (f - 1) / frameRate),
 // and collects the returned points. Resumes after the server's last frame
-// when the stream id already has a session. Errors: the sequence's (camera,
-// missing frame), or the call's final status when it ends early.
+// when the stream id already has a session (or a stored one after a server
+// restart), and with reconnect_timeout_s across a server restart during the
+// replay. Errors: the sequence's (camera, missing frame), or the call's
+// final status when it ends early (UNAVAILABLE only once reconnecting has
+// failed for reconnect_timeout_s).
 absl::StatusOr<ReplayResult> ReplaySequence(TrackerClient& client, const core::Sequence& seq,
                                             const ReplayOptions& options);
 

@@ -43,7 +43,7 @@ foreach(_file ${_server_tests})
   moana_add_test(${_file} moana::server moana::client moana::cli moana::synth moana::core)
   get_filename_component(_name ${_file} NAME_WE)
   if(TARGET moana-server)
-    add_dependencies(${_name} moana-server)  # some tests run the real binary
+    add_dependencies(${_name} moana-server moana-client)  # some tests run the real binaries
   endif()
 endforeach()
 

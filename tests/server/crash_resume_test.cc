@@ -155,6 +155,54 @@ TEST_F(CrashResumeTest, KilledServerResumesFromItsSnapshotAndStoresEveryPointOnc
   EXPECT_EQ(fresh.opened.last_frame_index(), 0);
 }
 
+// The same crash within one replay that reconnects (ReplayOptions::
+// reconnect_timeout_s, `moana-client replay --reconnect`): SIGKILL before
+// frame 36, restart on the same port; the replay is told resumed after 30,
+// drops the replies to 31..35 it had received, sends them again and its
+// result is the uninterrupted one.
+TEST_F(CrashResumeTest, ReconnectingReplayDropsTheRepliesAfterTheSnapshot) {
+  const std::string id = "ci-crash-reconnect";
+  const int64_t kSnapshotFrame = 3 * kSnapshotEvery;
+  const int64_t kKillBefore = kSnapshotFrame + 6;
+  ASSERT_OK_AND_ASSIGN(
+      const std::string offline,
+      OfflineResult(seq_, core::TrackerOptions::Tuned(), /*use_images=*/true,
+                    absl::StrCat(dir_, "/offline.txt")));
+  const int port = PickFreePort();
+  ASSERT_GT(port, 0);
+  const std::vector<std::string> args = {"--db", db_path_, "--snapshot-every",
+                                         absl::StrCat(kSnapshotEvery), "--workers", "2"};
+  ASSERT_EQ(server_.Start("server1.log", port, args), port);
+  ASSERT_OK_AND_ASSIGN(auto c, Connect(port));
+  client::ReplayOptions replay;
+  replay.stream_id = id;
+  replay.reconnect_timeout_s = 60;
+  bool killed = false;
+  int port2 = -1;
+  replay.before_frame = [&](int64_t f) {
+    if (f != kKillBefore || killed) return true;
+    // Once a point of a frame after the snapshot is committed, so is the
+    // snapshot (queued before it).
+    const auto deadline = Clock::now() + std::chrono::seconds(20);
+    while (StoredMaxFrame(*c, id) <= kSnapshotFrame && Clock::now() < deadline) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    KillServer();
+    killed = true;
+    port2 = server_.Start("server2.log", port, args);
+    return true;
+  };
+  ASSERT_OK_AND_ASSIGN(client::ReplayResult r, client::ReplaySequence(*c, seq_, replay));
+  ASSERT_TRUE(killed);
+  ASSERT_EQ(port2, port);
+  EXPECT_EQ(r.reconnects, 1);
+  EXPECT_THAT(r.resumed_after, ::testing::ElementsAre(kSnapshotFrame));
+  // 31..35 were sent twice.
+  EXPECT_EQ(r.frames_sent, seq_.info.seq_length + (kKillBefore - 1 - kSnapshotFrame));
+  EXPECT_EQ(MotBytes(r.rows, "reconnected.txt"), offline);
+  EXPECT_EQ(r.rows.size(), client::PointsToRows(r.points).size());
+}
+
 TEST_F(CrashResumeTest, RestoreWithOtherOptionsIsRefusedNamingTheField) {
   const std::string id = "ci-mismatch";
   const int port1 = StartServer("mismatch1.log");

@@ -6,7 +6,9 @@
 // close_streams_on_shutdown the streams are closed instead; a stream its
 // client closed stays closed either way.
 //
-// Here: an in-process server on a database (status messages, options).
+// The replays run against the real `moana-server` binary (SIGTERM, exit
+// status) and, for the status messages and the options, an in-process server
+// on a database.
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -112,6 +114,28 @@ class GracefulRestartTest : public ::testing::Test {
     return ReadAll(path);
   }
 
+  // Stops the running binary gracefully, starts it again on `port` and
+  // checks that the database holds every point of `stream_id` exactly once,
+  // byte-identical to the offline run: the MOT rows of the stored points,
+  // and each track's summary length equal to its number of stored points (a
+  // point written twice would count twice).
+  void ExpectStoredOnceAsOffline(const std::string& stream_id, int port) {
+    ASSERT_TRUE(server_.StopGracefully());
+    ASSERT_EQ(StartServer("check.log", port), port);
+    ASSERT_OK_AND_ASSIGN(auto c, ConnectLocal(port));
+    ASSERT_OK_AND_ASSIGN(std::vector<v1::TrackPoint> stored,
+                         c->QueryAllPoints(AllPointsOf(stream_id)));
+    ASSERT_OK_AND_ASSIGN(std::string stored_mot, client::FormatPoints(stored, "mot"));
+    EXPECT_EQ(stored_mot, offline_);
+    std::map<int64_t, int64_t> points_per_track;
+    for (const v1::TrackPoint& p : stored) ++points_per_track[p.track_id()];
+    ASSERT_FALSE(points_per_track.empty());
+    for (const auto& [track, n] : points_per_track) {
+      ASSERT_OK_AND_ASSIGN(v1::GetTrackResponse t, c->GetTrack(stream_id, track));
+      EXPECT_EQ(t.track().length(), n) << "track " << track << " has points written twice";
+    }
+  }
+
   const std::string dir_ = TestDir(absl::StrCat(
       "graceful_restart/", ::testing::UnitTest::GetInstance()->current_test_info()->name()));
   const std::string db_path_ = absl::StrCat(dir_, "/x.db");
@@ -119,6 +143,132 @@ class GracefulRestartTest : public ::testing::Test {
   core::Sequence seq_;
   std::string offline_;
 };
+
+// SIGTERM between frames 37 and 38 (not a snapshot frame: the periodic one
+// is at 30). The server exits 0 leaving the stream open with a snapshot at
+// 37 and every point up to 37 stored; the replay, reconnecting, is told
+// resumed after 37 by the restarted server and sends 38.. once.
+TEST_F(GracefulRestartTest, SigtermKeepsTheStreamAndTheReplayResumesAtItsLastFrame) {
+  const std::string id = "ci-restart";
+  constexpr int64_t kStopBefore = 38;
+  ASSERT_GT(seq_.info.seq_length, kStopBefore + 10);
+  const int port = PickFreePort();
+  ASSERT_GT(port, 0);
+  ASSERT_EQ(StartServer("server1.log", port), port);
+  ASSERT_OK_AND_ASSIGN(auto c, ConnectLocal(port));
+
+  client::ReplayOptions replay;
+  replay.stream_id = id;
+  replay.reconnect_timeout_s = 60;
+  bool restarted = false;
+  bool exited_cleanly = false;
+  absl::StatusOr<StoredState> kept = absl::UnknownError("not stopped");
+  int port2 = -1;
+  replay.before_frame = [&](int64_t f) {
+    if (f != kStopBefore || restarted) return true;
+    restarted = true;
+    exited_cleanly = server_.StopGracefully();
+    kept = ReadStoredState(db_path_, id);
+    port2 = StartServer("server2.log", port);
+    return true;  // frame 38 goes to the old call, which the server has ended
+  };
+  ASSERT_OK_AND_ASSIGN(client::ReplayResult r, client::ReplaySequence(*c, seq_, replay));
+  ASSERT_TRUE(restarted);
+  ASSERT_EQ(port2, port);
+  EXPECT_TRUE(exited_cleanly) << "moana-server did not exit 0 on SIGTERM";
+
+  // What the stopped server left: the stream open, a snapshot at the last
+  // processed frame, every processed frame's points committed.
+  ASSERT_OK(kept.status());
+  EXPECT_FALSE(kept->closed);
+  EXPECT_EQ(kept->snapshot_frame, kStopBefore - 1);
+  EXPECT_EQ(kept->max_point_frame, kStopBefore - 1);
+
+  // The replay resumed once, after frame 37, and sent every frame once.
+  EXPECT_FALSE(r.opened.resumed());
+  EXPECT_EQ(r.reconnects, 1);
+  EXPECT_THAT(r.resumed_after, ElementsAre(kStopBefore - 1));
+  EXPECT_EQ(r.frames_sent, seq_.info.seq_length);
+  EXPECT_EQ(r.frames_rejected, 0);
+  // The restarted server tracked only the frames after 37.
+  ASSERT_OK_AND_ASSIGN(v1::ServerStatus status, c->GetServerStatus());
+  EXPECT_EQ(status.frames_total(), seq_.info.seq_length - (kStopBefore - 1));
+  // The client's result is the uninterrupted one.
+  EXPECT_EQ(MotBytes(r.rows, "replay.txt"), offline_);
+
+  ExpectStoredOnceAsOffline(id, port);
+
+  // The replay closed the stream at its end (CloseStream): after another
+  // restart it starts fresh.
+  ASSERT_OK_AND_ASSIGN(auto c3, ConnectLocal(port));
+  client::ReplayOptions again;
+  again.stream_id = id;
+  again.stop_after_frames = 1;
+  ASSERT_OK_AND_ASSIGN(client::ReplayResult fresh, client::ReplaySequence(*c3, seq_, again));
+  EXPECT_FALSE(fresh.opened.resumed());
+  EXPECT_EQ(fresh.opened.last_frame_index(), 0);
+}
+
+// The same through `moana-client replay --reconnect`, paced in real time so
+// that the SIGTERM lands mid-replay: the tool's output file is the offline
+// result, it reports one reconnect resuming after the frame the stopped
+// server kept.
+TEST_F(GracefulRestartTest, MoanaClientReplayReconnectsAcrossARestart) {
+  const std::string id = "ci-cli-restart";
+  const std::string client_binary = absl::StrCat(MOANA_BINARY_DIR, "/client/moana-client");
+  ASSERT_TRUE(std::filesystem::exists(client_binary)) << client_binary << " is missing";
+  const int port = PickFreePort();
+  ASSERT_GT(port, 0);
+  ASSERT_EQ(StartServer("server1.log", port), port);
+  ASSERT_OK_AND_ASSIGN(auto c, ConnectLocal(port));
+  ASSERT_OK_AND_ASSIGN(std::string seq_dir, CiSequenceDir());
+
+  const std::string out = absl::StrCat(dir_, "/client.txt");
+  const std::string client_log = absl::StrCat(dir_, "/client.log");
+  std::filesystem::remove(out);
+  const std::vector<std::string> args = {client_binary, "replay", seq_dir, "--server",
+                                         absl::StrCat("127.0.0.1:", port), "--stream-id", id,
+                                         "--realtime", "--reconnect", "60", "--quiet", "-o", out};
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    FILE* log = std::fopen(client_log.c_str(), "w");
+    if (log != nullptr) {
+      dup2(fileno(log), STDOUT_FILENO);
+      dup2(fileno(log), STDERR_FILENO);
+    }
+    std::vector<char*> argv;
+    for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    execv(client_binary.c_str(), argv.data());
+    _exit(127);
+  }
+  // Stop once the stream has a few frames (the replay takes 6 s at 10 fps).
+  const auto deadline = Clock::now() + std::chrono::seconds(30);
+  int64_t seen = 0;
+  while (Clock::now() < deadline) {
+    absl::StatusOr<v1::StreamInfo> info = c->DescribeStream(id);
+    if (info.ok()) seen = info->last_frame_index();
+    if (seen >= 5) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  EXPECT_GE(seen, 5) << "the replay did not start; client log:\n" << ReadAll(client_log);
+  EXPECT_TRUE(server_.StopGracefully());
+  ASSERT_OK_AND_ASSIGN(StoredState kept, ReadStoredState(db_path_, id));
+  EXPECT_FALSE(kept.closed);
+  EXPECT_EQ(kept.snapshot_frame, kept.max_point_frame);
+  ASSERT_EQ(StartServer("server2.log", port), port);
+
+  int wstatus = 0;
+  ASSERT_EQ(waitpid(pid, &wstatus, 0), pid);
+  const std::string log = ReadAll(client_log);
+  ASSERT_TRUE(WIFEXITED(wstatus) && WEXITSTATUS(wstatus) == 0) << log;
+  EXPECT_THAT(log, HasSubstr(absl::StrCat("reconnected 1 times; resumed after frames ",
+                                          kept.snapshot_frame, "\n")));
+  EXPECT_LT(kept.snapshot_frame, seq_.info.seq_length) << "the SIGTERM came after the replay";
+  EXPECT_EQ(ReadAll(out), offline_);
+  ExpectStoredOnceAsOffline(id, port);
+}
 
 // In process: the call attached at shutdown is told UNAVAILABLE, naming the
 // stream, its last frame and that it can be resumed; a half-closed stream is
