@@ -103,6 +103,11 @@ absl::StatusOr<std::unique_ptr<MoanaServer>> MoanaServer::StartImpl(
   const int64_t max_message = options.max_frame_bytes + (4 << 20) +
                               int64_t{options.max_detections} * 128;
   builder.SetMaxReceiveMessageSize(static_cast<int>(std::min<int64_t>(max_message, INT32_MAX)));
+  // A fixed receive window per call bounds what a client that does not read
+  // its replies (so whose next frames are not read either) can make the
+  // server buffer: BDP probing would grow it to megabytes per stream.
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_BDP_PROBE, 0);
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, options.stream_window_bytes);
   s->server_ = builder.BuildAndStart();
   if (s->server_ == nullptr || s->port_ == 0) {
     s->pool_->Stop();

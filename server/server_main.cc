@@ -4,7 +4,8 @@
 //                [--token [SITE:]TOKEN]... [--tls-cert F --tls-key F [--tls-client-ca F]
 //                [--require-client-cert]] [--max-streams N] [--max-frame-bytes N]
 //                [--max-detections N] [--idle-timeout S] [--workers N]
-//                [--shutdown-deadline S] [--metrics-port P] [--metrics-address A]
+//                [--shutdown-deadline S] [--stream-window-bytes N]
+//                [--metrics-port P] [--metrics-address A]
 //                [--db PATH] [--snapshot-every N] [--close-streams-on-shutdown]
 //                [tracker flags: defaults for the streams' absent options]
 // Flags override the config file. SIGINT / SIGTERM shut down gracefully: with
@@ -12,6 +13,7 @@
 // restart; --close-streams-on-shutdown closes them instead. Exit status 0.
 #include <signal.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <string>
 #include <vector>
@@ -33,6 +35,8 @@ void Usage() {
                "  --tls-cert F --tls-key F [--tls-client-ca F] [--require-client-cert]\n"
                "  --max-streams N (64) --max-frame-bytes N (8 MiB) --max-detections N (1000)\n"
                "  --idle-timeout S (300) --workers N (cores) --shutdown-deadline S (5)\n"
+               "  --stream-window-bytes N (1 MiB): flow-control window per call, what a\n"
+               "                         client not reading its replies can make us buffer\n"
                "  --metrics-port P (-1: off) --metrics-address A (127.0.0.1)\n"
                "  --db PATH              trajectory database (SQLite; created when missing);\n"
                "                         without it nothing is kept and queries are refused\n"
@@ -78,6 +82,8 @@ absl::Status ApplyFlags(moana::common::Args& args, ServerOptions* o) {
   o->worker_threads = static_cast<int>(v);
   MOANA_ASSIGN_OR_RETURN(o->shutdown_deadline_s,
                          args.GetDouble("shutdown-deadline", o->shutdown_deadline_s));
+  MOANA_ASSIGN_OR_RETURN(v, args.GetInt("stream-window-bytes", o->stream_window_bytes));
+  o->stream_window_bytes = static_cast<int>(std::clamp<int64_t>(v, INT32_MIN, INT32_MAX));
   MOANA_ASSIGN_OR_RETURN(v, args.GetInt("metrics-port", o->metrics_port));
   o->metrics_port = static_cast<int>(v);
   o->metrics_address = args.GetString("metrics-address", o->metrics_address);

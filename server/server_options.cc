@@ -1,5 +1,6 @@
 #include "server/server_options.h"
 
+#include <algorithm>
 #include <fstream>
 #include <sstream>
 #include <thread>
@@ -54,6 +55,10 @@ absl::Status ServerOptions::Validate() const {
   }
   if (!(shutdown_deadline_s >= 0)) {
     return FieldError("shutdown_deadline_s", absl::StrCat(shutdown_deadline_s, ": must be >= 0"));
+  }
+  if (stream_window_bytes < 65535 || stream_window_bytes > (1 << 30)) {
+    return FieldError("stream_window_bytes",
+                      absl::StrCat(stream_window_bytes, ": must be in [65535, 2^30]"));
   }
   if (snapshot_interval_frames < 0) {
     return FieldError("snapshot_interval_frames",
@@ -142,6 +147,9 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& source_
     } else if (key == "shutdown_deadline_s") {
       if (!absl::SimpleAtod(value, &d)) return bad("a number");
       o->shutdown_deadline_s = d;
+    } else if (key == "stream_window_bytes") {
+      if (!get_int(&i)) return bad("an integer");
+      o->stream_window_bytes = static_cast<int>(std::clamp<int64_t>(i, INT32_MIN, INT32_MAX));
     } else if (key == "metrics_address") {
       o->metrics_address = value;
     } else if (key == "metrics_port") {

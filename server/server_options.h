@@ -9,6 +9,7 @@
 //   tls_require_client_cert = true
 //   max_streams = 64   max_frame_bytes = 8388608   max_detections = 1000
 //   idle_timeout_s = 300   worker_threads = 2   shutdown_deadline_s = 5
+//   stream_window_bytes = 1048576  (flow-control window per call)
 //   metrics_address = 127.0.0.1   metrics_port = 9464   (-1: off)
 //   db_path = /var/lib/moana/lobby.db   (trajectory database; absent: none)
 //   snapshot_interval_frames = 50  (tracker snapshot every N steps; 0: off)
@@ -57,6 +58,13 @@ struct ServerOptions {
   double idle_timeout_s = 300;              // an unattached session is closed after this
   int worker_threads = 0;                   // tracking threads; 0 = hardware concurrency
   double shutdown_deadline_s = 5;           // graceful shutdown gives streams this long
+  // HTTP/2 flow-control window of each call's incoming data, fixed (gRPC's
+  // bandwidth-delay probing, which grows windows to megabytes, is off): what
+  // a client that sends frames faster than it reads the replies can make
+  // the server buffer for one stream, beside the one frame being tracked. A
+  // larger frame still arrives (the window is extended while it is read).
+  // Raise it for high-latency links.
+  int stream_window_bytes = 1 << 20;
 
   // Metrics over HTTP (GET /metrics); port -1 = off, 0 = any free port.
   std::string metrics_address = "127.0.0.1";

@@ -5,7 +5,11 @@
 //
 // Track protocol per stream: one read, then the work on the pool, then one
 // write, then the next read: at most one operation in flight, and the reply
-// for frame k is written before frame k+1 is read.
+// for frame k is written before frame k+1 is read. A write completes only
+// as the client's flow-control window allows, so a client that does not
+// read its replies stalls its own stream (no worker is held); what it can
+// make the server buffer is one frame, one reply and the call's receive
+// window (ServerOptions::stream_window_bytes, fixed in moana_server.cc).
 //
 // Used through MoanaServer (moana_server.h); exposed for tests only.
 #ifndef MOANA_SERVER_TRACKER_SERVICE_H_
