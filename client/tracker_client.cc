@@ -99,11 +99,13 @@ absl::StatusOr<std::unique_ptr<TrackerClient>> TrackerClient::Connect(const Clie
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(64 << 20);
   args.SetMaxSendMessageSize(-1);
-  // After a server restart the channel reconnects within a second or two
+  // After a server restart the channel reconnects within a second or so
   // rather than gRPC's default backoff of up to two minutes, so a replay
   // that reconnects (ReplayOptions::reconnect_timeout_s) resumes promptly.
+  // Not GRPC_ARG_MIN_RECONNECT_BACKOFF_MS: gRPC also takes it as the timeout
+  // of each connection attempt (20 s), and a short one fails connections
+  // on a loaded machine.
   args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
-  args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 100);
   args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 1000);
   if (!options.tls_root_ca_file.empty()) {
     grpc::SslCredentialsOptions ssl;
