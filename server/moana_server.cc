@@ -107,6 +107,10 @@ absl::StatusOr<std::unique_ptr<MoanaServer>> MoanaServer::StartImpl(
   // its replies (so whose next frames are not read either) can make the
   // server buffer: BDP probing would grow it to megabytes per stream.
   builder.AddChannelArgument(GRPC_ARG_HTTP2_BDP_PROBE, 0);
+  // No SO_REUSEPORT (gRPC's default): a second server started on the same
+  // address by mistake must fail to listen, not silently take half of the
+  // new connections (with its own sessions, maybe its own database).
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   builder.AddChannelArgument(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, options.stream_window_bytes);
   s->server_ = builder.BuildAndStart();
   if (s->server_ == nullptr || s->port_ == 0) {
