@@ -54,6 +54,11 @@ class CrashResumeTest : public ::testing::Test {
     return AllPointsOf(stream_id);
   }
 
+  void TearDown() override {
+    server_.Kill();
+    if (HasFailure()) std::fprintf(stderr, "logs of %s:\n%s", dir_.c_str(), LogsOf(dir_).c_str());
+  }
+
   std::string MotBytes(const std::vector<core::MotRow>& rows, const std::string& name) {
     const std::string path = absl::StrCat(dir_, "/", name);
     EXPECT_OK(core::WriteMotFile(path, rows));

@@ -108,6 +108,11 @@ class GracefulRestartTest : public ::testing::Test {
     return server::MoanaServer::Start(options);
   }
 
+  void TearDown() override {
+    server_.Kill();
+    if (HasFailure()) std::fprintf(stderr, "logs of %s:\n%s", dir_.c_str(), LogsOf(dir_).c_str());
+  }
+
   std::string MotBytes(const std::vector<core::MotRow>& rows, const std::string& name) {
     const std::string path = absl::StrCat(dir_, "/", name);
     EXPECT_OK(core::WriteMotFile(path, rows));

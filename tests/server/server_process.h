@@ -16,6 +16,7 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <random>
 #include <string>
 #include <thread>
 #include <vector>
@@ -26,23 +27,38 @@
 
 namespace moana::testing {
 
-// A port that was free a moment ago on 127.0.0.1 (for a server that must come
-// back on the same address after a restart); -1 when none could be bound.
+// A free port on 127.0.0.1 for a server that must come back on the same
+// address after a restart; -1 when none was found. Taken below the kernel's
+// ephemeral range, so that while the server is down no other socket (a
+// bind to port 0, an outgoing connection of another test) is handed it.
 inline int PickFreePort() {
-  const int fd = socket(AF_INET, SOCK_STREAM, 0);
-  if (fd < 0) return -1;
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  addr.sin_port = 0;
-  socklen_t len = sizeof(addr);
-  int port = -1;
-  if (bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) == 0 &&
-      getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len) == 0) {
-    port = ntohs(addr.sin_port);
+  int ephemeral_low = 32768;
+  {
+    std::FILE* f = std::fopen("/proc/sys/net/ipv4/ip_local_port_range", "r");
+    if (f != nullptr) {
+      int low = 0, high = 0;
+      if (std::fscanf(f, "%d %d", &low, &high) == 2 && low > 2048) ephemeral_low = low;
+      std::fclose(f);
+    }
   }
-  close(fd);
-  return port;
+  const int first = std::min(10000, ephemeral_low / 2);
+  std::mt19937 random(static_cast<unsigned>(getpid()) * 2654435761u ^
+                      static_cast<unsigned>(
+                          std::chrono::steady_clock::now().time_since_epoch().count()));
+  std::uniform_int_distribution<int> pick(first, ephemeral_low - 1);
+  for (int attempt = 0; attempt < 100; ++attempt) {
+    const int port = pick(random);
+    const int fd = socket(AF_INET, SOCK_STREAM, 0);
+    if (fd < 0) return -1;
+    sockaddr_in addr{};
+    addr.sin_family = AF_INET;
+    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    addr.sin_port = htons(static_cast<uint16_t>(port));
+    const bool free = bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) == 0;
+    close(fd);
+    if (free) return port;
+  }
+  return -1;
 }
 
 class ServerProcess {
@@ -145,6 +161,18 @@ class ServerProcess {
   std::string log_;
   pid_t pid_ = -1;
 };
+
+// Every *.log file of `dir` (the servers' and clients' output), for a failed
+// test's report.
+inline std::string LogsOf(const std::string& dir) {
+  std::string all;
+  for (const auto& entry : std::filesystem::directory_iterator(dir)) {
+    if (entry.path().extension() != ".log") continue;
+    absl::StrAppend(&all, "----- ", entry.path().filename().string(), "\n",
+                    ReadAll(entry.path().string()));
+  }
+  return all;
+}
 
 // A client of the server on 127.0.0.1:`port`.
 inline absl::StatusOr<std::unique_ptr<client::TrackerClient>> ConnectLocal(int port) {
