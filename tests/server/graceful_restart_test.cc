@@ -306,7 +306,8 @@ TEST_F(GracefulRestartTest, ShutdownTellsTheClientAndKeepsOnlyStreamsNotClosed) 
   ASSERT_OK_AND_ASSIGN(std::unique_ptr<server::MoanaServer> s2, StartInProcess(false));
   ASSERT_OK_AND_ASSIGN(auto c2, ConnectLocal(s2->port()));
   ASSERT_OK(c2->CloseStream("closed-after").status());
-  EXPECT_THAT(c2->CloseStream("client-closed"), StatusIs(absl::StatusCode::kNotFound, ::testing::_));
+  EXPECT_THAT(c2->CloseStream("client-closed"),
+              StatusIs(absl::StatusCode::kNotFound, ::testing::_));
   client::ReplayOptions probe;
   probe.close_at_end = false;
   probe.stop_after_frames = 1;
