@@ -77,7 +77,8 @@ struct ServerOptions {
   // With a store: every this many tracked steps of a stream its tracker's
   // snapshot is stored (ResultSink::OnSnapshot), so that after a crash a
   // stream re-opened with the same id continues from the newest snapshot
-  // (SessionRegistry::OpenAndAttach). 0: no snapshots.
+  // (SessionRegistry::OpenAndAttach). 0: no periodic snapshots (a graceful
+  // shutdown still stores a final one per open stream, see below).
   int snapshot_interval_frames = 50;
   // What a graceful shutdown (SIGTERM, MoanaServer::Shutdown) does with the
   // open streams. false (default), with a store: each one keeps its session
