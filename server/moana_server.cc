@@ -103,6 +103,15 @@ absl::StatusOr<std::unique_ptr<MoanaServer>> MoanaServer::StartImpl(
   const int64_t max_message = options.max_frame_bytes + (4 << 20) +
                               int64_t{options.max_detections} * 128;
   builder.SetMaxReceiveMessageSize(static_cast<int>(std::min<int64_t>(max_message, INT32_MAX)));
+  // A fixed receive window per call bounds what a client that does not read
+  // its replies (so whose next frames are not read either) can make the
+  // server buffer: BDP probing would grow it to megabytes per stream.
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_BDP_PROBE, 0);
+  // No SO_REUSEPORT (gRPC's default): a second server started on the same
+  // address by mistake must fail to listen, not silently take half of the
+  // new connections (with its own sessions, maybe its own database).
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, options.stream_window_bytes);
   s->server_ = builder.BuildAndStart();
   if (s->server_ == nullptr || s->port_ == 0) {
     s->pool_->Stop();
@@ -191,8 +200,19 @@ void MoanaServer::Shutdown() {
   }
   server_->Wait();
   if (query_pool_) query_pool_->Stop();  // every query call has finished
-  registry_->CloseAllDetached("server shutdown");
+  // The workers first: once they have stopped no tracker is being stepped
+  // and every step has reached the sink, so a final snapshot is taken
+  // between frames and ordered after the points it covers. Closes queued by
+  // CloseStream run now too (a stream its client closed stays closed).
   pool_->Stop();
+  if (service_->KeepsStreamsOnShutdown()) {
+    const int kept = registry_->open_count();
+    const int snapshots = registry_->KeepAllForResume();
+    MOANA_LOG(INFO) << "moana-server: " << kept << " open streams kept for a resume after the "
+                    << "restart (" << snapshots << " final snapshots)";
+  } else {
+    registry_->CloseAllDetached("server shutdown");
+  }
   absl::Status st = sink_->Flush();
   if (!st.ok()) MOANA_LOG(ERROR) << "moana-server: flushing the result sink: " << st.message();
   if (owns_store_) {

@@ -4,12 +4,16 @@
 //                [--token [SITE:]TOKEN]... [--tls-cert F --tls-key F [--tls-client-ca F]
 //                [--require-client-cert]] [--max-streams N] [--max-frame-bytes N]
 //                [--max-detections N] [--idle-timeout S] [--workers N]
-//                [--shutdown-deadline S] [--metrics-port P] [--metrics-address A]
-//                [--db PATH] [--snapshot-every N]
+//                [--shutdown-deadline S] [--stream-window-bytes N]
+//                [--metrics-port P] [--metrics-address A]
+//                [--db PATH] [--snapshot-every N] [--close-streams-on-shutdown]
 //                [tracker flags: defaults for the streams' absent options]
-// Flags override the config file. SIGINT / SIGTERM shut down gracefully.
+// Flags override the config file. SIGINT / SIGTERM shut down gracefully: with
+// --db the open streams are kept (final snapshot) and resume after the
+// restart; --close-streams-on-shutdown closes them instead. Exit status 0.
 #include <signal.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <string>
 #include <vector>
@@ -31,11 +35,16 @@ void Usage() {
                "  --tls-cert F --tls-key F [--tls-client-ca F] [--require-client-cert]\n"
                "  --max-streams N (64) --max-frame-bytes N (8 MiB) --max-detections N (1000)\n"
                "  --idle-timeout S (300) --workers N (cores) --shutdown-deadline S (5)\n"
+               "  --stream-window-bytes N (1 MiB): flow-control window per call, what a\n"
+               "                         client not reading its replies can make us buffer\n"
                "  --metrics-port P (-1: off) --metrics-address A (127.0.0.1)\n"
                "  --db PATH              trajectory database (SQLite; created when missing);\n"
                "                         without it nothing is kept and queries are refused\n"
                "  --snapshot-every N     with --db: store each stream's tracker state every N\n"
                "                         frames (50; 0: off), to resume streams after a crash\n"
+               "  --close-streams-on-shutdown  SIGTERM closes the open streams; without it (and\n"
+               "                         with --db) they are kept at their last frame and resume\n"
+               "                         when their clients reconnect after the restart\n"
                "tracker flags (defaults of every stream):\n%s",
                moana::cli::TrackerFlagsHelp().c_str());
 }
@@ -73,12 +82,15 @@ absl::Status ApplyFlags(moana::common::Args& args, ServerOptions* o) {
   o->worker_threads = static_cast<int>(v);
   MOANA_ASSIGN_OR_RETURN(o->shutdown_deadline_s,
                          args.GetDouble("shutdown-deadline", o->shutdown_deadline_s));
+  MOANA_ASSIGN_OR_RETURN(v, args.GetInt("stream-window-bytes", o->stream_window_bytes));
+  o->stream_window_bytes = static_cast<int>(std::clamp<int64_t>(v, INT32_MIN, INT32_MAX));
   MOANA_ASSIGN_OR_RETURN(v, args.GetInt("metrics-port", o->metrics_port));
   o->metrics_port = static_cast<int>(v);
   o->metrics_address = args.GetString("metrics-address", o->metrics_address);
   o->db_path = args.GetString("db", o->db_path);
   MOANA_ASSIGN_OR_RETURN(v, args.GetInt("snapshot-every", o->snapshot_interval_frames));
   o->snapshot_interval_frames = static_cast<int>(v);
+  if (args.GetBool("close-streams-on-shutdown")) o->close_streams_on_shutdown = true;
   MOANA_RETURN_IF_ERROR(moana::cli::ApplyTrackerFlags(args, o->tracker_defaults));
   MOANA_RETURN_IF_ERROR(args.CheckAllUsed());
   if (!args.positionals().empty()) {
@@ -92,7 +104,8 @@ absl::Status ApplyFlags(moana::common::Args& args, ServerOptions* o) {
 
 int main(int argc, char** argv) {
   moana::common::Args args;
-  absl::Status st = args.Parse(argc - 1, argv + 1, {"require-client-cert", "hist", "help"});
+  absl::Status st = args.Parse(
+      argc - 1, argv + 1, {"require-client-cert", "close-streams-on-shutdown", "hist", "help"});
   if (args.GetBool("help")) {
     Usage();
     return 0;

@@ -9,9 +9,11 @@
 //   tls_require_client_cert = true
 //   max_streams = 64   max_frame_bytes = 8388608   max_detections = 1000
 //   idle_timeout_s = 300   worker_threads = 2   shutdown_deadline_s = 5
+//   stream_window_bytes = 1048576  (flow-control window per call)
 //   metrics_address = 127.0.0.1   metrics_port = 9464   (-1: off)
 //   db_path = /var/lib/moana/lobby.db   (trajectory database; absent: none)
 //   snapshot_interval_frames = 50  (tracker snapshot every N steps; 0: off)
+//   close_streams_on_shutdown = false  (true: a graceful stop closes the streams)
 //   tracker.<flag> = value       (a `moana track` flag, e.g. tracker.tau-s = 0.3:
 //                                 the default of every stream's absent option)
 //
@@ -56,6 +58,13 @@ struct ServerOptions {
   double idle_timeout_s = 300;              // an unattached session is closed after this
   int worker_threads = 0;                   // tracking threads; 0 = hardware concurrency
   double shutdown_deadline_s = 5;           // graceful shutdown gives streams this long
+  // HTTP/2 flow-control window of each call's incoming data, fixed (gRPC's
+  // bandwidth-delay probing, which grows windows to megabytes, is off): what
+  // a client that sends frames faster than it reads the replies can make
+  // the server buffer for one stream, beside the one frame being tracked. A
+  // larger frame still arrives (the window is extended while it is read).
+  // Raise it for high-latency links.
+  int stream_window_bytes = 1 << 20;
 
   // Metrics over HTTP (GET /metrics); port -1 = off, 0 = any free port.
   std::string metrics_address = "127.0.0.1";
@@ -68,8 +77,20 @@ struct ServerOptions {
   // With a store: every this many tracked steps of a stream its tracker's
   // snapshot is stored (ResultSink::OnSnapshot), so that after a crash a
   // stream re-opened with the same id continues from the newest snapshot
-  // (SessionRegistry::OpenAndAttach). 0: no snapshots.
+  // (SessionRegistry::OpenAndAttach). 0: no periodic snapshots (a graceful
+  // shutdown still stores a final one per open stream, see below).
   int snapshot_interval_frames = 50;
+  // What a graceful shutdown (SIGTERM, MoanaServer::Shutdown) does with the
+  // open streams. false (default), with a store: each one keeps its session
+  // in the store, with a final snapshot at its last processed frame, so that
+  // after the restart a client re-opening it resumes exactly there (an
+  // operator's routine restart keeps every stream's track identities).
+  // true: they are closed (their targets finished, the close stored), as
+  // before this option existed: for decommissioning a site or a camera
+  // set-up that changes with the restart, where resuming would be wrong.
+  // Without a store nothing survives the process, so streams are closed
+  // either way. A stream the client closed (CloseStream) is never resumed.
+  bool close_streams_on_shutdown = false;
 
   // Defaults for the tracker options a stream's open message leaves absent.
   core::TrackerOptions tracker_defaults = core::TrackerOptions::Tuned();

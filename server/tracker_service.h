@@ -5,7 +5,11 @@
 //
 // Track protocol per stream: one read, then the work on the pool, then one
 // write, then the next read: at most one operation in flight, and the reply
-// for frame k is written before frame k+1 is read.
+// for frame k is written before frame k+1 is read. A write completes only
+// as the client's flow-control window allows, so a client that does not
+// read its replies stalls its own stream (no worker is held); what it can
+// make the server buffer is one frame, one reply and the call's receive
+// window (ServerOptions::stream_window_bytes, fixed in moana_server.cc).
 //
 // Used through MoanaServer (moana_server.h); exposed for tests only.
 #ifndef MOANA_SERVER_TRACKER_SERVICE_H_
@@ -85,8 +89,17 @@ class TrackerServiceImpl final : public v1::TrackerService::CallbackService {
   absl::StatusOr<std::string> Authenticate(const grpc::CallbackServerContext& context) const;
 
   // Refuses new streams and finishes every Track call (UNAVAILABLE) once its
-  // in-flight frame has been answered.
+  // in-flight frame, and a frame whose read had already completed, have been
+  // answered. The status message says whether the stream is kept for a
+  // resume (ShutdownStatus).
   void BeginShutdown();
+  // Whether a shutdown keeps the open streams for a resume after the restart
+  // (a store, and not options.close_streams_on_shutdown), or closes them.
+  bool KeepsStreamsOnShutdown() const;
+  // What a Track call attached to `session` is told when the server shuts
+  // down: UNAVAILABLE, naming the stream and its last processed frame, and
+  // saying whether reopening it resumes there or starts a new stream.
+  grpc::Status ShutdownStatus(const StreamSession& session) const;
   // Waits until every Track reactor is done; false on timeout.
   bool WaitForReactors(std::chrono::milliseconds timeout);
   bool shutting_down() const { return shutting_down_.load(); }
