@@ -268,4 +268,55 @@ absl::StatusOr<BoxGeometry> MeasureBox(const Camera& camera, const Box& box) {
   return g;
 }
 
+absl::StatusOr<Eigen::Matrix4d> MeasureBoxCovariance(const Camera& camera, const Box& box,
+                                                     const BoxPixelNoise& noise) {
+  const std::pair<const char*, double> sigmas[4] = {{"foot_x_px", noise.foot_x_px},
+                                                    {"foot_y_px", noise.foot_y_px},
+                                                    {"head_y_px", noise.head_y_px},
+                                                    {"width_px", noise.width_px}};
+  for (const auto& [name, v] : sigmas) {
+    if (!(v >= 0) || !std::isfinite(v)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("box pixel noise ", name, " must be >= 0, got ", FormatNumber(v)));
+    }
+  }
+  MOANA_ASSIGN_OR_RETURN(const BoxGeometry g0, MeasureBox(camera, box));
+  auto as_vector = [](const BoxGeometry& g) {
+    return Eigen::Vector4d(g.foot_m.x(), g.foot_m.y(), g.width_m, g.height_m);
+  };
+  const Eigen::Vector4d m0 = as_vector(g0);
+  // The box moved by d pixels along noise component k.
+  auto moved = [&box](int k, double d) {
+    Box b = box;
+    switch (k) {
+      case 0: b.left += d; break;                       // foot (and head) column
+      case 1: b.height += d; break;                     // foot row, head fixed
+      case 2: b.top += d; b.height -= d; break;         // head row, foot fixed
+      default: b.left -= 0.5 * d; b.width += d; break;  // width about the centre
+    }
+    return b;
+  };
+  Eigen::Matrix4d cov = Eigen::Matrix4d::Zero();
+  for (int k = 0; k < 4; ++k) {
+    const double s = sigmas[k].second;
+    if (s == 0) continue;
+    const absl::StatusOr<BoxGeometry> plus = MeasureBox(camera, moved(k, s));
+    const absl::StatusOr<BoxGeometry> minus = MeasureBox(camera, moved(k, -s));
+    Eigen::Vector4d column;
+    if (plus.ok() && minus.ok()) {
+      column = 0.5 * (as_vector(*plus) - as_vector(*minus));
+    } else if (plus.ok()) {
+      column = as_vector(*plus) - m0;
+    } else if (minus.ok()) {
+      column = m0 - as_vector(*minus);
+    } else {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "box cannot be measured one ", sigmas[k].first, " sigma either side: ",
+          plus.status().message()));
+    }
+    cov += column * column.transpose();
+  }
+  return cov;
+}
+
 }  // namespace moana::core

@@ -81,6 +81,29 @@ struct BoxGeometry {
 // point lies above the horizon or the box is degenerate.
 absl::StatusOr<BoxGeometry> MeasureBox(const Camera& camera, const Box& box);
 
+// Pixel noise of a detection box: standard deviations (pixels) of its foot
+// point's column and row, its head (top) row and its width, independent.
+struct BoxPixelNoise {
+  double foot_x_px = 0;
+  double foot_y_px = 0;
+  double head_y_px = 0;
+  double width_px = 0;
+};
+
+// Covariance (m^2) of MeasureBox's (foot X, foot Y, width, height) for the
+// given pixel noise: the noise pushed through the camera. Why: a few pixels of
+// foot-row jitter are centimetres across the line of sight but can be metres
+// along it for a low camera, and the height measured from the head row moves
+// with the foot (a foot placed too far makes the person too tall), so the
+// errors are anisotropic and correlated. First order, by central differences
+// with a step of one standard deviation (the mapping is strongly nonlinear
+// near the horizon; this is the spread of the +-1 sigma boxes, not a tangent
+// at a point); one-sided where one side's box cannot be measured.
+// INVALID_ARGUMENT when MeasureBox fails for the box itself, or for both
+// sides of a perturbation; negative or non-finite noise.
+absl::StatusOr<Eigen::Matrix4d> MeasureBoxCovariance(const Camera& camera, const Box& box,
+                                                     const BoxPixelNoise& noise);
+
 // Loads a camera file, recognising its format from its content. Errors name
 // the file (and the element or line): NOT_FOUND, INVALID_ARGUMENT for a
 // malformed or unknown format or a singular/degenerate camera.

@@ -560,5 +560,80 @@ TEST(MeasureBoxTest, RejectsDegenerateAndAboveHorizonBoxes) {
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("horizon")));
 }
 
+// --- MeasureBoxCovariance --------------------------------------------------------
+
+// The box of a 1.7 m x 0.5 m person standing at ground point `foot`.
+Box PersonBoxAt(const Camera& cam, const Eigen::Vector3d& foot) {
+  const Eigen::Vector2d f = *cam.Project(foot);
+  const Eigen::Vector2d h = *cam.Project(foot + Eigen::Vector3d(0, 0, 1.7));
+  const Eigen::Vector2d sight = (foot - cam.Center()).head<2>().normalized();
+  const Eigen::Vector3d lat(-sight.y() * 0.25, sight.x() * 0.25, 0);
+  const double w = (*cam.Project(foot + lat) - *cam.Project(foot - lat)).norm();
+  return {f.x() - 0.5 * w, h.y(), w, f.y() - h.y()};
+}
+
+TEST(MeasureBoxCovarianceTest, LowCameraNoiseIsLongAlongTheLineOfSight) {
+  // A camera 1.7 m high looking along the ground (as TUD-Stadtmitte's): the
+  // foot row's noise becomes depth noise, metres along the line of sight.
+  ASSERT_OK_AND_ASSIGN(
+      auto cam, MakeProjectionCamera(LookAt(2000, 320, 240, Eigen::Vector3d(0, 0, 1.7),
+                                            Eigen::Vector3d(0, 20, 0)), 640, 480));
+  const Eigen::Vector3d foot(1, 20, 0);
+  const Box box = PersonBoxAt(*cam, foot);
+  const double s = 0.05 * box.height;
+  ASSERT_OK_AND_ASSIGN(Eigen::Matrix4d r, MeasureBoxCovariance(*cam, box, {s, s, s, s}));
+  EXPECT_NEAR((r - r.transpose()).norm(), 0, 1e-12);
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(r.topLeftCorner<2, 2>());
+  const double lateral = std::sqrt(es.eigenvalues()(0)), along = std::sqrt(es.eigenvalues()(1));
+  const Eigen::Vector2d sight = (foot - cam->Center()).head<2>().normalized();
+  EXPECT_GT(std::abs(es.eigenvectors().col(1).dot(sight)), 0.99);
+  EXPECT_GT(along, 0.5);  // 20 m away, 5 % of the box height: about a metre
+  EXPECT_LT(lateral, 0.1);
+  EXPECT_GT(along / lateral, 8);
+
+  // First order: the covariance is J diag(s^2) J^T with J the derivative of
+  // MeasureBox; for a small noise the central differences agree with a
+  // finer numeric derivative.
+  const double e = 0.01;
+  ASSERT_OK_AND_ASSIGN(Eigen::Matrix4d small, MeasureBoxCovariance(*cam, box, {e, e, e, e}));
+  ASSERT_OK_AND_ASSIGN(BoxGeometry g0, MeasureBox(*cam, box));
+  Box down = box;
+  down.height += 1e-3;  // foot row only
+  ASSERT_OK_AND_ASSIGN(BoxGeometry g1, MeasureBox(*cam, down));
+  const Eigen::Vector2d dfoot = (g1.foot_m - g0.foot_m) / 1e-3;
+  EXPECT_GT(small(1, 1), e * e * dfoot.y() * dfoot.y() * 0.9);
+
+  // Zero noise: zero covariance.
+  ASSERT_OK_AND_ASSIGN(Eigen::Matrix4d zero, MeasureBoxCovariance(*cam, box, {}));
+  EXPECT_EQ(zero.norm(), 0);
+}
+
+TEST(MeasureBoxCovarianceTest, HighCameraIsLessAnisotropic) {
+  // The synthetic camera is 6 m high, looking down: the same pixel noise is
+  // far less stretched along the line of sight than for a low camera.
+  ASSERT_OK_AND_ASSIGN(auto cam, MakeProjectionCamera(SyntheticP(), 640, 480));
+  const Box box = PersonBoxAt(*cam, Eigen::Vector3d(3, 10, 0));
+  const double s = 0.05 * box.height;
+  ASSERT_OK_AND_ASSIGN(Eigen::Matrix4d r, MeasureBoxCovariance(*cam, box, {s, s, s, s}));
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(r.topLeftCorner<2, 2>());
+  EXPECT_LT(std::sqrt(es.eigenvalues()(1) / es.eigenvalues()(0)), 5);
+  // The head row moves the measured height, not the foot.
+  ASSERT_OK_AND_ASSIGN(Eigen::Matrix4d head_only,
+                       MeasureBoxCovariance(*cam, box, {0, 0, s, 0}));
+  EXPECT_NEAR((head_only.topLeftCorner<2, 2>().norm()), 0, 1e-12);
+  EXPECT_GT(head_only(3, 3), 0);
+}
+
+TEST(MeasureBoxCovarianceTest, RejectsBadNoiseAndUnmeasurableBoxes) {
+  ASSERT_OK_AND_ASSIGN(auto cam, MakeProjectionCamera(SyntheticP(), 640, 480));
+  const Box box = PersonBoxAt(*cam, Eigen::Vector3d(3, 10, 0));
+  EXPECT_THAT(MeasureBoxCovariance(*cam, box, {1, -1, 1, 1}),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("foot_y_px")));
+  EXPECT_THAT(MeasureBoxCovariance(*cam, box, {1, 1, NAN, 1}),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("head_y_px")));
+  EXPECT_THAT(MeasureBoxCovariance(*cam, Box{300, -3000, 40, 100}, {1, 1, 1, 1}),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("horizon")));
+}
+
 }  // namespace
 }  // namespace moana::core
