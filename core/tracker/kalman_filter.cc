@@ -18,14 +18,6 @@ Matrix46 MeasurementMatrix() {
   return h;
 }
 
-Matrix4 MeasurementNoise(const KalmanOptions& o, double position_sigma_m) {
-  Matrix4 r = Matrix4::Zero();
-  r(0, 0) = r(1, 1) = position_sigma_m * position_sigma_m;
-  r(2, 2) = o.width_sigma * o.width_sigma;
-  r(3, 3) = o.height_sigma * o.height_sigma;
-  return r;
-}
-
 }  // namespace
 
 absl::Status KalmanOptions::Validate() const {
@@ -41,14 +33,29 @@ absl::Status KalmanOptions::Validate() const {
   return absl::OkStatus();
 }
 
+KalmanMeasurementNoise GroundKalmanFilter::IsotropicNoise(double position_sigma_m) const {
+  KalmanMeasurementNoise r = KalmanMeasurementNoise::Zero();
+  r(0, 0) = r(1, 1) = position_sigma_m * position_sigma_m;
+  r(2, 2) = options_.width_sigma * options_.width_sigma;
+  r(3, 3) = options_.height_sigma * options_.height_sigma;
+  return r;
+}
+
 void GroundKalmanFilter::Initialize(const KalmanMeasurement& z, double position_sigma_m) {
+  Initialize(z, IsotropicNoise(position_sigma_m));
+}
+
+void GroundKalmanFilter::Initialize(const KalmanMeasurement& z, const KalmanMeasurementNoise& r) {
   x_ << z(0), z(1), 0, 0, z(2), z(3);
   p_ = KalmanCovariance::Zero();
   const double pv = options_.initial_velocity_sigma * options_.initial_velocity_sigma;
-  p_(0, 0) = p_(1, 1) = position_sigma_m * position_sigma_m;
+  // The measured components start with the measurement's own covariance
+  // (state order X, Y, VX, VY, W, H; measurement order X, Y, W, H).
+  const int index[4] = {0, 1, 4, 5};
+  for (int a = 0; a < 4; ++a) {
+    for (int b = 0; b < 4; ++b) p_(index[a], index[b]) = r(a, b);
+  }
   p_(2, 2) = p_(3, 3) = pv;
-  p_(4, 4) = options_.width_sigma * options_.width_sigma;
-  p_(5, 5) = options_.height_sigma * options_.height_sigma;
 }
 
 void GroundKalmanFilter::Predict(double dt_s) {
@@ -81,14 +88,17 @@ KalmanState GroundKalmanFilter::PredictedState(double dt_s) const {
 }
 
 void GroundKalmanFilter::Update(const KalmanMeasurement& z, double position_sigma_m) {
+  Update(z, IsotropicNoise(position_sigma_m));
+}
+
+void GroundKalmanFilter::Update(const KalmanMeasurement& z, const KalmanMeasurementNoise& r) {
   const Matrix46 h = MeasurementMatrix();
-  const Matrix4 s = h * p_ * h.transpose() + MeasurementNoise(options_, position_sigma_m);
+  const Matrix4 s = h * p_ * h.transpose() + r;
   const Eigen::Matrix<double, 6, 4> k = p_ * h.transpose() * s.ldlt().solve(Matrix4::Identity());
   x_ += k * (z - h * x_);
   // Joseph form keeps the covariance symmetric positive semi-definite.
   const KalmanCovariance ikh = KalmanCovariance::Identity() - k * h;
-  p_ = ikh * p_ * ikh.transpose() +
-       k * MeasurementNoise(options_, position_sigma_m) * k.transpose();
+  p_ = ikh * p_ * ikh.transpose() + k * r * k.transpose();
 }
 
 }  // namespace moana::core

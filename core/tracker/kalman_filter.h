@@ -18,6 +18,7 @@ namespace moana::core {
 using KalmanState = Eigen::Matrix<double, 6, 1>;       // X, Y, VX, VY, W, H
 using KalmanCovariance = Eigen::Matrix<double, 6, 6>;
 using KalmanMeasurement = Eigen::Matrix<double, 4, 1>; // X, Y, W, H
+using KalmanMeasurementNoise = Eigen::Matrix<double, 4, 4>;  // covariance of X, Y, W, H
 
 struct KalmanOptions {
   // Standard deviation of the unmodelled acceleration (m/s^2).
@@ -40,10 +41,19 @@ class GroundKalmanFilter {
   GroundKalmanFilter() = default;
   explicit GroundKalmanFilter(const KalmanOptions& options) : options_(options) {}
 
+  // Isotropic position noise position_sigma_m, W and H noise from the options.
   void Initialize(const KalmanMeasurement& z, double position_sigma_m);
+  // A full measurement covariance (symmetric positive definite), e.g. pixel
+  // noise pushed through the camera (MeasureBoxCovariance): anisotropic on
+  // the ground and correlated with H.
+  void Initialize(const KalmanMeasurement& z, const KalmanMeasurementNoise& r);
   // Advances the state by dt_s >= 0 seconds.
   void Predict(double dt_s);
   void Update(const KalmanMeasurement& z, double position_sigma_m);
+  void Update(const KalmanMeasurement& z, const KalmanMeasurementNoise& r);
+
+  // The measurement noise the isotropic overloads use.
+  KalmanMeasurementNoise IsotropicNoise(double position_sigma_m) const;
 
   // The state after `dt_s` more seconds, without changing the filter.
   KalmanState PredictedState(double dt_s) const;

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include "core/common/random.h"
 #include "core/tracker/property_model.h"
 
@@ -57,6 +59,66 @@ TEST(KalmanFilterTest, UncertaintyGrowsWithoutMeasurementsAndShrinksWithThem) {
   EXPECT_LT(kf.covariance()(0, 0), p1);
   // Symmetric.
   EXPECT_NEAR((kf.covariance() - kf.covariance().transpose()).norm(), 0, 1e-12);
+}
+
+TEST(KalmanFilterTest, FullMeasurementNoiseWeighsEachDirectionByItsOwnVariance) {
+  // Noise 1 m along X (the line of sight), 5 cm along Y: a measurement off
+  // by 1 m in both moves X a little and pulls Y most of the way.
+  KalmanMeasurementNoise r = KalmanMeasurementNoise::Zero();
+  r(0, 0) = 1.0;
+  r(1, 1) = 0.05 * 0.05;
+  r(2, 2) = r(3, 3) = 0.01;
+  GroundKalmanFilter kf;
+  kf.Initialize(Meas(0, 0), r);
+  EXPECT_DOUBLE_EQ(kf.covariance()(0, 0), 1.0);
+  EXPECT_DOUBLE_EQ(kf.covariance()(1, 1), 0.05 * 0.05);
+  for (int k = 0; k < 10; ++k) {  // settle, standing at (0, 0)
+    kf.Predict(0.2);
+    kf.Update(Meas(0, 0), r);
+  }
+  kf.Predict(0.2);
+  kf.Update(Meas(1, 1), r);
+  EXPECT_LT(kf.state()(0), 0.4);
+  EXPECT_GT(kf.state()(1), 0.7);
+  EXPECT_GT(kf.state()(1), 2 * kf.state()(0));
+  // The isotropic overload is the full one with IsotropicNoise.
+  GroundKalmanFilter a, b;
+  a.Initialize(Meas(1, 2), 0.3);
+  b.Initialize(Meas(1, 2), a.IsotropicNoise(0.3));
+  a.Predict(0.1);
+  b.Predict(0.1);
+  a.Update(Meas(1.1, 2.2), 0.3);
+  b.Update(Meas(1.1, 2.2), b.IsotropicNoise(0.3));
+  EXPECT_EQ(a.state(), b.state());
+  EXPECT_EQ(a.covariance(), b.covariance());
+}
+
+TEST(KalmanFilterTest, CorrelatedHeightNoiseCorrectsPosition) {
+  // When the measured height H moves with the measured Y (a foot placed too
+  // far makes the person look taller), a measurement 1 m too far that also
+  // looks too tall is mostly noise, one that looks too short is mostly
+  // motion. Without the correlation both move Y the same.
+  KalmanMeasurementNoise r = KalmanMeasurementNoise::Zero();
+  r(0, 0) = 0.01;
+  r(1, 1) = 1.0;
+  r(2, 2) = 0.01;
+  r(3, 3) = 0.04;
+  r(1, 3) = r(3, 1) = 0.9 * std::sqrt(1.0 * 0.04);
+  KalmanMeasurementNoise uncorrelated = r;
+  uncorrelated(1, 3) = uncorrelated(3, 1) = 0;
+  auto y_after = [](const KalmanMeasurementNoise& noise, double measured_h) {
+    GroundKalmanFilter kf;
+    kf.Initialize(Meas(0, 0), noise);
+    for (int k = 0; k < 20; ++k) {  // learn H = 1.7, standing at (0, 0)
+      kf.Predict(0.2);
+      kf.Update(Meas(0, 0), noise);
+    }
+    kf.Predict(0.2);
+    kf.Update(Meas(0, 1, 0.5, measured_h), noise);
+    return kf.state()(1);
+  };
+  EXPECT_LT(y_after(r, 1.88), 0.5 * y_after(r, 1.52));
+  EXPECT_NEAR(y_after(uncorrelated, 1.88), y_after(uncorrelated, 1.52), 1e-9);
 }
 
 TEST(KalmanFilterTest, OptionsValidateNamesTheField) {
