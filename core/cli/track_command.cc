@@ -49,6 +49,13 @@ std::string TrackerFlagsHelp() {
          "  --reid-min-gap S floor of the time term of eq. 12 (1.0)\n"
          "  --reid-max-gap S ceiling of the time term of eq. 12 (none)\n"
 "  --pos-sigma M    ground-position measurement noise at w_D = 1, metres (0.15)\n"
+         "  --pixel-noise F  camera noise model: box-edge pixel noise as a fraction of the\n"
+         "                   box height, pushed through the camera (0 = off)\n"
+         "  --gate G         euclid (paper) | camera: association distances shaped by the\n"
+         "                   camera noise (stretched along the line of sight)\n"
+         "  --filter-noise N iso (--pos-sigma x w_D) | camera: association Kalman noise\n"
+         "  --ground-out O   kf (association filter) | camera: written ground X, Y from a\n"
+         "                   second filter fed the camera noise\n"
          "  --accel-sigma A  Kalman acceleration noise, m/s^2 (1.5)\n"
          "  --nms IOU        drop detections overlapping a better one by more (1 = off)\n"
          "  --occlusion P    lose (paper: occluded targets wait for re-id) | coast\n"
@@ -116,6 +123,29 @@ absl::Status ApplyTrackerFlags(common::Args& args, core::TrackerOptions& o) {
   MOANA_ASSIGN_OR_RETURN(o.reid_max_gap_s, args.GetDouble("reid-max-gap", o.reid_max_gap_s));
   MOANA_ASSIGN_OR_RETURN(o.nms_iou, args.GetDouble("nms", o.nms_iou));
   MOANA_ASSIGN_OR_RETURN(o.position_sigma_m, args.GetDouble("pos-sigma", o.position_sigma_m));
+  MOANA_ASSIGN_OR_RETURN(o.pixel_noise_frac, args.GetDouble("pixel-noise", o.pixel_noise_frac));
+  // Two-valued choices as words, so that a flag can turn a profile's
+  // setting off as well as on.
+  struct Choice {
+    const char* flag;
+    const char* off;
+    const char* on;
+    bool* value;
+  };
+  for (const Choice& c : {Choice{"gate", "euclid", "camera", &o.anisotropic_gate},
+                          Choice{"filter-noise", "iso", "camera", &o.camera_noise_filter},
+                          Choice{"ground-out", "kf", "camera", &o.camera_noise_output}}) {
+    if (!args.Has(c.flag)) continue;
+    const std::string v = args.GetString(c.flag, "");
+    if (v == c.off) {
+      *c.value = false;
+    } else if (v == c.on) {
+      *c.value = true;
+    } else {
+      return absl::InvalidArgumentError(absl::StrCat("flag --", c.flag, ": '", v, "' is not ",
+                                                     c.off, " or ", c.on));
+    }
+  }
   MOANA_ASSIGN_OR_RETURN(o.kalman.acceleration_sigma,
                          args.GetDouble("accel-sigma", o.kalman.acceleration_sigma));
   MOANA_ASSIGN_OR_RETURN(o.coast_s, args.GetDouble("coast", o.coast_s));

@@ -9,6 +9,8 @@
 #include <optional>
 #include <utility>
 
+#include "Eigen/Cholesky"
+#include "Eigen/LU"
 #include "absl/strings/str_cat.h"
 #include "core/common/logging.h"
 #include "core/common/random.h"
@@ -29,6 +31,16 @@ absl::Status TrackerOptions::Validate() const {
   MOANA_RETURN_IF_ERROR(positive("appearance_seconds", appearance_seconds));
   MOANA_RETURN_IF_ERROR(positive("max_lost_s", max_lost_s));
   MOANA_RETURN_IF_ERROR(positive("position_sigma_m", position_sigma_m));
+  if (!(pixel_noise_frac >= 0) || !std::isfinite(pixel_noise_frac)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("tracker.pixel_noise_frac must be >= 0, got ", pixel_noise_frac));
+  }
+  if ((anisotropic_gate || camera_noise_filter || camera_noise_output) &&
+      !(pixel_noise_frac > 0)) {
+    return absl::InvalidArgumentError(
+        "tracker.pixel_noise_frac must be > 0 when anisotropic_gate, camera_noise_filter or "
+        "camera_noise_output is set");
+  }
   MOANA_RETURN_IF_ERROR(positive("assumed_person_height_m", assumed_person_height_m));
   if (!(eta_d >= 0) || !std::isfinite(eta_d)) {
     return absl::InvalidArgumentError(absl::StrCat("tracker.eta_d must be >= 0, got ", eta_d));
@@ -98,7 +110,8 @@ enum class TargetState { kTentative, kActive, kLost };
 struct Target {
   int64_t id = 0;  // 0 while tentative
   TargetState state = TargetState::kTentative;
-  GroundKalmanFilter kf;
+  GroundKalmanFilter kf;        // association (prediction, gating)
+  GroundKalmanFilter output_kf;  // the written ground position (camera_noise_output)
   std::optional<AppearanceModel> model;
   int hits = 0;
   int64_t last_frame = 0;
@@ -115,11 +128,26 @@ struct Obs {
   Eigen::Vector2d p = Eigen::Vector2d::Zero();
   double depth = 0, width = 0, height = 0;
   double wd = 1;
+  // Covariance of (X, Y, W, H) from the camera noise model; absent without
+  // it, in 2D mode, or when the box is too near the horizon to measure it.
+  std::optional<KalmanMeasurementNoise> noise;
   double visible = 1;
   std::vector<Box> occluders;
   int observation_state = 0;  // 0 not extracted, 1 ready, 2 unavailable
   Observation observation;
 };
+
+// The distance of eq. 5, 11 and 12 between a prediction and an observation,
+// `delta` apart. With `shape` (the observation's ground covariance,
+// anisotropic_gate): sqrt(delta' S^-1 delta) x det(S)^(1/4), the Mahalanobis
+// distance in metres of a circle of the same area, so that tau_P keeps its
+// scale while the gate follows the line of sight. Otherwise Euclidean.
+double AssociationDistance(const Eigen::Vector2d& delta, const Eigen::Matrix2d* shape) {
+  if (shape == nullptr) return delta.norm();
+  const double det = shape->determinant();
+  if (!(det > 0) || !std::isfinite(det)) return delta.norm();
+  return std::sqrt(delta.dot(shape->ldlt().solve(delta))) * std::sqrt(std::sqrt(det));
+}
 
 class MoanaTracker final : public Tracker {
  public:
@@ -142,6 +170,7 @@ class MoanaTracker final : public Tracker {
   absl::Status ValidateFrame(const FrameInput& frame) const;
   void Measure(const FrameInput& frame, std::vector<Obs>& obs);
   void ComputeVisibility(const FrameInput& frame, std::vector<Obs>& obs) const;
+  double Distance(const Eigen::Vector2d& prediction, const Obs& o) const;
   const Observation* GetObservation(const FrameInput& frame, int j, std::vector<Obs>& obs);
   double Similarity(Target& t, const FrameInput& frame, int j, std::vector<Obs>& obs);
   void Associate(const FrameInput& frame, std::vector<Obs>& obs, std::vector<int>& match_of_obs);
@@ -247,6 +276,26 @@ void MoanaTracker::Measure(const FrameInput& frame, std::vector<Obs>& obs) {
       }
     }
   }
+  if (camera_ != nullptr && options_.pixel_noise_frac > 0) {
+    for (size_t j = 0; j < obs.size(); ++j) {
+      if (!obs[j].valid) continue;
+      const Box& b = frame.detections[j].box;
+      const double s = options_.pixel_noise_frac * b.height;
+      absl::StatusOr<Eigen::Matrix4d> r = MeasureBoxCovariance(*camera_, b, {s, s, s, s});
+      // A box that cannot be measured one sigma either side (at the horizon)
+      // keeps the isotropic noise.
+      if (r.ok() && r->allFinite() && r->topLeftCorner<2, 2>().determinant() > 0) {
+        obs[j].noise = *r;
+      }
+    }
+  }
+}
+
+double MoanaTracker::Distance(const Eigen::Vector2d& prediction, const Obs& o) const {
+  Eigen::Matrix2d shape;
+  const bool anisotropic = options_.anisotropic_gate && o.noise.has_value();
+  if (anisotropic) shape = o.noise->topLeftCorner<2, 2>();
+  return AssociationDistance(prediction - o.p, anisotropic ? &shape : nullptr);
 }
 
 void MoanaTracker::ComputeVisibility(const FrameInput& frame, std::vector<Obs>& obs) const {
@@ -321,7 +370,8 @@ TrackPoint MoanaTracker::MakePoint(const Target& t, const FrameInput& frame,
   p.frame_index = frame.frame_index;
   p.timestamp_s = frame.timestamp_s;
   p.box = det.box;
-  p.ground_m = t.kf.state().head<2>();
+  p.ground_m = options_.camera_noise_output ? t.output_kf.state().head<2>()
+                                             : t.kf.state().head<2>();
   p.confidence = det.score;
   return p;
 }
@@ -349,12 +399,20 @@ void MoanaTracker::Observe(Target& t, const FrameInput& frame, int j, std::vecto
   const Detection& det = frame.detections[j];
   KalmanMeasurement z;
   z << o.p.x(), o.p.y(), o.width, o.height;
-  const double sigma = options_.position_sigma_m * o.wd;
   if (t.hits == 0) {
     t.kf = GroundKalmanFilter(options_.kalman);
-    t.kf.Initialize(z, sigma);
+    t.output_kf = GroundKalmanFilter(options_.kalman);
+  }
+  const KalmanMeasurementNoise isotropic =
+      t.kf.IsotropicNoise(options_.position_sigma_m * o.wd);
+  const KalmanMeasurementNoise& camera_noise = o.noise ? *o.noise : isotropic;
+  const KalmanMeasurementNoise& r = options_.camera_noise_filter ? camera_noise : isotropic;
+  if (t.hits == 0) {
+    t.kf.Initialize(z, r);
+    if (options_.camera_noise_output) t.output_kf.Initialize(z, camera_noise);
   } else {
-    t.kf.Update(z, sigma);
+    t.kf.Update(z, r);
+    if (options_.camera_noise_output) t.output_kf.Update(z, camera_noise);
   }
   ++t.hits;
   if (kalman_mode && options_.property_model && t.hits > 2) {
@@ -399,7 +457,10 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
   StepResult result;
   const int num_obs = static_cast<int>(frame.detections.size());
   result.detections.assign(num_obs, DetectionOutcome{});
-  for (Target& t : targets_) t.kf.Predict(dt);
+  for (Target& t : targets_) {
+    t.kf.Predict(dt);
+    if (options_.camera_noise_output) t.output_kf.Predict(dt);
+  }
 
   std::vector<Obs> obs(num_obs);
   Measure(frame, obs);
@@ -421,7 +482,7 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
   for (int a = 0; a < num_live; ++a) {
     const Eigen::Vector2d pred = targets_[live[a]].kf.state().head<2>();
     for (int j = 0; j < num_obs; ++j) {
-      dist(a, j) = obs[j].valid ? (pred - obs[j].p).norm() : kForbidden;
+      dist(a, j) = obs[j].valid ? Distance(pred, obs[j]) : kForbidden;
     }
   }
   std::vector<int> obs_target(num_obs, -1);  // live index matched to each observation
@@ -545,7 +606,7 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
                                     options_.reid_max_gap_s);
       for (size_t e = 0; e < entering.size(); ++e) {
         const int j = entering[e];
-        const double d = std::max((pred - obs[j].p).norm(), kMinDistanceM);
+        const double d = std::max(Distance(pred, obs[j]), kMinDistanceM);
         if (d / (gap * obs[j].wd) >= options_.tau_p_m) continue;
         const double s = options_.use_appearance ? Similarity(t, frame, j, obs) : 1.0;
         const double sr = s * gap * obs[j].wd / d;
@@ -713,7 +774,8 @@ class SnapshotReader {
 };
 
 constexpr char kSnapshotMagic[4] = {'M', 'O', 'T', 'S'};
-constexpr uint32_t kSnapshotVersion = 1;
+// Version 2 added each target's output filter (camera_noise_output).
+constexpr uint32_t kSnapshotVersion = 2;
 
 void PutPoint(SnapshotWriter& w, const TrackPoint& p) {
   w.Put(p.track_id);
@@ -763,6 +825,8 @@ std::string MoanaTracker::Snapshot() const {
     w.Put<int32_t>(static_cast<int32_t>(t.state));
     w.Put(t.kf.state());
     w.Put(t.kf.covariance());
+    w.Put(t.output_kf.state());
+    w.Put(t.output_kf.covariance());
     w.Put<int32_t>(t.hits);
     w.Put(t.last_frame);
     w.Put(t.last_t);
@@ -791,7 +855,7 @@ absl::Status MoanaTracker::LoadSnapshot(absl::string_view bytes) {
   uint32_t version = 0;
   int32_t samples = 0;
   if (!r.Get(version)) return bad("truncated header");
-  if (version != kSnapshotVersion) {
+  if (version != kSnapshotVersion && version != 1) {
     return absl::InvalidArgumentError(
         absl::StrCat("tracker snapshot: version ", version, " is not ", kSnapshotVersion));
   }
@@ -826,15 +890,21 @@ absl::Status MoanaTracker::LoadSnapshot(absl::string_view bytes) {
     KalmanCovariance p;
     double gx = 0, gy = 0;
     uint8_t has_model = 0;
-    if (!r.Get(t.id) || !r.Get(state) || !r.Get(x) || !r.Get(p) || !r.Get(hits) ||
-        !r.Get(t.last_frame) || !r.Get(t.last_t) || !r.Get(t.last_box) || !r.Get(gx) ||
-        !r.Get(gy) || !r.Get(t.last_conf) || !r.Get(has_model)) {
+    if (!r.Get(t.id) || !r.Get(state) || !r.Get(x) || !r.Get(p)) return bad("truncated target");
+    KalmanState output_x = x;
+    KalmanCovariance output_p = p;
+    // Version 1 has no output filter: it starts from the association one.
+    if (version >= 2 && (!r.Get(output_x) || !r.Get(output_p))) return bad("truncated target");
+    if (!r.Get(hits) || !r.Get(t.last_frame) || !r.Get(t.last_t) || !r.Get(t.last_box) ||
+        !r.Get(gx) || !r.Get(gy) || !r.Get(t.last_conf) || !r.Get(has_model)) {
       return bad("truncated target");
     }
     if (state < 0 || state > 2) return bad("bad target state");
     t.state = static_cast<TargetState>(state);
     t.kf = GroundKalmanFilter(options_.kalman);
     t.kf.set_state(x, p);
+    t.output_kf = GroundKalmanFilter(options_.kalman);
+    t.output_kf.set_state(output_x, output_p);
     t.hits = hits;
     t.last_ground = Eigen::Vector2d(gx, gy);
     if (has_model) {

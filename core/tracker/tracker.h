@@ -81,8 +81,35 @@ struct TrackerOptions {
   // Only detections scoring at least this start a new target; weaker ones
   // can only continue existing targets.
   double birth_min_score = 40;
-  // Ground-position measurement noise at w_D = 1 (m); scales with w_D.
+  // Ground-position measurement noise at w_D = 1 (m); scales with w_D. Used
+  // when pixel_noise_frac is 0 or there is no camera.
   double position_sigma_m = 0.15;
+  // Camera noise model (needs a camera; no effect in 2D mode): an
+  // observation's (X, Y, W, H) noise is its box's pixel noise pushed through
+  // the camera (MeasureBoxCovariance), each box edge (foot column and row,
+  // head row, width) with a standard deviation of pixel_noise_frac x the box
+  // height. Why: with a low camera looking along a street (TUD-Stadtmitte,
+  // 1.7 m high) a few pixels of foot-row jitter are metres along the line of
+  // sight but centimetres across it, so a round noise (position_sigma_m x
+  // w_D) misjudges both. The uses below need pixel_noise_frac > 0.
+  double pixel_noise_frac = 0.0;
+  // Association distances (eq. 5, 11, 12) measured in the shape of the
+  // observation's ground covariance: the Mahalanobis distance rescaled by
+  // det^(1/4), so the gate keeps its area (tau_P, w_D and the costs keep
+  // their meaning) but is stretched along the line of sight and narrowed
+  // across it. Two people one behind the other, whose foot points jitter
+  // into each other in depth, stay apart; a target is not taken by a
+  // neighbour walking beside it.
+  bool anisotropic_gate = false;
+  // The association filter's measurement noise is the camera noise instead
+  // of position_sigma_m x w_D. Measured worse on both sequences (see
+  // BENCHMARKS.md): the filter then trusts its velocity for long in depth.
+  bool camera_noise_filter = false;
+  // The written ground position (TrackPoint::ground_m) is the posterior of a
+  // second Kalman filter per target that is fed the camera noise, so depth
+  // jitter is smoothed and sideways motion is not; association keeps its own
+  // filter (camera_noise_filter decides its noise).
+  bool camera_noise_output = false;
   // Bounds on the time term (t_j - t_i') of eq. 12: the floor lets a target
   // lost for one frame be re-identified within a sensible radius; the ceiling
   // stops the search radius from growing without end.
@@ -209,9 +236,9 @@ class Tracker {
 
   // The whole state (targets with their Kalman states and appearance models,
   // the property model, the ID counter, the random generator, the last frame
-  // and time) in a versioned binary form ("MOTS", version 1). A tracker
-  // restored from it with the same options and camera continues exactly as
-  // this one would.
+  // and time) in a versioned binary form ("MOTS", version 2; version 1, from
+  // before the output filter, is still read). A tracker restored from it with
+  // the same options and camera continues exactly as this one would.
   virtual std::string Snapshot() const = 0;
   // The frame index of the last frame processed (0 before the first).
   virtual int64_t last_frame_index() const = 0;

@@ -102,6 +102,149 @@ TrackerOptions Options(double fps = 10) {
   return o;
 }
 
+// A camera 1.7 m high looking along +Y, nearly level (as TUD-Stadtmitte's):
+// a few pixels of foot-row jitter are metres of depth far away.
+std::shared_ptr<const Camera> LowCamera() {
+  const double f = 1200, cx = 320, cy = 240, tilt = 2 * M_PI / 180, height = 1.7;
+  Eigen::Matrix3d k;
+  k << f, 0, cx, 0, f, cy, 0, 0, 1;
+  const Eigen::Vector3d forward(0, std::cos(tilt), -std::sin(tilt));
+  const Eigen::Vector3d right(1, 0, 0);
+  const Eigen::Vector3d down = forward.cross(right);
+  Eigen::Matrix3d r;
+  r.row(0) = right.transpose();
+  r.row(1) = down.transpose();
+  r.row(2) = forward.transpose();
+  const Eigen::Vector3d centre(0, 0, height);
+  Eigen::Matrix<double, 3, 4> p;
+  p.leftCols<3>() = k * r;
+  p.col(3) = -k * r * centre;
+  auto cam = MakeProjectionCamera(p, 640, 480);
+  EXPECT_THAT(cam, IsOk());
+  return std::shared_ptr<const Camera>(std::move(cam).value());
+}
+
+struct JitterRun {
+  std::set<int64_t> ids;
+  int tracked_frames = 0;
+  std::vector<double> depth_errors_m;  // written Y minus the true Y, per point
+};
+
+// One walker crossing the view sideways at depth `y_m` in front of the low
+// camera; the detector's foot row is `jitter_px` too low for `period`
+// frames, then too high for as many (the ACF boxes of TUD-Stadtmitte sit on
+// a coarse grid of positions and scales).
+JitterRun RunJitteredWalker(TrackerOptions options, double y_m, double jitter_px, int period) {
+  options.use_appearance = false;
+  auto cam = LowCamera();
+  auto tracker = Tracker::Create(options, cam);
+  EXPECT_THAT(tracker, IsOk());
+  JitterRun out;
+  for (int f = 1; f <= 100; ++f) {
+    FrameInput in;
+    in.frame_index = f;
+    in.timestamp_s = (f - 1) / options.frame_rate_hz;
+    const double x = -3 + 1.0 * in.timestamp_s;
+    Box b = PersonBox(*cam, x, y_m);
+    b.height += (f / period) % 2 == 1 ? jitter_px : -jitter_px;  // foot row lower: nearer
+    in.detections.push_back({b, 50.0});
+    auto r = (*tracker)->Step(in);
+    EXPECT_THAT(r, IsOk());
+    if (r->detections[0].track_id > 0) {
+      out.ids.insert(r->detections[0].track_id);
+      ++out.tracked_frames;
+    }
+    for (const TrackPoint& p : r->points) {
+      if (f > 15 && p.frame_index > 15) out.depth_errors_m.push_back(p.ground_m.y() - y_m);
+    }
+  }
+  return out;
+}
+
+double Rms(const std::vector<double>& v) {
+  double s = 0;
+  for (double e : v) s += e * e;
+  return v.empty() ? 0 : std::sqrt(s / v.size());
+}
+
+TEST(TrackerTest, AnisotropicGateKeepsAWalkerWhoseDepthJitters) {
+  TrackerOptions o = TrackerOptions::Tuned();
+  o.frame_rate_hz = 25;
+  o.pixel_noise_frac = 0.05;
+  // 30 m away the foot row's jitter moves the foot point by metres along
+  // the line of sight: beyond tau_P x w_D for a round gate.
+  const JitterRun euclid = RunJitteredWalker(o, 30, 6, 2);
+  o.anisotropic_gate = true;
+  const JitterRun shaped = RunJitteredWalker(o, 30, 6, 2);
+  std::printf("tracked frames of 100: round gate %d, shaped gate %d\n", euclid.tracked_frames,
+              shaped.tracked_frames);
+  EXPECT_LT(euclid.tracked_frames, 50);
+  EXPECT_GT(shaped.tracked_frames, 90);
+  EXPECT_EQ(shaped.ids.size(), 1u);
+}
+
+TEST(TrackerTest, AnisotropicGateStillSeparatesWalkersSideBySide) {
+  // Across the line of sight the shaped gate is narrower than the round one.
+  TrackerOptions o = Options(25);
+  o.tau_p_m = 1.5;
+  o.pixel_noise_frac = 0.05;
+  o.anisotropic_gate = true;
+  o.use_appearance = false;
+  auto cam = LowCamera();
+  ASSERT_OK_AND_ASSIGN(auto tracker, Tracker::Create(o, cam));
+  std::map<int, std::set<int64_t>> ids;
+  for (int f = 1; f <= 50; ++f) {
+    FrameInput in;
+    in.frame_index = f;
+    in.timestamp_s = (f - 1) / 25.0;
+    for (int w = 0; w < 2; ++w) {
+      in.detections.push_back({PersonBox(*cam, -1 + 1.2 * w, 20 + 1.0 * in.timestamp_s), 50.0});
+    }
+    ASSERT_OK_AND_ASSIGN(StepResult r, tracker->Step(in));
+    for (int w = 0; w < 2; ++w) {
+      if (r.detections[w].track_id > 0) ids[w].insert(r.detections[w].track_id);
+    }
+  }
+  ASSERT_EQ(ids.size(), 2u);
+  EXPECT_EQ(ids[0].size(), 1u);
+  EXPECT_EQ(ids[1].size(), 1u);
+  EXPECT_NE(*ids[0].begin(), *ids[1].begin());
+}
+
+TEST(TrackerTest, CameraNoiseOutputSmoothsDepthJitter) {
+  TrackerOptions o = TrackerOptions::Tuned();
+  o.frame_rate_hz = 25;
+  o.pixel_noise_frac = 0.05;
+  o.anisotropic_gate = true;  // the same association both times
+  o.camera_noise_output = false;
+  const JitterRun round = RunJitteredWalker(o, 20, 4, 8);
+  o.camera_noise_output = true;
+  const JitterRun camera = RunJitteredWalker(o, 20, 4, 8);
+  ASSERT_EQ(round.ids.size(), 1u);
+  ASSERT_EQ(camera.ids.size(), 1u);
+  ASSERT_EQ(round.depth_errors_m.size(), camera.depth_errors_m.size());
+  std::printf("depth RMS error: association filter %.3f m, camera-noise output %.3f m\n",
+              Rms(round.depth_errors_m), Rms(camera.depth_errors_m));
+  EXPECT_LT(Rms(camera.depth_errors_m), 0.8 * Rms(round.depth_errors_m));
+}
+
+TEST(TrackerTest, CameraNoiseFilterSmoothsDepthJitterOfTheAssociationFilter) {
+  TrackerOptions o = TrackerOptions::Tuned();
+  o.frame_rate_hz = 25;
+  o.pixel_noise_frac = 0.05;
+  o.anisotropic_gate = true;
+  o.camera_noise_output = false;  // the written point is the association filter's
+  o.camera_noise_filter = false;
+  const JitterRun round = RunJitteredWalker(o, 20, 4, 8);
+  o.camera_noise_filter = true;
+  const JitterRun camera = RunJitteredWalker(o, 20, 4, 8);
+  ASSERT_EQ(round.ids.size(), 1u);
+  ASSERT_EQ(camera.ids.size(), 1u);
+  std::printf("depth RMS error: round noise %.3f m, camera noise %.3f m\n",
+              Rms(round.depth_errors_m), Rms(camera.depth_errors_m));
+  EXPECT_LT(Rms(camera.depth_errors_m), 0.8 * Rms(round.depth_errors_m));
+}
+
 TEST(TrackerTest, KeepsOneIdPerWalkerWhenPeopleAreApart) {
   const std::vector<Walker> walkers = {
       {-4, 10, 1.2, 0.0, 1, 60, {}}, {3, 14, -1.0, 0.3, 1, 60, {}}, {0, 8, 0.0, 1.1, 5, 60, {}}};
@@ -221,6 +364,14 @@ TEST(TrackerTest, OptionsValidateNamesTheField) {
   o.visibility_threshold = 1.5;
   EXPECT_THAT(Tracker::Create(o, nullptr),
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("visibility_threshold")));
+  o.visibility_threshold = 0.5;
+  o.pixel_noise_frac = -0.1;
+  EXPECT_THAT(Tracker::Create(o, nullptr),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("pixel_noise_frac")));
+  o.pixel_noise_frac = 0;
+  o.anisotropic_gate = true;
+  EXPECT_THAT(Tracker::Create(o, nullptr),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("pixel_noise_frac")));
 }
 
 TEST(TrackerTest, AppearanceMemoryInSecondsBecomesSamples) {
