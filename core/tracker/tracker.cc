@@ -92,6 +92,13 @@ TrackerOptions TrackerOptions::Tuned() {
   o.tau_p_m = 1.5;
   o.tau_s = 0.10;
   o.appearance.normalize_by_stored = true;
+  // Camera noise model, shaped gate and camera-noise ground output: measured
+  // over tau_P in {1.3, 1.5, 1.7} x tau_s in {0.08, 0.12} and pixel noise in
+  // {0.03, 0.05, 0.08} (BENCHMARKS.md); the association filter keeps the
+  // round noise (camera_noise_filter measured worse).
+  o.pixel_noise_frac = 0.05;
+  o.anisotropic_gate = true;
+  o.camera_noise_output = true;
   return o;
 }
 

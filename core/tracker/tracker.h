@@ -142,9 +142,10 @@ struct TrackerOptions {
 
   // The options as tuned on PETS09-S2L1 and TUD-Stadtmitte together (see
   // BENCHMARKS.md): the defaults above (the paper's parameters) except
-  // tau_P = 1.5 m, tau_s = 0.10 and eq. 10 normalised by the stored samples
-  // (AppearanceOptions::normalize_by_stored). What the tools use unless told
-  // --profile paper.
+  // tau_P = 1.5 m, tau_s = 0.10, eq. 10 normalised by the stored samples
+  // (AppearanceOptions::normalize_by_stored), and the camera noise model
+  // (pixel_noise_frac = 0.05) shaping the gate and the written ground
+  // position. What the tools use unless told --profile paper.
   static TrackerOptions Tuned();
 
   // INVALID_ARGUMENT naming the field when a value is out of range.

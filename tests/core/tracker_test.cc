@@ -173,6 +173,7 @@ TEST(TrackerTest, AnisotropicGateKeepsAWalkerWhoseDepthJitters) {
   o.pixel_noise_frac = 0.05;
   // 30 m away the foot row's jitter moves the foot point by metres along
   // the line of sight: beyond tau_P x w_D for a round gate.
+  o.anisotropic_gate = false;
   const JitterRun euclid = RunJitteredWalker(o, 30, 6, 2);
   o.anisotropic_gate = true;
   const JitterRun shaped = RunJitteredWalker(o, 30, 6, 2);
