@@ -300,6 +300,12 @@ absl::StatusOr<Eigen::Matrix4d> MeasureBoxCovariance(const Camera& camera, const
   for (int k = 0; k < 4; ++k) {
     const double s = sigmas[k].second;
     if (s == 0) continue;
+    if (k == 3) {
+      // The width about a fixed centre moves neither the foot nor the head,
+      // and the metric width is linear in it: no need to measure again.
+      cov(2, 2) += (g0.width_m / box.width * s) * (g0.width_m / box.width * s);
+      continue;
+    }
     const absl::StatusOr<BoxGeometry> plus = MeasureBox(camera, moved(k, s));
     const absl::StatusOr<BoxGeometry> minus = MeasureBox(camera, moved(k, -s));
     Eigen::Vector4d column;

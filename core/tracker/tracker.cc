@@ -283,7 +283,9 @@ void MoanaTracker::Measure(const FrameInput& frame, std::vector<Obs>& obs) {
       }
     }
   }
-  if (camera_ != nullptr && options_.pixel_noise_frac > 0) {
+  if (camera_ != nullptr && options_.pixel_noise_frac > 0 &&
+      (options_.anisotropic_gate || options_.camera_noise_filter ||
+       options_.camera_noise_output)) {
     for (size_t j = 0; j < obs.size(); ++j) {
       if (!obs[j].valid) continue;
       const Box& b = frame.detections[j].box;
