@@ -247,10 +247,47 @@ absl::StatusOr<BoxGeometry> MeasureBox(const Camera& camera, const Box& box) {
         absl::StrCat("box top row ", FormatNumber(target),
                      " is not reached by any vertical pole above the foot point"));
   }
-  for (int i = 0; i < 100 && hi - lo > 1e-6; ++i) {
-    const double m = 0.5 * (lo + hi);
-    const auto r = row_at(m);
-    if (r && *r > target) lo = m; else hi = m;
+  // Root of f(h) = row_at(h) - target on [lo, hi], f(lo) > 0 >= f(hi): the
+  // Illinois form of regula falsi, superlinear on this smooth monotone
+  // function (5-8 projections instead of bisection's ~25; this runs several
+  // times per detection with the camera noise model), with a bisection step
+  // wherever a row cannot be projected.
+  const auto r_lo = row_at(lo);
+  if (r_lo && *r_lo > target) {
+    double f_lo = *r_lo - target, f_hi = *r_hi - target;
+    int kept = 0;  // which end the last step kept: -1 lo moved, +1 hi moved
+    for (int i = 0; i < 100 && hi - lo > 1e-9; ++i) {
+      double m = f_lo != f_hi ? (lo * f_hi - hi * f_lo) / (f_hi - f_lo) : 0.5 * (lo + hi);
+      if (!(m > lo && m < hi)) m = 0.5 * (lo + hi);
+      const auto r = row_at(m);
+      if (!r) {
+        hi = m;
+        kept = 0;
+        continue;
+      }
+      const double f = *r - target;
+      if (std::abs(f) < 1e-9) {
+        lo = hi = m;
+        break;
+      }
+      if (f > 0) {
+        lo = m;
+        f_lo = f;
+        if (kept == -1) f_hi *= 0.5;
+        kept = -1;
+      } else {
+        hi = m;
+        f_hi = f;
+        if (kept == 1) f_lo *= 0.5;
+        kept = 1;
+      }
+    }
+  } else {
+    for (int i = 0; i < 100 && hi - lo > 1e-6; ++i) {
+      const double m = 0.5 * (lo + hi);
+      const auto r = row_at(m);
+      if (r && *r > target) lo = m; else hi = m;
+    }
   }
   g.height_m = 0.5 * (lo + hi);
 
