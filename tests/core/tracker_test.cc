@@ -18,9 +18,10 @@ using ::moana::testing::IsOk;
 using ::moana::testing::StatusIs;
 using ::testing::HasSubstr;
 
-// A camera 6 m above the ground, looking along +Y, tilted down by 30 degrees.
-std::shared_ptr<const Camera> TestCamera() {
-  const double f = 700, cx = 320, cy = 240, tilt = 30 * M_PI / 180, height = 6;
+// A 640x480 pinhole camera `height` m above the ground at the origin, looking
+// along +Y, tilted down by `tilt_deg`, focal length `f` pixels.
+std::shared_ptr<const Camera> LookingAlongY(double f, double tilt_deg, double height) {
+  const double cx = 320, cy = 240, tilt = tilt_deg * M_PI / 180;
   Eigen::Matrix3d k;
   k << f, 0, cx, 0, f, cy, 0, 0, 1;
   // Camera axes in world coordinates: x right, y down, z forward.
@@ -39,6 +40,9 @@ std::shared_ptr<const Camera> TestCamera() {
   EXPECT_THAT(cam, IsOk());
   return std::shared_ptr<const Camera>(std::move(cam).value());
 }
+
+// A camera 6 m above the ground, looking along +Y, tilted down by 30 degrees.
+std::shared_ptr<const Camera> TestCamera() { return LookingAlongY(700, 30, 6); }
 
 // The box of a 1.7 m x 0.5 m person standing at ground point (x, y).
 Box PersonBox(const Camera& cam, double x, double y) {
@@ -104,25 +108,7 @@ TrackerOptions Options(double fps = 10) {
 
 // A camera 1.7 m high looking along +Y, nearly level (as TUD-Stadtmitte's):
 // a few pixels of foot-row jitter are metres of depth far away.
-std::shared_ptr<const Camera> LowCamera() {
-  const double f = 1200, cx = 320, cy = 240, tilt = 2 * M_PI / 180, height = 1.7;
-  Eigen::Matrix3d k;
-  k << f, 0, cx, 0, f, cy, 0, 0, 1;
-  const Eigen::Vector3d forward(0, std::cos(tilt), -std::sin(tilt));
-  const Eigen::Vector3d right(1, 0, 0);
-  const Eigen::Vector3d down = forward.cross(right);
-  Eigen::Matrix3d r;
-  r.row(0) = right.transpose();
-  r.row(1) = down.transpose();
-  r.row(2) = forward.transpose();
-  const Eigen::Vector3d centre(0, 0, height);
-  Eigen::Matrix<double, 3, 4> p;
-  p.leftCols<3>() = k * r;
-  p.col(3) = -k * r * centre;
-  auto cam = MakeProjectionCamera(p, 640, 480);
-  EXPECT_THAT(cam, IsOk());
-  return std::shared_ptr<const Camera>(std::move(cam).value());
-}
+std::shared_ptr<const Camera> LowCamera() { return LookingAlongY(1200, 2, 1.7); }
 
 struct JitterRun {
   std::set<int64_t> ids;
