@@ -400,8 +400,10 @@ absl::StatusOr<Observation> FeatureExtractor::Extract(const cv::Mat& bgr, const 
   for (int x = 0; x < w; ++x) sum_x += static_cast<int64_t>(column_cells[x]) * x;
   if (visible_cells == 0) return obs;
 
-  // The template: outside-image cells stay black (and masked).
-  cv::Mat tmpl(h, w, CV_8UC3, cv::Scalar::all(0));
+  // The template: outside-image cells stay black (and masked). A box wholly
+  // inside the image covers every cell, so nothing needs clearing first.
+  const bool covers_all = tx0 == 0 && ty0 == 0 && tx1 == w && ty1 == h;
+  cv::Mat tmpl = covers_all ? cv::Mat(h, w, CV_8UC3) : cv::Mat(h, w, CV_8UC3, cv::Scalar::all(0));
   try {
     const cv::Mat roi = bgr(cv::Rect(x0, y0, x1 - x0, y1 - y0));
     cv::Mat dst = tmpl(cv::Rect(tx0, ty0, tx1 - tx0, ty1 - ty0));
