@@ -661,7 +661,7 @@ void AppearanceModel::Update(const Observation& obs, common::Rng& rng) {
       counts_[u] = 1;
     }
     max_count_ = 1;
-      return;
+    return;
   }
 
   const Layout l = MakeLayout(options_);
@@ -671,11 +671,10 @@ void AppearanceModel::Update(const Observation& obs, common::Rng& rng) {
 
   // tq[u] = t(e(u)) in fixed point, e(u) = min_k max_g (sqrt(d2_g) - tau_g)
   // in float (sqrt and subtraction are correctly rounded, so every way of
-  // computing it agrees). Units with no stored sample keep t = 1; without
-  // the adaptive rate tq stays empty (t = 1 everywhere).
-  std::vector<uint32_t> tq;
+  // computing it agrees). Units with no stored sample, and every unit
+  // without the adaptive rate, keep t = 1.
+  std::vector<uint32_t> tq(stride_, kFixedOne);
   if (adaptive) {
-    tq.assign(stride_, kFixedOne);
     const float tc = static_cast<float>(options_.tau_color), tl = static_cast<float>(options_.tau_lbp),
                 tg = static_cast<float>(options_.tau_gradient);
     if (hist) {
@@ -731,7 +730,6 @@ void AppearanceModel::Update(const Observation& obs, common::Rng& rng) {
   // separable: G(x, y) = gx[x] * gy[y], in fixed point.
   const int w = options_.template_width, h = options_.template_height;
   const bool spatial = options_.spatial_weighting && !hist;
-  if (tq.empty()) tq.assign(stride_, kFixedOne);
   // Scratch left uninitialised: every real unit is written below.
   const std::unique_ptr<uint32_t[]> alpha(new uint32_t[stride_]);
   {
