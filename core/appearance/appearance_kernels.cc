@@ -22,16 +22,24 @@ inline const uint8_t* ObsPlane(const PlanarView& v, int c) { return v.obs + c * 
 
 inline uint32_t Sq(int d) { return static_cast<uint32_t>(d * d); }
 
+// The first plane of each enabled group: of sample k (s*) and of the
+// observation (o*); null for a group that is off.
+struct GroupPlanes {
+  const uint8_t *sc, *sl, *sg, *oc, *ol, *og;
+};
+
+template <bool kColor, bool kLbp, bool kGrad>
+inline GroupPlanes GroupPlanesOf(const PlanarView& v, const MatchSpec& s, int k) {
+  return {kColor ? SamplePlane(v, k, s.color) : nullptr, kLbp ? SamplePlane(v, k, s.lbp) : nullptr,
+          kGrad ? SamplePlane(v, k, s.grad) : nullptr,   kColor ? ObsPlane(v, s.color) : nullptr,
+          kLbp ? ObsPlane(v, s.lbp) : nullptr,           kGrad ? ObsPlane(v, s.grad) : nullptr};
+}
+
 template <bool kColor, bool kLbp, bool kGrad>
 uint64_t CountScalar(const PlanarView& v, const MatchSpec& s) {
   uint64_t total = 0;
   for (int k = 0; k < v.num_samples; ++k) {
-    const uint8_t* sc = kColor ? SamplePlane(v, k, s.color) : nullptr;
-    const uint8_t* sl = kLbp ? SamplePlane(v, k, s.lbp) : nullptr;
-    const uint8_t* sg = kGrad ? SamplePlane(v, k, s.grad) : nullptr;
-    const uint8_t* oc = kColor ? ObsPlane(v, s.color) : nullptr;
-    const uint8_t* ol = kLbp ? ObsPlane(v, s.lbp) : nullptr;
-    const uint8_t* og = kGrad ? ObsPlane(v, s.grad) : nullptr;
+    const auto [sc, sl, sg, oc, ol, og] = GroupPlanesOf<kColor, kLbp, kGrad>(v, s, k);
     uint32_t count = 0;
     for (int u = 0; u < v.units; ++u) {
       uint32_t ok = (v.mask[u] != 0) & (v.counts[u] > k);
@@ -56,12 +64,7 @@ template <bool kColor, bool kLbp, bool kGrad>
 void MinKeyScalar(const PlanarView& v, const MatchSpec& s, uint16_t* key) {
   std::fill(key, key + v.padded_units, uint16_t{0xFFFF});
   for (int k = 0; k < v.num_samples; ++k) {
-    const uint8_t* sc = kColor ? SamplePlane(v, k, s.color) : nullptr;
-    const uint8_t* sl = kLbp ? SamplePlane(v, k, s.lbp) : nullptr;
-    const uint8_t* sg = kGrad ? SamplePlane(v, k, s.grad) : nullptr;
-    const uint8_t* oc = kColor ? ObsPlane(v, s.color) : nullptr;
-    const uint8_t* ol = kLbp ? ObsPlane(v, s.lbp) : nullptr;
-    const uint8_t* og = kGrad ? ObsPlane(v, s.grad) : nullptr;
+    const auto [sc, sl, sg, oc, ol, og] = GroupPlanesOf<kColor, kLbp, kGrad>(v, s, k);
     for (int u = 0; u < v.units; ++u) {
       uint32_t m = 0;
       if (kColor) {
@@ -126,12 +129,7 @@ MOANA_AVX2 uint64_t CountAvx2(const PlanarView& v, const MatchSpec& s) {
   uint64_t total = 0;
   for (int k = 0; k < v.num_samples; ++k) {
     const __m256i kp1 = _mm256_set1_epi8(static_cast<char>(k + 1));
-    const uint8_t* sc = kColor ? SamplePlane(v, k, s.color) : nullptr;
-    const uint8_t* sl = kLbp ? SamplePlane(v, k, s.lbp) : nullptr;
-    const uint8_t* sg = kGrad ? SamplePlane(v, k, s.grad) : nullptr;
-    const uint8_t* oc = kColor ? ObsPlane(v, s.color) : nullptr;
-    const uint8_t* ol = kLbp ? ObsPlane(v, s.lbp) : nullptr;
-    const uint8_t* og = kGrad ? ObsPlane(v, s.grad) : nullptr;
+    const auto [sc, sl, sg, oc, ol, og] = GroupPlanesOf<kColor, kLbp, kGrad>(v, s, k);
     for (int u = 0; u < v.padded_units; u += 32) {
       const __m256i cnt = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(v.counts + u));
       const __m256i msk = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(v.mask + u));
@@ -160,12 +158,7 @@ MOANA_AVX2 void MinKeyAvx2(const PlanarView& v, const MatchSpec& s, uint16_t* ke
   std::fill(key, key + v.padded_units, uint16_t{0xFFFF});
   for (int k = 0; k < v.num_samples; ++k) {
     const __m256i kv = _mm256_set1_epi16(static_cast<int16_t>(k));
-    const uint8_t* sc = kColor ? SamplePlane(v, k, s.color) : nullptr;
-    const uint8_t* sl = kLbp ? SamplePlane(v, k, s.lbp) : nullptr;
-    const uint8_t* sg = kGrad ? SamplePlane(v, k, s.grad) : nullptr;
-    const uint8_t* oc = kColor ? ObsPlane(v, s.color) : nullptr;
-    const uint8_t* ol = kLbp ? ObsPlane(v, s.lbp) : nullptr;
-    const uint8_t* og = kGrad ? ObsPlane(v, s.grad) : nullptr;
+    const auto [sc, sl, sg, oc, ol, og] = GroupPlanesOf<kColor, kLbp, kGrad>(v, s, k);
     for (int u = 0; u < v.padded_units; u += 16) {
       const __m256i cnt =
           _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(v.counts + u)));
@@ -237,12 +230,7 @@ MOANA_AVX512 uint64_t CountAvx512(const PlanarView& v, const MatchSpec& s) {
   uint64_t total = 0;
   for (int k = 0; k < v.num_samples; ++k) {
     const __m512i kv = _mm512_set1_epi8(static_cast<char>(k));
-    const uint8_t* sc = kColor ? SamplePlane(v, k, s.color) : nullptr;
-    const uint8_t* sl = kLbp ? SamplePlane(v, k, s.lbp) : nullptr;
-    const uint8_t* sg = kGrad ? SamplePlane(v, k, s.grad) : nullptr;
-    const uint8_t* oc = kColor ? ObsPlane(v, s.color) : nullptr;
-    const uint8_t* ol = kLbp ? ObsPlane(v, s.lbp) : nullptr;
-    const uint8_t* og = kGrad ? ObsPlane(v, s.grad) : nullptr;
+    const auto [sc, sl, sg, oc, ol, og] = GroupPlanesOf<kColor, kLbp, kGrad>(v, s, k);
     for (int u = 0; u < v.padded_units; u += 64) {
       const __m512i msk = _mm512_loadu_si512(v.mask + u);
       __mmask64 ok = _mm512_test_epi8_mask(msk, msk) &
@@ -267,12 +255,7 @@ MOANA_AVX512 void MinKeyAvx512(const PlanarView& v, const MatchSpec& s, uint16_t
   std::fill(key, key + v.padded_units, uint16_t{0xFFFF});
   for (int k = 0; k < v.num_samples; ++k) {
     const __m256i kv = _mm256_set1_epi8(static_cast<char>(k));
-    const uint8_t* sc = kColor ? SamplePlane(v, k, s.color) : nullptr;
-    const uint8_t* sl = kLbp ? SamplePlane(v, k, s.lbp) : nullptr;
-    const uint8_t* sg = kGrad ? SamplePlane(v, k, s.grad) : nullptr;
-    const uint8_t* oc = kColor ? ObsPlane(v, s.color) : nullptr;
-    const uint8_t* ol = kLbp ? ObsPlane(v, s.lbp) : nullptr;
-    const uint8_t* og = kGrad ? ObsPlane(v, s.grad) : nullptr;
+    const auto [sc, sl, sg, oc, ol, og] = GroupPlanesOf<kColor, kLbp, kGrad>(v, s, k);
     for (int u = 0; u < v.padded_units; u += 32) {
       const __mmask32 valid = _mm256_cmpgt_epu8_mask(
           _mm256_loadu_si256(reinterpret_cast<const __m256i*>(v.counts + u)), kv);
