@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <utility>
 
 #include "Eigen/Dense"
@@ -30,6 +31,15 @@ struct Pole {
   double height_px;
 };
 
+// The ground point (z = 0) seen at pixel `px` by the camera with inverse
+// left block `minv` and centre `c`; nullopt at or above the horizon.
+std::optional<Eigen::Vector3d> OnGround(const Eigen::Matrix3d& minv, const Eigen::Vector3d& c,
+                                        const Eigen::Vector2d& px) {
+  const Eigen::Vector3d d = minv * Eigen::Vector3d(px.x(), px.y(), 1);
+  if (!(d.z() < 0)) return std::nullopt;
+  return c + (-c.z() / d.z()) * d;
+}
+
 // Head-row residuals (predicted - observed) / box height, for a model
 // camera; kInvalidResidual where the foot is above the horizon.
 std::vector<double> HeadResiduals(const Matrix34d& p, const std::vector<Pole>& poles,
@@ -38,10 +48,9 @@ std::vector<double> HeadResiduals(const Matrix34d& p, const std::vector<Pole>& p
   const Eigen::Matrix3d minv = p.leftCols<3>().inverse();
   const Eigen::Vector3d c = -minv * p.col(3);
   for (size_t i = 0; i < poles.size(); ++i) {
-    const Eigen::Vector3d d = minv * Eigen::Vector3d(poles[i].foot.x(), poles[i].foot.y(), 1);
-    if (!(d.z() < 0)) continue;
-    const Eigen::Vector3d g = c + (-c.z() / d.z()) * d;
-    const Eigen::Vector3d x = p.leftCols<3>() * (g + Eigen::Vector3d(0, 0, person_height_m)) + p.col(3);
+    const std::optional<Eigen::Vector3d> g = OnGround(minv, c, poles[i].foot);
+    if (!g) continue;
+    const Eigen::Vector3d x = p.leftCols<3>() * (*g + Eigen::Vector3d(0, 0, person_height_m)) + p.col(3);
     if (!(x.z() > 0)) continue;
     r[i] = (x.y() / x.z() - poles[i].head.y()) / poles[i].height_px;
   }
@@ -54,10 +63,9 @@ std::vector<double> MeasuredHeights(const Matrix34d& p, const std::vector<Pole>&
   const Eigen::Matrix3d minv = p.leftCols<3>().inverse();
   const Eigen::Vector3d c = -minv * p.col(3);
   for (size_t i = 0; i < poles.size(); ++i) {
-    const Eigen::Vector3d d = minv * Eigen::Vector3d(poles[i].foot.x(), poles[i].foot.y(), 1);
-    if (!(d.z() < 0)) continue;
-    const Eigen::Vector3d g = c + (-c.z() / d.z()) * d;
-    const Eigen::Vector3d base = p.leftCols<3>() * g + p.col(3);
+    const std::optional<Eigen::Vector3d> g = OnGround(minv, c, poles[i].foot);
+    if (!g) continue;
+    const Eigen::Vector3d base = p.leftCols<3>() * *g + p.col(3);
     const double a = base.y(), cc = base.z(), b = p(1, 2), dd = p(2, 2);
     const double v = poles[i].head.y();
     const double den = v * dd - b;
