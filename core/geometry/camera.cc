@@ -1,5 +1,6 @@
 #include "core/geometry/camera.h"
 
+#include <array>
 #include <cmath>
 #include <fstream>
 #include <sstream>
@@ -305,19 +306,40 @@ absl::StatusOr<BoxGeometry> MeasureBox(const Camera& camera, const Box& box) {
   return g;
 }
 
-absl::StatusOr<Eigen::Matrix4d> MeasureBoxCovariance(const Camera& camera, const Box& box,
-                                                     const BoxPixelNoise& noise) {
-  const std::pair<const char*, double> sigmas[4] = {{"foot_x_px", noise.foot_x_px},
-                                                    {"foot_y_px", noise.foot_y_px},
-                                                    {"head_y_px", noise.head_y_px},
-                                                    {"width_px", noise.width_px}};
-  for (const auto& [name, v] : sigmas) {
+namespace {
+
+// The noise components with their names, in the covariance's column order.
+std::array<std::pair<const char*, double>, 4> NoiseSigmas(const BoxPixelNoise& noise) {
+  return {{{"foot_x_px", noise.foot_x_px},
+           {"foot_y_px", noise.foot_y_px},
+           {"head_y_px", noise.head_y_px},
+           {"width_px", noise.width_px}}};
+}
+
+absl::Status CheckPixelNoise(const BoxPixelNoise& noise) {
+  for (const auto& [name, v] : NoiseSigmas(noise)) {
     if (!(v >= 0) || !std::isfinite(v)) {
       return absl::InvalidArgumentError(
           absl::StrCat("box pixel noise ", name, " must be >= 0, got ", FormatNumber(v)));
     }
   }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::StatusOr<Eigen::Matrix4d> MeasureBoxCovariance(const Camera& camera, const Box& box,
+                                                     const BoxPixelNoise& noise) {
+  MOANA_RETURN_IF_ERROR(CheckPixelNoise(noise));
   MOANA_ASSIGN_OR_RETURN(const BoxGeometry g0, MeasureBox(camera, box));
+  return MeasureBoxCovariance(camera, box, noise, g0);
+}
+
+absl::StatusOr<Eigen::Matrix4d> MeasureBoxCovariance(const Camera& camera, const Box& box,
+                                                     const BoxPixelNoise& noise,
+                                                     const BoxGeometry& g0) {
+  MOANA_RETURN_IF_ERROR(CheckPixelNoise(noise));
+  const auto sigmas = NoiseSigmas(noise);
   auto as_vector = [](const BoxGeometry& g) {
     return Eigen::Vector4d(g.foot_m.x(), g.foot_m.y(), g.width_m, g.height_m);
   };

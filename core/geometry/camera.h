@@ -103,6 +103,10 @@ struct BoxPixelNoise {
 // sides of a perturbation; negative or non-finite noise.
 absl::StatusOr<Eigen::Matrix4d> MeasureBoxCovariance(const Camera& camera, const Box& box,
                                                      const BoxPixelNoise& noise);
+// The same for a box whose MeasureBox(camera, box) the caller already has.
+absl::StatusOr<Eigen::Matrix4d> MeasureBoxCovariance(const Camera& camera, const Box& box,
+                                                     const BoxPixelNoise& noise,
+                                                     const BoxGeometry& measured);
 
 // Loads a camera file, recognising its format from its content. Errors name
 // the file (and the element or line): NOT_FOUND, INVALID_ARGUMENT for a

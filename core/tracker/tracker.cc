@@ -290,7 +290,11 @@ void MoanaTracker::Measure(const FrameInput& frame, std::vector<Obs>& obs) {
       if (!obs[j].valid) continue;
       const Box& b = frame.detections[j].box;
       const double s = options_.pixel_noise_frac * b.height;
-      absl::StatusOr<Eigen::Matrix4d> r = MeasureBoxCovariance(*camera_, b, {s, s, s, s});
+      // The box's own measurement is the one Measure() made above.
+      const Obs& o = obs[j];
+      const BoxGeometry measured{o.p, o.depth, o.height, o.width};
+      absl::StatusOr<Eigen::Matrix4d> r =
+          MeasureBoxCovariance(*camera_, b, {s, s, s, s}, measured);
       // A box that cannot be measured one sigma either side (at the horizon)
       // keeps the isotropic noise.
       if (r.ok() && r->allFinite() && r->topLeftCorner<2, 2>().determinant() > 0) {
