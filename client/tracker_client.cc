@@ -57,6 +57,15 @@ v1::TrackerOptions TrackerOptionsToProto(const core::TrackerOptions& o) {
   p.set_nms_iou(o.nms_iou);
   p.set_reid_max_gap_s(o.reid_max_gap_s);
   p.set_coast_s(o.coast_s);
+  p.set_pixel_noise_frac(o.pixel_noise_frac);
+  p.set_anisotropic_gate(o.anisotropic_gate);
+  p.set_camera_noise_filter(o.camera_noise_filter);
+  p.set_camera_noise_output(o.camera_noise_output);
+  p.set_min_score_quantile(o.min_score_quantile);
+  p.set_birth_score_quantile(o.birth_score_quantile);
+  p.set_score_window(o.score_window);
+  p.set_check_camera(o.check_camera);
+  p.set_two_stage_association(o.two_stage_association);
   p.set_occlusion_policy(o.occlusion_policy == core::TrackerOptions::OcclusionPolicy::kCoast
                              ? v1::TrackerOptions::OCCLUSION_POLICY_COAST
                              : v1::TrackerOptions::OCCLUSION_POLICY_LOSE);

@@ -32,6 +32,15 @@ absl::Status ApplyProtoTrackerOptions(const v1::TrackerOptions& p, core::Tracker
   MOANA_COPY_(p, *o, nms_iou);
   MOANA_COPY_(p, *o, reid_max_gap_s);
   MOANA_COPY_(p, *o, coast_s);
+  MOANA_COPY_(p, *o, pixel_noise_frac);
+  MOANA_COPY_(p, *o, anisotropic_gate);
+  MOANA_COPY_(p, *o, camera_noise_filter);
+  MOANA_COPY_(p, *o, camera_noise_output);
+  MOANA_COPY_(p, *o, min_score_quantile);
+  MOANA_COPY_(p, *o, birth_score_quantile);
+  MOANA_COPY_(p, *o, score_window);
+  MOANA_COPY_(p, *o, check_camera);
+  MOANA_COPY_(p, *o, two_stage_association);
   switch (p.occlusion_policy()) {
     case v1::TrackerOptions::OCCLUSION_POLICY_UNSPECIFIED:
       break;

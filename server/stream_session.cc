@@ -83,7 +83,15 @@ StreamSession::StreamSession(StreamRecord record, std::unique_ptr<core::Tracker>
       has_camera_(has_camera),
       max_frame_bytes_(max_frame_bytes),
       max_detections_(max_detections),
-      tracker_(std::move(tracker)) {}
+      tracker_(std::move(tracker)) {
+  stats_ = tracker_->Stats();
+  camera_ = tracker_->camera_status();
+}
+
+std::string StreamSession::camera_state() const {
+  std::lock_guard<std::mutex> lock(stats_mu_);
+  return core::CameraStateName(camera_.state);
+}
 
 int64_t StreamSession::last_frame_index() const {
   std::lock_guard<std::mutex> lock(stats_mu_);
@@ -198,7 +206,10 @@ absl::Status StreamSession::ProcessFrame(const v1::Frame& frame, v1::FrameResult
                                                                ": ", r.status().message())));
   }
   reply->set_frame_index(frame.frame_index());
-  StepToProto(*r, frame.frame_index(), has_camera_, reply);
+  const core::CameraStatus camera = tracker_->camera_status();
+  const bool metric =
+      camera.state == core::CameraState::kInUse || camera.state == core::CameraState::kChecking;
+  StepToProto(*r, frame.frame_index(), metric, reply);
   {
     std::lock_guard<std::mutex> lock(stats_mu_);
     last_frame_index_ = frame.frame_index();
@@ -206,6 +217,7 @@ absl::Status StreamSession::ProcessFrame(const v1::Frame& frame, v1::FrameResult
     has_timestamp_ = true;
     ++frames_;
     stats_ = tracker_->Stats();
+    camera_ = camera;
   }
   *step = std::move(*r);
   return absl::OkStatus();
@@ -229,6 +241,14 @@ v1::StreamInfo StreamSession::Info() const {
   info.set_active_targets(stats_.active_targets);
   info.set_lost_targets(stats_.lost_targets);
   info.set_confirmed_total(stats_.confirmed_total);
+  info.set_camera_state(core::CameraStateName(camera_.state));
+  info.set_camera_note(camera_.reason);
+  info.set_camera_dropped_at_frame(camera_.dropped_at_frame);
+  info.set_detections(stats_.detections);
+  info.set_rejected_score(stats_.rejected_score);
+  info.set_rejected_geometry(stats_.rejected_geometry);
+  info.set_rejected_duplicate(stats_.rejected_duplicate);
+  info.set_warning(core::QuietStreamWarning(stats_));
   return info;
 }
 

@@ -64,6 +64,8 @@ class StreamSession {
   const std::string& id() const { return record_.stream_id; }
   const std::string& site() const { return record_.site; }
   bool has_camera() const { return has_camera_; }
+  // The tracker's camera state now ("none", "checking", "in use", "dropped").
+  std::string camera_state() const;
 
   // Validates, decodes and tracks one frame, filling `reply` (frame_index,
   // outcomes, events, points) and `step`. On a non-OK return nothing was
@@ -109,6 +111,7 @@ class StreamSession {
   int64_t steps_since_snapshot_ = 0;
   int64_t last_snapshot_frame_ = 0;  // frame of the newest stored snapshot (0: none)
   core::TrackerStats stats_;
+  core::CameraStatus camera_;
 
   // Guarded by the registry's mutex.
   bool attached_ = false;

@@ -196,6 +196,7 @@ class TrackReactor final : public grpc::ServerBidiReactor<v1::TrackRequest, v1::
       opened->set_last_frame_index(a->session->last_frame_index());
       opened->set_last_timestamp_us(a->session->last_timestamp_us());
       opened->set_has_camera(a->session->has_camera());
+      opened->set_camera_state(a->session->camera_state());
       return;
     }
     if (request_.has_open()) {

@@ -41,8 +41,17 @@ std::string TrackerFlagsHelp() {
          "  --tau-f T        feature distance threshold tau_f for all groups (30)\n"
          "  --n-seconds S    appearance memory n in seconds (3)\n"
          "  --eta-d X        depth step eta_D (1/30)   --c-d X  constant c_D (1)\n"
-         "  --min-score X    ignore detections scoring lower (no limit)\n"
-         "  --birth-score X  only detections scoring at least X start targets (no limit)\n"
+         "  --min-score-q Q  ignore detections below this quantile of the stream's recent\n"
+         "                   scores (any detector's scale; 0 = off)\n"
+         "  --birth-score-q Q only detections at or above this quantile start targets\n"
+         "  --score-window N recent scores the quantiles are taken over (1000)\n"
+         "  --min-score X    absolute limit on top of the quantile, in the detector's own\n"
+         "                   scale (default: no limit)\n"
+         "  --birth-score X  absolute birth limit on top of the quantile (default: no limit)\n"
+         "  --stages S       one | two: weak boxes (below the birth limit) matched only to\n"
+         "                   the targets the strong ones left\n"
+         "  --camera-check C on (default: a camera whose measurements of the first\n"
+         "                   detections are not people's is dropped for 2D) | off\n"
          "  --confirm K      observations before a new target is confirmed (3)\n"
          "  --max-lost S     seconds a lost target waits for re-identification (6)\n"
          "  --visibility V   serious-occlusion threshold on visible fraction (0.5)\n"
@@ -116,6 +125,15 @@ absl::Status ApplyTrackerFlags(common::Args& args, core::TrackerOptions& o) {
   MOANA_ASSIGN_OR_RETURN(o.c_d, args.GetDouble("c-d", o.c_d));
   MOANA_ASSIGN_OR_RETURN(o.min_score, args.GetDouble("min-score", o.min_score));
   MOANA_ASSIGN_OR_RETURN(o.birth_min_score, args.GetDouble("birth-score", o.birth_min_score));
+  MOANA_ASSIGN_OR_RETURN(o.min_score_quantile, args.GetDouble("min-score-q", o.min_score_quantile));
+  MOANA_ASSIGN_OR_RETURN(o.birth_score_quantile,
+                         args.GetDouble("birth-score-q", o.birth_score_quantile));
+  MOANA_ASSIGN_OR_RETURN(int64_t window, args.GetInt("score-window", o.score_window));
+  if (window < 1 || window > 1000000) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("flag --score-window: ", window, " is not in [1, 1000000]"));
+  }
+  o.score_window = static_cast<int>(window);
   MOANA_ASSIGN_OR_RETURN(int64_t confirm, args.GetInt("confirm", o.confirm_hits));
   o.confirm_hits = static_cast<int>(confirm);
   MOANA_ASSIGN_OR_RETURN(o.max_lost_s, args.GetDouble("max-lost", o.max_lost_s));
@@ -135,7 +153,9 @@ absl::Status ApplyTrackerFlags(common::Args& args, core::TrackerOptions& o) {
   };
   for (const Choice& c : {Choice{"gate", "euclid", "camera", &o.anisotropic_gate},
                           Choice{"filter-noise", "iso", "camera", &o.camera_noise_filter},
-                          Choice{"ground-out", "kf", "camera", &o.camera_noise_output}}) {
+                          Choice{"ground-out", "kf", "camera", &o.camera_noise_output},
+                          Choice{"camera-check", "off", "on", &o.check_camera},
+                          Choice{"stages", "one", "two", &o.two_stage_association}}) {
     if (!args.Has(c.flag)) continue;
     const std::string v = args.GetString(c.flag, "");
     if (v == c.off) {
@@ -212,12 +232,21 @@ absl::StatusOr<std::shared_ptr<const core::Camera>> ChooseCamera(const core::Seq
   // detections of the first 30 seconds: people as vertical poles of an
   // average height. The world frame is then the camera's own (origin below
   // it), not the benchmark's.
+  // "Confident" is the upper half of those detections' own scores: no
+  // detector's scale is assumed.
   std::vector<core::Box> poles;
   const double horizon_s = 30.0;
+  std::vector<const core::MotRow*> early;
   for (const core::MotRow& r : seq.detections) {
-    if (r.conf >= core::TrackerOptions().birth_min_score &&
-        (r.frame - 1) / seq.info.frame_rate <= horizon_s) {
-      poles.push_back(r.box);
+    if ((r.frame - 1) / seq.info.frame_rate <= horizon_s) early.push_back(&r);
+  }
+  if (!early.empty()) {
+    std::vector<double> scores;
+    for (const core::MotRow* r : early) scores.push_back(r->conf);
+    std::nth_element(scores.begin(), scores.begin() + scores.size() / 2, scores.end());
+    const double median = scores[scores.size() / 2];
+    for (const core::MotRow* r : early) {
+      if (r->conf >= median) poles.push_back(r->box);
     }
   }
   core::SelfCalibrationOptions self_options;
@@ -301,10 +330,14 @@ absl::StatusOr<OfflineRun> TrackFrames(const core::Sequence& seq,
     bar.Advance();
   }
   run.stats = tracker->Stats();
+  run.camera = tracker->camera_status();
   tracker->Finish();
   bar.Finish();
   run.frames = seq.info.seq_length;
-  run.rows = PointsToRows(std::move(points), camera != nullptr);
+  // After a dropped camera the points are 2D: no ground columns at all.
+  const bool metric = run.camera.state == core::CameraState::kInUse ||
+                      run.camera.state == core::CameraState::kChecking;
+  run.rows = PointsToRows(std::move(points), metric);
   return run;
 }
 
@@ -336,21 +369,23 @@ int RunTrackCommand(int argc, const char* const* argv) {
   absl::Status st = args.Parse(argc, argv, {"hist", "no-images", "quiet", "help"});
   if (args.GetBool("help") || (st.ok() && args.positionals().size() != 1)) {
     std::fprintf(stderr,
-                 "usage: moana track SEQ_DIR -o RESULT.txt [--calib FILE|det|self|none] [options]\n"
+                 "usage: moana track SEQ_DIR -o RESULT.txt [--calib FILE|det|self|none] [--det FILE] [options]\n"
                  "  --calib          camera: a file; det (fit to det.txt world columns); self\n"
                  "                   (self-calibrate from detections); none (2D). Default: the\n"
                  "                   file in SEQ/calib/, else det, else self, else none\n"
+                 "  --det FILE       detections to track instead of SEQ_DIR/det/det.txt\n"
                  "  --no-images      motion-only from det.txt alone (automatic without img1/)\n"
                  "  --quiet          no progress display\n%s",
                  TrackerFlagsHelp().c_str());
     return args.GetBool("help") ? 0 : 2;
   }
   core::TrackerOptions options = core::TrackerOptions::Tuned();
-  std::string calib, output;
+  std::string calib, output, det_file;
   bool no_images = false, quiet = false;
   if (st.ok()) st = ApplyTrackerFlags(args, options);
   if (st.ok()) {
     calib = args.GetString("calib", "");
+    det_file = args.GetString("det", "");
     output = args.GetString("output", "");
     no_images = args.GetBool("no-images");
     quiet = args.GetBool("quiet");
@@ -359,6 +394,15 @@ int RunTrackCommand(int argc, const char* const* argv) {
   if (st.ok() && output.empty()) st = absl::InvalidArgumentError("missing -o RESULT.txt");
   absl::StatusOr<core::Sequence> seq =
       st.ok() ? core::LoadSequence(args.positionals()[0]) : absl::StatusOr<core::Sequence>(st);
+  if (seq.ok() && !det_file.empty()) {
+    absl::StatusOr<std::vector<core::MotRow>> dets =
+        core::ReadMotFile(det_file, core::MotFileKind::kDetections, seq->info.seq_length);
+    if (dets.ok()) {
+      seq->detections = *std::move(dets);
+    } else {
+      seq = dets.status();
+    }
+  }
   if (!seq.ok()) {
     std::fprintf(stderr, "moana track: %s\n", std::string(seq.status().message()).c_str());
     return 2;
@@ -389,6 +433,19 @@ int RunTrackCommand(int argc, const char* const* argv) {
   if (!st.ok()) {
     std::fprintf(stderr, "moana track: %s\n", std::string(st.message()).c_str());
     return 1;
+  }
+  if (run->camera.state == core::CameraState::kDropped) {
+    std::fprintf(stderr,
+                 "moana track: WARNING: the camera was dropped at frame %lld and the rest "
+                 "tracked in 2D (no ground columns written): %s\n",
+                 static_cast<long long>(run->camera.dropped_at_frame),
+                 run->camera.reason.c_str());
+  } else if (!run->camera.reason.empty()) {
+    std::fprintf(stderr, "moana track: %s\n", run->camera.reason.c_str());
+  }
+  const std::string warning = core::QuietStreamWarning(run->stats);
+  if (!warning.empty()) {
+    std::fprintf(stderr, "moana track: WARNING: %s\n", warning.c_str());
   }
   std::fprintf(stderr,
                "moana track: wrote %zu rows (%lld tracks) to %s; tracker %.1f fps (%.3f s), "

@@ -43,6 +43,7 @@ struct OfflineRun {
   core::TrackerStats stats;        // at the end of the sequence, before Finish
   int64_t peak_targets = 0;        // most live targets (active + lost + tentative)
   size_t peak_appearance_bytes = 0;
+  core::CameraStatus camera;       // what became of the camera (checked, dropped, ...)
 };
 
 // Gives the decoded frame `f` (1-based), or null for none (motion-only), or

@@ -12,12 +12,42 @@
 #include "Eigen/Cholesky"
 #include "Eigen/LU"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "core/common/logging.h"
 #include "core/common/random.h"
 #include "core/common/status_macros.h"
 #include "core/common/assignment.h"
+#include "core/tracker/score_gate.h"
 
 namespace moana::core {
+
+const char* CameraStateName(CameraState state) {
+  switch (state) {
+    case CameraState::kNone:
+      return "none";
+    case CameraState::kChecking:
+      return "checking";
+    case CameraState::kInUse:
+      return "in use";
+    case CameraState::kDropped:
+      return "dropped";
+  }
+  return "unknown";
+}
+
+std::string QuietStreamWarning(const TrackerStats& s, int64_t min_detections) {
+  if (s.detections < std::max<int64_t>(1, min_detections) || s.confirmed_total > 0) return "";
+  const double n = static_cast<double>(s.detections);
+  const int64_t rest = s.detections - s.rejected_score - s.rejected_geometry - s.rejected_duplicate;
+  return absl::StrFormat(
+      "%d detections received and not one track confirmed: %.0f %% were below the score "
+      "limits, %.0f %% could not be measured by the camera or had an implausible size, "
+      "%.0f %% were duplicates, and the other %.0f %% never matched in enough consecutive "
+      "frames. Check the score limits (--min-score, --birth-score, the quantiles), the "
+      "camera (--calib none tracks in 2D) and the frame rate",
+      s.detections, 100 * s.rejected_score / n, 100 * s.rejected_geometry / n,
+      100 * s.rejected_duplicate / n, 100 * rest / n);
+}
 
 absl::Status TrackerOptions::Validate() const {
   auto positive = [](const char* name, double v) -> absl::Status {
@@ -78,6 +108,21 @@ absl::Status TrackerOptions::Validate() const {
         absl::StrCat("tracker.max_targets must be >= 1, got ", max_targets));
   }
   if (std::isnan(min_score)) return absl::InvalidArgumentError("tracker.min_score is NaN");
+  if (std::isnan(birth_min_score)) {
+    return absl::InvalidArgumentError("tracker.birth_min_score is NaN");
+  }
+  for (const auto& [name, q] : {std::pair<const char*, double>{"min_score_quantile",
+                                                                min_score_quantile},
+                                {"birth_score_quantile", birth_score_quantile}}) {
+    if (!(q >= 0 && q < 1)) {
+      return absl::InvalidArgumentError(absl::StrCat("tracker.", name, " must be in [0, 1), got ", q));
+    }
+  }
+  if (score_window < 1 || score_window > 1000000) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("tracker.score_window must be in [1, 1000000], got ", score_window));
+  }
+  if (check_camera) MOANA_RETURN_IF_ERROR(camera_check.Validate());
   MOANA_RETURN_IF_ERROR(kalman.Validate());
   if (use_appearance) {
     AppearanceOptions a = appearance;
@@ -110,6 +155,7 @@ int TrackerOptions::SamplesPerCell() const {
 namespace {
 
 constexpr double kMinDistanceM = 0.05;  // keeps 1/distance finite
+constexpr double kDepth2dM = 10.0;      // the depth every observation has in 2D mode
 constexpr double kSimilarityFloor = 1e-3;
 
 enum class TargetState { kTentative, kActive, kLost };
@@ -156,10 +202,20 @@ double AssociationDistance(const Eigen::Vector2d& delta, const Eigen::Matrix2d* 
   return std::sqrt(delta.dot(shape->ldlt().solve(delta))) * std::sqrt(std::sqrt(det));
 }
 
+class SnapshotReader;
+
 class MoanaTracker final : public Tracker {
  public:
   MoanaTracker(const TrackerOptions& options, std::shared_ptr<const Camera> camera)
-      : options_(options), camera_(std::move(camera)), rng_(options.seed) {
+      : options_(options),
+        camera_(std::move(camera)),
+        rng_(options.seed),
+        properties_(options.properties),
+        score_gate_(options.score_window),
+        camera_check_(options.camera_check) {
+    if (camera_ != nullptr) {
+      camera_status_.state = options_.check_camera ? CameraState::kChecking : CameraState::kInUse;
+    }
     appearance_options_ = options_.appearance;
     appearance_options_.samples = options_.SamplesPerCell();
     if (options_.use_appearance) extractor_.emplace(appearance_options_);
@@ -168,13 +224,19 @@ class MoanaTracker final : public Tracker {
   absl::StatusOr<StepResult> Step(const FrameInput& frame) override;
   StepResult Finish() override;
   TrackerStats Stats() const override;
+  CameraStatus camera_status() const override { return camera_status_; }
   const TrackerOptions& options() const override { return options_; }
   std::string Snapshot() const override;
   int64_t last_frame_index() const override { return started_ ? last_frame_ : 0; }
   absl::Status LoadSnapshot(absl::string_view bytes);
+  absl::Status LoadVersion3State(SnapshotReader& r);
 
  private:
   absl::Status ValidateFrame(const FrameInput& frame) const;
+  void GateScores(const FrameInput& frame);
+  void SetPixelScale(const FrameInput& frame);
+  void CheckCamera(const FrameInput& frame);
+  void DropCamera(const FrameInput& frame);
   void Measure(const FrameInput& frame, std::vector<Obs>& obs);
   void ComputeVisibility(const FrameInput& frame, std::vector<Obs>& obs) const;
   double Distance(const Eigen::Vector2d& prediction, const Obs& o) const;
@@ -201,6 +263,13 @@ class MoanaTracker final : public Tracker {
   bool started_ = false;
   double pixel_scale_ = 0;  // 2D mode: pseudo-metres per pixel
   TrackerStats stats_;
+  ScoreGate score_gate_;
+  // This frame's score limits (the options' quantiles of the gate's window,
+  // and the absolute limits).
+  double min_score_now_ = -std::numeric_limits<double>::infinity();
+  double birth_score_now_ = -std::numeric_limits<double>::infinity();
+  CameraCheck camera_check_;
+  CameraStatus camera_status_;
 };
 
 absl::Status MoanaTracker::ValidateFrame(const FrameInput& frame) const {
@@ -236,31 +305,99 @@ absl::Status MoanaTracker::ValidateFrame(const FrameInput& frame) const {
   return absl::OkStatus();
 }
 
-void MoanaTracker::Measure(const FrameInput& frame, std::vector<Obs>& obs) {
-  if (camera_ == nullptr && pixel_scale_ == 0 && !frame.detections.empty()) {
-    std::vector<double> heights;
-    for (const Detection& d : frame.detections) heights.push_back(d.box.height);
-    std::nth_element(heights.begin(), heights.begin() + heights.size() / 2, heights.end());
-    pixel_scale_ = options_.assumed_person_height_m / heights[heights.size() / 2];
+void MoanaTracker::GateScores(const FrameInput& frame) {
+  std::vector<double> scores;
+  scores.reserve(frame.detections.size());
+  for (const Detection& d : frame.detections) scores.push_back(d.score);
+  score_gate_.Add(scores);
+  auto limit = [&](double quantile, double absolute) {
+    return quantile > 0 ? std::max(absolute, score_gate_.Quantile(quantile)) : absolute;
+  };
+  min_score_now_ = limit(options_.min_score_quantile, options_.min_score);
+  birth_score_now_ = limit(options_.birth_score_quantile, options_.birth_min_score);
+  stats_.detections += static_cast<int64_t>(frame.detections.size());
+}
+
+void MoanaTracker::CheckCamera(const FrameInput& frame) {
+  if (camera_ == nullptr || camera_status_.state != CameraState::kChecking) return;
+  for (const Detection& d : frame.detections) {
+    if (d.score >= min_score_now_) camera_check_.Add(*camera_, d.box);
   }
+  switch (camera_check_.state()) {
+    case CameraCheck::State::kPending:
+      return;
+    case CameraCheck::State::kUsable:
+      camera_status_.state = CameraState::kInUse;
+      camera_status_.reason = camera_check_.reason();
+      return;
+    case CameraCheck::State::kUnusable:
+      MOANA_LOG(WARNING) << "frame " << frame.frame_index << ": " << camera_check_.reason()
+                         << "; tracking in 2D from now on";
+      DropCamera(frame);
+      return;
+  }
+}
+
+void MoanaTracker::DropCamera(const FrameInput& frame) {
+  camera_status_ = {CameraState::kDropped, camera_check_.reason(), frame.frame_index};
+  camera_.reset();
+  pixel_scale_ = 0;
+  SetPixelScale(frame);
+  // The targets' states were in metres: restart each filter from its last
+  // box in the 2D frame (identities and appearance models stay), and forget
+  // the sizes learnt in metres.
+  properties_ = PropertyModel(options_.properties);
+  const double wd = kDepth2dM * options_.eta_d + options_.c_d;
+  for (Target& t : targets_) {
+    KalmanMeasurement z;
+    z << t.last_box.foot_x() * pixel_scale_, t.last_box.foot_y() * pixel_scale_,
+        t.last_box.width * pixel_scale_, t.last_box.height * pixel_scale_;
+    t.kf = GroundKalmanFilter(options_.kalman);
+    t.kf.Initialize(z, t.kf.IsotropicNoise(options_.position_sigma_m * wd));
+    t.output_kf = t.kf;
+    t.last_ground = z.head<2>();
+  }
+}
+
+void MoanaTracker::SetPixelScale(const FrameInput& frame) {
+  if (camera_ != nullptr || pixel_scale_ != 0 || frame.detections.empty()) return;
+  std::vector<double> heights;
+  for (const Detection& d : frame.detections) heights.push_back(d.box.height);
+  std::nth_element(heights.begin(), heights.begin() + heights.size() / 2, heights.end());
+  pixel_scale_ = options_.assumed_person_height_m / heights[heights.size() / 2];
+}
+
+void MoanaTracker::Measure(const FrameInput& frame, std::vector<Obs>& obs) {
+  GateScores(frame);
+  CheckCamera(frame);
+  SetPixelScale(frame);
   for (size_t j = 0; j < frame.detections.size(); ++j) {
     const Detection& d = frame.detections[j];
     Obs& o = obs[j];
-    if (d.score < options_.min_score) continue;
+    if (d.score < min_score_now_) {
+      ++stats_.rejected_score;
+      continue;
+    }
     if (camera_ != nullptr) {
       absl::StatusOr<BoxGeometry> g = MeasureBox(*camera_, d.box);
-      if (!g.ok() || !std::isfinite(g->height_m) || g->height_m <= 0) continue;
+      if (!g.ok() || !std::isfinite(g->height_m) || g->height_m <= 0) {
+        ++stats_.rejected_geometry;
+        continue;
+      }
       o.p = g->foot_m;
       o.depth = g->depth_m;
       o.width = g->width_m;
       o.height = g->height_m;
     } else {
       o.p = Eigen::Vector2d(d.box.foot_x(), d.box.foot_y()) * pixel_scale_;
-      o.depth = 10.0;
+      o.depth = kDepth2dM;
       o.width = d.box.width * pixel_scale_;
       o.height = d.box.height * pixel_scale_;
     }
-    if (options_.property_model && !properties_.AcceptsSize(o.width, o.height)) continue;
+    if (options_.property_model && !properties_.AcceptsSize(o.width, o.height)) {
+      ++stats_.rejected_geometry;
+      continue;
+    }
     o.wd = o.depth * options_.eta_d + options_.c_d;  // eq. 6
     o.valid = true;
   }
@@ -279,6 +416,7 @@ void MoanaTracker::Measure(const FrameInput& frame, std::vector<Obs>& obs) {
         if (obs[order[b]].valid && Iou(frame.detections[order[a]].box,
                                        frame.detections[order[b]].box) > options_.nms_iou) {
           obs[order[b]].valid = false;
+          ++stats_.rejected_duplicate;
         }
       }
     }
@@ -323,7 +461,7 @@ void MoanaTracker::ComputeVisibility(const FrameInput& frame, std::vector<Obs>& 
     for (size_t k = 0; k < n; ++k) {
       // Weak detections (below the birth score) do not hide others: they are
       // often a second, shifted box of the same person.
-      if (k == j || !obs[k].valid || frame.detections[k].score < options_.birth_min_score) continue;
+      if (k == j || !obs[k].valid || frame.detections[k].score < birth_score_now_) continue;
       const Box& bk = frame.detections[k].box;
       const bool closer = bk.bottom() > bj.bottom() || (bk.bottom() == bj.bottom() && k < j);
       if (closer && IntersectionArea(bj, bk) > 0) obs[j].occluders.push_back(bk);
@@ -501,13 +639,18 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
   std::vector<int> obs_target(num_obs, -1);  // live index matched to each observation
   std::vector<int> target_obs(num_live, -1);
   std::vector<bool> kalman_mode(num_live, false);
-  auto match_group = [&](int begin, int end) {
-    // Candidates by eq. 5 among the group's targets and the free observations.
+  // `usable(j)`: the observations this pass may give out.
+  auto match_group = [&](int begin, int end, auto usable) {
+    // Candidates by eq. 5 among the group's unmatched targets and the free
+    // observations.
     std::vector<std::vector<int>> cand(num_obs);
     std::vector<int> times_candidate(num_live, 0);
+    const std::vector<int> matched_before = target_obs;
     for (int a = begin; a < end; ++a) {
+      if (target_obs[a] >= 0) continue;
       for (int j = 0; j < num_obs; ++j) {
-        if (obs_target[j] < 0 && obs[j].valid && dist(a, j) / obs[j].wd < options_.tau_p_m) {
+        if (obs_target[j] < 0 && obs[j].valid && usable(j) &&
+            dist(a, j) / obs[j].wd < options_.tau_p_m) {
           cand[j].push_back(a);
           ++times_candidate[a];
         }
@@ -555,11 +698,24 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
     if (any) solve(cost);
     for (int a = begin; a < end; ++a) {
       const int j = target_obs[a];
-      if (j >= 0) kalman_mode[a] = cand[j].size() == 1 && times_candidate[a] == 1;
+      if (j >= 0 && matched_before[a] < 0) {
+        kalman_mode[a] = cand[j].size() == 1 && times_candidate[a] == 1;
+      }
     }
   };
-  match_group(0, num_active);
-  match_group(num_active, num_live);
+  auto any_obs = [](int) { return true; };
+  if (options_.two_stage_association) {
+    // ByteTrack's order: boxes that could start a target first, then the
+    // weak ones for the targets still unmatched.
+    auto strong = [&](int j) { return frame.detections[j].score >= birth_score_now_; };
+    auto weak = [&](int j) { return frame.detections[j].score < birth_score_now_; };
+    match_group(0, num_active, strong);
+    match_group(0, num_active, weak);
+    match_group(num_active, num_live, any_obs);
+  } else {
+    match_group(0, num_active, any_obs);
+    match_group(num_active, num_live, any_obs);
+  }
 
   std::vector<bool> remove(targets_.size(), false);
   for (int a = 0; a < num_live; ++a) {
@@ -671,7 +827,7 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
   for (size_t e = 0; e < entering.size(); ++e) {
     if (taken[e]) continue;
     const int j = entering[e];
-    if (frame.detections[j].score < options_.birth_min_score) {
+    if (frame.detections[j].score < birth_score_now_) {
       result.detections[j] = {0, DetectionStatus::kRejected};
       continue;
     }
@@ -787,8 +943,9 @@ class SnapshotReader {
 };
 
 constexpr char kSnapshotMagic[4] = {'M', 'O', 'T', 'S'};
-// Version 2 added each target's output filter (camera_noise_output).
-constexpr uint32_t kSnapshotVersion = 2;
+// Version 2 added each target's output filter (camera_noise_output);
+// version 3 the score gate, the camera check and the rejection counters.
+constexpr uint32_t kSnapshotVersion = 3;
 
 void PutPoint(SnapshotWriter& w, const TrackPoint& p) {
   w.Put(p.track_id);
@@ -852,7 +1009,71 @@ std::string MoanaTracker::Snapshot() const {
     w.Put<uint64_t>(t.pending.size());
     for (const TrackPoint& p : t.pending) PutPoint(w, p);
   }
+  // Version 3.
+  w.Put(stats_.detections);
+  w.Put(stats_.rejected_score);
+  w.Put(stats_.rejected_geometry);
+  w.Put(stats_.rejected_duplicate);
+  const std::vector<double> recent = score_gate_.Recent();
+  w.Put<uint64_t>(recent.size());
+  for (double s : recent) w.Put(s);
+  w.Put<int32_t>(static_cast<int32_t>(camera_status_.state));
+  w.PutBytes(camera_status_.reason);
+  w.Put(camera_status_.dropped_at_frame);
+  const CameraCheck::Saved check = camera_check_.Save();
+  for (int v : {check.state, check.seen, check.measured, check.behind_or_above, check.plausible}) {
+    w.Put<int32_t>(v);
+  }
+  w.Put<uint64_t>(check.heights.size());
+  for (double h : check.heights) w.Put(h);
+  w.PutBytes(check.reason);
   return w.Take();
+}
+
+absl::Status MoanaTracker::LoadVersion3State(SnapshotReader& r) {
+  auto bad = [](const char* what) {
+    return absl::InvalidArgumentError(absl::StrCat("tracker snapshot: ", what));
+  };
+  uint64_t n = 0;
+  if (!r.Get(stats_.detections) || !r.Get(stats_.rejected_score) ||
+      !r.Get(stats_.rejected_geometry) || !r.Get(stats_.rejected_duplicate) || !r.Get(n) ||
+      n > static_cast<uint64_t>(options_.score_window)) {
+    return bad("truncated or bad score gate");
+  }
+  std::vector<double> recent(n);
+  for (double& s : recent) {
+    if (!r.Get(s)) return bad("truncated score gate");
+  }
+  score_gate_.Restore(recent);
+  int32_t state = 0;
+  if (!r.Get(state) || state < 0 || state > 3 || !r.GetBytes(camera_status_.reason) ||
+      !r.Get(camera_status_.dropped_at_frame)) {
+    return bad("truncated or bad camera status");
+  }
+  camera_status_.state = static_cast<CameraState>(state);
+  if ((camera_status_.state == CameraState::kNone) != (camera_ == nullptr) &&
+      camera_status_.state != CameraState::kDropped) {
+    return bad("taken with a camera and restored without one, or the other way round");
+  }
+  if (camera_status_.state == CameraState::kDropped) camera_.reset();
+  CameraCheck::Saved check;
+  int32_t v[5];
+  for (int32_t& x : v) {
+    if (!r.Get(x)) return bad("truncated camera check");
+  }
+  check.state = v[0];
+  check.seen = v[1];
+  check.measured = v[2];
+  check.behind_or_above = v[3];
+  check.plausible = v[4];
+  if (!r.Get(n) || n > 1000000) return bad("bad camera check");
+  check.heights.resize(n);
+  for (double& h : check.heights) {
+    if (!r.Get(h)) return bad("truncated camera check");
+  }
+  if (!r.GetBytes(check.reason)) return bad("truncated camera check");
+  camera_check_.Load(check);
+  return absl::OkStatus();
 }
 
 absl::Status MoanaTracker::LoadSnapshot(absl::string_view bytes) {
@@ -868,7 +1089,7 @@ absl::Status MoanaTracker::LoadSnapshot(absl::string_view bytes) {
   uint32_t version = 0;
   int32_t samples = 0;
   if (!r.Get(version)) return bad("truncated header");
-  if (version != kSnapshotVersion && version != 1) {
+  if (version < 1 || version > kSnapshotVersion) {
     return absl::InvalidArgumentError(
         absl::StrCat("tracker snapshot: version ", version, " is not ", kSnapshotVersion));
   }
@@ -935,6 +1156,11 @@ absl::Status MoanaTracker::LoadSnapshot(absl::string_view bytes) {
       t.pending.push_back(pt);
     }
     targets_.push_back(std::move(t));
+  }
+  if (version >= 3) {
+    MOANA_RETURN_IF_ERROR(LoadVersion3State(r));
+  } else if (camera_ != nullptr) {
+    camera_status_.state = CameraState::kInUse;  // taken before cameras were checked
   }
   if (!r.done()) return bad("trailing bytes");
   return absl::OkStatus();

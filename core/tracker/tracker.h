@@ -25,6 +25,7 @@
 #define MOANA_CORE_TRACKER_TRACKER_H_
 
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -36,6 +37,7 @@
 #include "core/appearance/appearance_model.h"
 #include "core/common/types.h"
 #include "core/geometry/camera.h"
+#include "core/geometry/camera_check.h"
 #include "core/tracker/kalman_filter.h"
 #include "core/tracker/property_model.h"
 #include "opencv2/core.hpp"
@@ -74,13 +76,34 @@ struct TrackerOptions {
   // A new target is tentative until it has been observed this many times in
   // a row; tentative targets that miss a frame are dropped as false positives.
   int confirm_hits = 3;
-  // Detections with a lower score are ignored. The defaults suit the
-  // MOTChallenge public detections (ACF scores, about 0..120) and moana
-  // synth; a detector scoring in [0, 1] needs its own values.
-  double min_score = 15;
-  // Only detections scoring at least this start a new target; weaker ones
-  // can only continue existing targets.
-  double birth_min_score = 40;
+  // Detection scores. No detector's scale is assumed (ACF scores run about
+  // 0..120, Faster R-CNN / YOLO give probabilities, DPM and SVMs margins
+  // around 0): each score is ranked among the stream's last score_window
+  // scores (ScoreGate), and the limits are quantiles of that window. A
+  // detection below the min_score_quantile-th quantile is ignored; one below
+  // the birth_score_quantile-th may continue an existing target but does
+  // not start a new one (low-score boxes are mostly false positives or
+  // people half hidden, whose targets already exist). Any increasing
+  // rescaling of the scores gives the same tracks. 0 turns a limit off.
+  double min_score_quantile = 0.10;
+  double birth_score_quantile = 0.20;
+  int score_window = 1000;
+  // Associate the confirmed targets with the boxes at or above the birth
+  // limit first, and only then the weak boxes with the targets left (as
+  // ByteTrack does), so that a weak duplicate or a neighbour's half-hidden
+  // box cannot take a target whose own strong box is there.
+  bool two_stage_association = false;
+  // Absolute limits, on top of the quantiles, for a user who knows the
+  // detector's scale. -infinity (no limit) by default.
+  double min_score = -std::numeric_limits<double>::infinity();
+  double birth_min_score = -std::numeric_limits<double>::infinity();
+  // The camera (a file, or self-calibrated) is checked against the stream's
+  // first detections (CameraCheck: are they measurable, are they people's
+  // heights?). One that fails is dropped and the stream is tracked in 2D,
+  // with the reason in camera_status(). The frames before the decision are
+  // tracked with the camera.
+  bool check_camera = true;
+  CameraCheckOptions camera_check;
   // Ground-position measurement noise at w_D = 1 (m); scales with w_D. Used
   // when pixel_noise_frac is 0 or there is no camera.
   double position_sigma_m = 0.15;
@@ -205,6 +228,13 @@ struct StepResult {
 
 struct TrackerStats {
   int64_t frames = 0;
+  // Detections received, and those rejected before association, by cause
+  // (score below the limits, not measurable by the camera or of an
+  // implausible size, duplicate of a better box).
+  int64_t detections = 0;
+  int64_t rejected_score = 0;
+  int64_t rejected_geometry = 0;
+  int64_t rejected_duplicate = 0;
   int64_t active_targets = 0;
   int64_t lost_targets = 0;
   int64_t tentative_targets = 0;
@@ -213,6 +243,30 @@ struct TrackerStats {
   int64_t similarity_evaluations = 0;
   size_t appearance_bytes = 0;
 };
+
+// What became of the stream's camera.
+enum class CameraState {
+  kNone,      // created without one: 2D
+  kChecking,  // in use, CameraCheck not yet decided
+  kInUse,     // checked and in use: tracking on the ground plane
+  kDropped,   // failed the check: 2D from then on (reason says why)
+};
+
+struct CameraStatus {
+  CameraState state = CameraState::kNone;
+  std::string reason;  // the check's figures; empty before the decision
+  int64_t dropped_at_frame = 0;  // kDropped: the frame of the decision
+};
+
+// "none", "checking", "in use", "dropped".
+const char* CameraStateName(CameraState state);
+
+// A warning for a stream that received plenty of detections (at least
+// `min_detections`) and confirmed no track, with where the detections went
+// (score limits, camera or size, duplicates, never confirmed); empty when
+// the stream is not in that state. Such a run is a misconfiguration far more
+// often than an empty scene, and must never pass as a quiet empty result.
+std::string QuietStreamWarning(const TrackerStats& stats, int64_t min_detections = 50);
 
 class Tracker {
  public:
@@ -233,6 +287,10 @@ class Tracker {
   virtual StepResult Finish() = 0;
 
   virtual TrackerStats Stats() const = 0;
+  // Whether the trajectory points' ground_m are metres on the ground plane
+  // (kChecking, kInUse) or 2D pseudo-metres (kNone, kDropped; after a drop,
+  // the points before it were metres).
+  virtual CameraStatus camera_status() const = 0;
   virtual const TrackerOptions& options() const = 0;
 
   // The whole state (targets with their Kalman states and appearance models,
