@@ -247,6 +247,11 @@ double SynthCamera::Depth(const Eigen::Vector3d& world_m) const {
 
 SynthCamera MakeSynthCamera(int width, int height, double height_m, double tilt_deg,
                             double hfov_deg) {
+  return MakeSynthCamera(width, height, height_m, tilt_deg, hfov_deg, /*yaw_deg=*/0);
+}
+
+SynthCamera MakeSynthCamera(int width, int height, double height_m, double tilt_deg,
+                            double hfov_deg, double yaw_deg) {
   SynthCamera cam;
   cam.width = width;
   cam.height = height;
@@ -258,6 +263,13 @@ SynthCamera MakeSynthCamera(int width, int height, double height_m, double tilt_
   r << 1, 0, 0,                             //
       0, -std::sin(t), -std::cos(t),        //
       0, std::cos(t), -std::sin(t);
+  if (yaw_deg != 0) {
+    // The camera axes turn with the world rotation Rz(-yaw) (counter-clockwise
+    // seen from above is to the left); the rows of r are those axes.
+    const Eigen::Matrix3d turn = Eigen::AngleAxisd(-yaw_deg * kPi / 180.0, Eigen::Vector3d::UnitZ())
+                                     .toRotationMatrix();
+    r = (r * turn.transpose()).eval();
+  }
   cam.center = Eigen::Vector3d(0, 0, height_m);
   cam.forward = r.row(2).transpose();
   Eigen::Matrix<double, 3, 4> rt;
@@ -557,6 +569,73 @@ cv::Mat RenderBackground(const SynthCamera& cam, const SynthRegion& region, uint
         b = base_b + t;
         g = base_g + t;
         r = base_r + t;
+      }
+      row[3 * u + 0] = static_cast<uint8_t>(std::clamp(b, 0.0, 255.0));
+      row[3 * u + 1] = static_cast<uint8_t>(std::clamp(g, 0.0, 255.0));
+      row[3 * u + 2] = static_cast<uint8_t>(std::clamp(r, 0.0, 255.0));
+    }
+  }
+  return img;
+}
+
+cv::Mat RenderWorldBackground(const SynthCamera& cam, const SynthRegion& region, uint64_t seed) {
+  cv::Mat img(cam.height, cam.width, CV_8UC3);
+  const double tile_m = 0.9;
+  const double backdrop_m = region.y_max + 6.0;  // radius of the facade around the camera foot
+  const double facade_top_m = 14.0;
+  const double panel_m = 2.0, storey_m = 1.4;
+  // Pixel (u, v, 1) -> world ray direction: the inverse of K R.
+  const Eigen::Matrix3d ray = cam.projection.leftCols<3>().inverse();
+  const double ch = cam.center.z();
+  for (int v = 0; v < cam.height; ++v) {
+    uint8_t* row = img.ptr<uint8_t>(v);
+    for (int u = 0; u < cam.width; ++u) {
+      const Eigen::Vector3d d = ray * Eigen::Vector3d(u + 0.5, v + 0.5, 1);
+      double b, g, r;
+      bool ground = false;
+      double gx = 0, gy = 0;
+      if (d.z() < 0) {
+        const double t = -ch / d.z();
+        gx = t * d.x();
+        gy = t * d.y();
+        ground = std::hypot(gx, gy) < backdrop_m;
+      }
+      if (ground) {
+        const double tx = gx / tile_m, ty = gy / tile_m;
+        const int64_t ix = static_cast<int64_t>(std::floor(tx));
+        const int64_t iy = static_cast<int64_t>(std::floor(ty));
+        const double fx = tx - ix, fy = ty - iy;
+        const bool inside = region.Contains(Eigen::Vector2d(gx, gy), 1.5);
+        const double tile = 12 * HashSigned(ix, iy, seed);
+        const double fine = 7 * HashSigned(static_cast<int64_t>(std::floor(gx * 9)),
+                                           static_cast<int64_t>(std::floor(gy * 9)), seed ^ 0x55);
+        const double grain = 5 * HashSigned(static_cast<int64_t>(std::floor(gx * 40)),
+                                            static_cast<int64_t>(std::floor(gy * 40)), seed ^ 0x99);
+        const bool grout = fx < 0.05 || fy < 0.05;
+        const double t = (grout && inside ? -35 : tile) + fine + grain;
+        b = (inside ? 118 : 85) + t;
+        g = (inside ? 126 : 110) + t;
+        r = (inside ? 134 : 95) + t;
+      } else {
+        const double horiz = std::hypot(d.x(), d.y());
+        const double z = horiz > 1e-12 ? ch + backdrop_m / horiz * d.z() : facade_top_m + 1;
+        if (z > facade_top_m) {
+          const double up = std::clamp((z - facade_top_m) / (4 * facade_top_m), 0.0, 1.0);
+          b = 215 - 30 * up;
+          g = 190 - 25 * up;
+          r = 165 - 30 * up;
+        } else {
+          // Panels along the arc, windows by storey: a texture that moves
+          // with the azimuth the camera looks at.
+          const double arc = backdrop_m * std::atan2(d.x(), d.y());
+          const int64_t panel = static_cast<int64_t>(std::floor(arc / panel_m));
+          const double in_panel = arc / panel_m - panel;
+          const double shade = 0.85 + 0.15 * HashSigned(panel, 0, seed ^ 0x77);
+          const bool window = static_cast<int64_t>(std::floor(z / storey_m)) % 3 == 1 && in_panel > 0.2;
+          b = (window ? 120 : 150) * shade;
+          g = (window ? 105 : 150) * shade;
+          r = (window ? 80 : 160) * shade;
+        }
       }
       row[3 * u + 0] = static_cast<uint8_t>(std::clamp(b, 0.0, 255.0));
       row[3 * u + 1] = static_cast<uint8_t>(std::clamp(g, 0.0, 255.0));

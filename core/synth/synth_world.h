@@ -5,7 +5,7 @@
 // pixels and numbers. synth.h drives it; tests use it to render single people.
 //
 // World frame: metres, Z up, ground Z = 0. The camera stands at (0, 0, h) and
-// looks along +Y, pitched down.
+// looks along +Y, pitched down (turned by a yaw when it pans).
 //
 // Example:
 //   SynthCamera cam = MakeSynthCamera(640, 480, /*height_m=*/5, /*tilt_deg=*/30,
@@ -52,6 +52,11 @@ struct SynthCamera {
 // (SynthOptions::Validate checks them).
 SynthCamera MakeSynthCamera(int width, int height, double height_m, double tilt_deg,
                             double hfov_deg);
+// The same camera turned by `yaw_deg` about the vertical through its centre,
+// positive to the right. yaw_deg = 0 gives exactly the camera above, bit for
+// bit (static sequences must not change).
+SynthCamera MakeSynthCamera(int width, int height, double height_m, double tilt_deg,
+                            double hfov_deg, double yaw_deg);
 
 // The rectangle of ground people walk in: X in [x_min, x_max], Y in
 // [y_min, y_max] (metres).
@@ -133,6 +138,13 @@ void DrawOccluderShadow(const SynthCamera& camera, const SynthOccluder& occ, cv:
 // The textured ground (tiles, per-tile shade, value noise) and a backdrop
 // above the far edge of the region. Deterministic in `seed`.
 cv::Mat RenderBackground(const SynthCamera& camera, const SynthRegion& region, uint64_t seed);
+// The same kind of scene for a moving camera: every pixel is a function of
+// the world point it sees (ground tiles and grain out to a circular backdrop,
+// a facade on that circle, sky above), so the texture moves with the scene as
+// the camera turns. RenderBackground's facade and grain are fixed in the
+// image instead; it stays as it is so static sequences keep their bytes.
+cv::Mat RenderWorldBackground(const SynthCamera& camera, const SynthRegion& region,
+                              uint64_t seed);
 
 // A standard normal deviate (Box-Muller on two draws).
 double Gaussian(common::Rng& rng);
