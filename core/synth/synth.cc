@@ -1,12 +1,14 @@
 #include "core/synth/synth.h"
 
 #include <algorithm>
+#include <array>
 #include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <system_error>
@@ -52,7 +54,27 @@ constexpr PresetEntry kPresets[] = {
     {"occlusion", "640x480 @ 10 fps, 200 frames, long occlusions behind wide pillars"},
     {"crossing", "640x480 @ 10 fps, 200 frames, ~7 people crossing who turn back while hidden"},
     {"ci", "320x240 @ 10 fps, 60 frames, 4 people: tiny and fast, for tests"},
+    {"pets-prob", "pets scene, probability detector released at 0.5 (Faster R-CNN-like), more misses"},
+    {"tud-margin", "tud scene, raw-margin detector (negatives allowed), per-person box bias"},
+    {"grid", "640x480 @ 10 fps, 200 frames, ACF-like boxes snapped to a stride and scale grid"},
+    {"pan", "640x480 @ 10 fps, 200 frames, camera sweeping +-20 deg, probability detector, no calib"},
+    {"shake", "640x480 @ 25 fps, 200 frames, hand-held camera shaking ~3 px, no calib"},
+    {"lowfps", "640x480 @ 5 fps, 100 frames, ~7 people: large steps between frames"},
+    {"highfps", "640x480 @ 30 fps, 300 frames, ~6 people: small steps between frames"},
+    {"small", "1920x1080 @ 25 fps, 100 frames, ~20 people 40-60 px tall, far high camera"},
+    {"large", "1280x720 @ 25 fps, 100 frames, ~4 people 250+ px tall, close low camera"},
 };
+
+constexpr struct {
+  ScoreModel model;
+  const char* name;
+} kScoreModels[] = {
+    {ScoreModel::kAcf, "acf"}, {ScoreModel::kProbability, "probability"}, {ScoreModel::kMargin, "margin"}};
+
+constexpr struct {
+  JitterStyle style;
+  const char* name;
+} kJitterStyles[] = {{JitterStyle::kGaussian, "gaussian"}, {JitterStyle::kGrid, "grid"}};
 
 // ----------------------------------------------------------------- simulator
 
@@ -65,11 +87,12 @@ class Simulator {
       : o_(o),
         camera_(MakeSynthCamera(o.width, o.height, o.camera_height_m, o.camera_tilt_deg,
                                 o.camera_hfov_deg)),
-        region_(ComputeRegion(camera_, o.region_far_m)),
+        region_(o.CameraMoves() ? SweptRegion(o) : ComputeRegion(camera_, o.region_far_m)),
         motion_rng_(o.seed * 0x100000001b3ULL + 11),
         look_rng_(o.seed * 0x100000001b3ULL + 23),
         detector_rng_(o.seed * 0x100000001b3ULL + 37),
         scene_rng_(o.seed * 0x100000001b3ULL + 41),
+        shake_rng_(o.seed * 0x100000001b3ULL + 67),
         dt_(1.0 / o.fps) {
     PlaceOccluders();
     int guard = 0;
@@ -79,6 +102,27 @@ class Simulator {
   }
 
   const SynthCamera& camera() const { return camera_; }
+
+  // Points the camera as it is in frame `frame` (1-based; called for every
+  // frame in order). A static camera is left untouched.
+  void MoveCamera(int frame) {
+    if (!o_.CameraMoves()) return;
+    double yaw_deg = PanDeg(o_, (frame - 1) / o_.fps), tilt_deg = o_.camera_tilt_deg;
+    if (o_.shake_px > 0) {
+      // An AR(1) walk of the image offset: a hand-held camera's shake is
+      // neither white nor a drift. kKeep sets the frame-to-frame correlation;
+      // the scale keeps the stationary deviation at shake_px.
+      constexpr double kKeep = 0.5;
+      const double fresh = frame == 1 ? 1.0 : std::sqrt(1 - kKeep * kKeep);
+      const double keep = frame == 1 ? 0.0 : kKeep;
+      shake_px_[0] = keep * shake_px_[0] + fresh * o_.shake_px * Gaussian(shake_rng_);
+      shake_px_[1] = keep * shake_px_[1] + fresh * o_.shake_px * Gaussian(shake_rng_);
+      yaw_deg += std::atan(shake_px_[0] / camera_.focal_px) * 180 / kPi;
+      tilt_deg += std::atan(shake_px_[1] / camera_.focal_px) * 180 / kPi;
+    }
+    camera_ = MakeSynthCamera(o_.width, o_.height, o_.camera_height_m, tilt_deg, o_.camera_hfov_deg,
+                              yaw_deg);
+  }
   const SynthRegion& region() const { return region_; }
   const std::vector<SynthOccluder>& occluders() const { return occluders_; }
   const std::vector<SynthPerson>& persons() const { return persons_; }
@@ -153,16 +197,25 @@ class Simulator {
       if (t.box.height < 16) p *= 0.5;
       if (u >= p) continue;
       const double sigma = o_.box_jitter * t.box.height;
-      const double cx = t.box.center_x() + 0.5 * sigma * n[0];
-      const double foot = t.box.bottom() + 0.8 * sigma * n[1];
-      const double bh = t.box.height * std::max(0.5, 1 + 0.8 * o_.box_jitter * n[2]);
-      const double bw = t.box.width * std::max(0.5, 1 + o_.box_jitter * n[3]);
+      double cx = t.box.center_x() + 0.5 * sigma * n[0];
+      double foot = t.box.bottom() + 0.8 * sigma * n[1];
+      double bh = t.box.height * std::max(0.5, 1 + 0.8 * o_.box_jitter * n[2]);
+      double bw = t.box.width * std::max(0.5, 1 + o_.box_jitter * n[3]);
+      if (o_.box_bias > 0) {
+        const std::array<double, 4> b = Bias(t.id);
+        cx += b[0] * t.box.height;
+        foot += b[1] * t.box.height;
+        bh *= std::max(0.5, 1 + b[2]);
+        bw *= std::max(0.5, 1 + b[3]);
+      }
       SynthDetection d;
       d.frame = frame;
       d.truth_id = t.id;
-      d.box = {cx - 0.5 * bw, foot - bh, bw, bh};
+      d.box = o_.jitter_style == JitterStyle::kGrid ? SnapToGrid(cx, foot, bh, bw)
+                                                    : Box{cx - 0.5 * bw, foot - bh, bw, bh};
       if (!ClipToImage(&d.box, w, h)) continue;
-      d.score = std::clamp(30 + 55 * std::min(1.0, v) + 10 * n[4], 1.0, 100.0);
+      d.score = TruePositiveScore(v, t.box.height, n[4]);
+      if (d.score < o_.score_floor) continue;
       SetWorld(&d);
       out.push_back(d);
     }
@@ -192,8 +245,8 @@ class Simulator {
         d.box = {a * (w - bw), b * (h - bh), bw, bh};
       }
       if (d.box.height <= 0 || !ClipToImage(&d.box, w, h)) continue;
-      const double s = detector_rng_.Uniform();
-      d.score = std::clamp(5 + 50 * s * s, 1.0, 100.0);
+      d.score = FalsePositiveScore(detector_rng_.Uniform());
+      if (d.score < o_.score_floor) continue;
       SetWorld(&d);
       out.push_back(d);
     }
@@ -377,6 +430,93 @@ class Simulator {
     return std::clamp(cv::countNonZero(mask) / total, 0.0, 1.0);
   }
 
+  // Yaw of the pan (no shake) at time t_s, degrees.
+  static double PanDeg(const SynthOptions& o, double t_s) {
+    return o.pan_deg_per_s * t_s + o.pan_sweep_deg * std::sin(2 * kPi * t_s / o.pan_sweep_period_s);
+  }
+
+  // The region walkers use under a panning camera: the union of the regions
+  // seen at the smallest, zero and largest yaw of the sequence (capped at 45
+  // degrees either way), so people stay in view for much of the pan.
+  static SynthRegion SweptRegion(const SynthOptions& o) {
+    double lo = 0, hi = 0;
+    for (int f = 0; f < o.frames; ++f) {
+      const double yaw = PanDeg(o, f / o.fps);
+      lo = std::min(lo, yaw);
+      hi = std::max(hi, yaw);
+    }
+    SynthRegion region;
+    bool first = true;
+    for (const double yaw : {std::max(lo, -45.0), 0.0, std::min(hi, 45.0)}) {
+      const SynthCamera cam = MakeSynthCamera(o.width, o.height, o.camera_height_m, o.camera_tilt_deg,
+                                              o.camera_hfov_deg, yaw);
+      const SynthRegion r = ComputeRegion(cam, o.region_far_m);
+      if (first) {
+        region = r;
+        first = false;
+      }
+      region.x_min = std::min(region.x_min, r.x_min);
+      region.x_max = std::max(region.x_max, r.x_max);
+      region.y_min = std::min(region.y_min, r.y_min);
+      region.y_max = std::max(region.y_max, r.y_max);
+    }
+    return region;
+  }
+
+  // The score of a true positive of visibility v (the ACF model's is the
+  // original formula, unchanged). The other models also penalise boxes under
+  // 50 px, as CNN detectors lose confidence on small people.
+  double TruePositiveScore(double v, double box_h, double noise) const {
+    const double vis = std::min(1.0, v);
+    const double small = std::min(1.5, std::max(0.0, (50 - box_h) / 25));
+    switch (o_.score_model) {
+      case ScoreModel::kProbability:
+        return 1 / (1 + std::exp(-(-0.6 + 4.2 * vis + 0.6 * noise - small)));
+      case ScoreModel::kMargin:
+        return -0.3 + 3.0 * vis + 0.45 * noise - 0.7 * small;
+      case ScoreModel::kAcf:
+        break;
+    }
+    return std::clamp(30 + 55 * vis + 10 * noise, 1.0, 100.0);
+  }
+
+  // The score of a false positive from a uniform draw u: skewed low, with a
+  // tail into the true positives' range.
+  double FalsePositiveScore(double u) const {
+    switch (o_.score_model) {
+      case ScoreModel::kProbability:
+        return 0.25 + 0.6 * u * std::sqrt(u);
+      case ScoreModel::kMargin:
+        return -1.0 + 2.0 * u * std::sqrt(u);
+      case ScoreModel::kAcf:
+        break;
+    }
+    return std::clamp(5 + 50 * u * u, 1.0, 100.0);
+  }
+
+  // Person `id`'s lasting box bias (centre, foot, height, width; fractions
+  // of the box height). Seeded from the id alone, so it costs no draws of the
+  // detector stream and does not depend on who else was seen.
+  std::array<double, 4> Bias(int id) const {
+    Rng r((o_.seed * 0x100000001b3ULL + 71) ^ (static_cast<uint64_t>(id) * 0x9e3779b97f4a7c15ULL));
+    std::array<double, 4> b;
+    for (double& x : b) x = o_.box_bias * Gaussian(r);
+    return b;
+  }
+
+  // Snaps a box (centre x, foot y, height, width) to a sliding-window
+  // detector's grid: heights and widths to powers of grid_scale_step, left
+  // and top to multiples of a stride proportional to the snapped height.
+  Box SnapToGrid(double cx, double foot, double bh, double bw) const {
+    const double log_step = std::log(o_.grid_scale_step);
+    const double h = std::pow(o_.grid_scale_step, std::round(std::log(bh) / log_step));
+    const double w = std::pow(o_.grid_scale_step, std::round(std::log(bw) / log_step));
+    const double stride = o_.grid_stride_px * h / 100;
+    const double left = stride * std::round((cx - 0.5 * w) / stride);
+    const double top = stride * std::round((foot - h) / stride);
+    return {left, top, w, h};
+  }
+
   static bool ClipToImage(Box* b, double w, double h) {
     const double l = std::max(0.0, b->left), t = std::max(0.0, b->top);
     const double r = std::min(w, b->right()), bo = std::min(h, b->bottom());
@@ -398,6 +538,8 @@ class Simulator {
   SynthCamera camera_;
   SynthRegion region_;
   Rng motion_rng_, look_rng_, detector_rng_, scene_rng_;
+  Rng shake_rng_;  // drawn only when shake_px > 0
+  double shake_px_[2] = {0, 0};  // current shake offset, x (yaw) and y (pitch), pixels
   double dt_;
   std::vector<SynthOccluder> occluders_;
   std::vector<SynthPerson> persons_;
@@ -410,8 +552,10 @@ class Renderer {
  public:
   Renderer(const SynthOptions& o, const Simulator& sim)
       : o_(o), fx_rng_(o.seed * 0x100000001b3ULL + 53) {
-    background_ = RenderBackground(sim.camera(), sim.region(), o.seed);
-    for (const SynthOccluder& occ : sim.occluders()) DrawOccluderShadow(sim.camera(), occ, background_);
+    if (!o.CameraMoves()) {  // a moving camera renders its background every frame
+      background_ = RenderBackground(sim.camera(), sim.region(), o.seed);
+      for (const SynthOccluder& occ : sim.occluders()) DrawOccluderShadow(sim.camera(), occ, background_);
+    }
     phase_[0] = 2 * kPi * fx_rng_.Uniform();
     phase_[1] = 2 * kPi * fx_rng_.Uniform();
     if (o.noise_sigma > 0) {
@@ -431,6 +575,12 @@ class Renderer {
   // Renders the current state of `sim` as frame `frame` (1-based).
   const cv::Mat& Render(const Simulator& sim, int frame) {
     const SynthCamera& cam = sim.camera();
+    if (o_.CameraMoves()) {
+      // The scene is seen from a new direction every frame: render it again
+      // through this frame's camera (shadows included).
+      background_ = RenderWorldBackground(cam, sim.region(), o_.seed);
+      for (const SynthOccluder& occ : sim.occluders()) DrawOccluderShadow(cam, occ, background_);
+    }
     background_.copyTo(frame_);
     struct Drawable {
       double depth;
@@ -531,7 +681,7 @@ std::string Row(int frame, int id, const Box& b, double conf, double x, double y
                          b.width, b.height, conf, x, y, -1.0);
 }
 
-absl::Status PrepareFolder(const std::string& out_dir, bool overwrite) {
+absl::Status PrepareFolder(const std::string& out_dir, bool overwrite, bool with_calib) {
   std::error_code ec;
   const fs::path out(out_dir);
   if (fs::exists(out, ec)) {
@@ -553,6 +703,7 @@ absl::Status PrepareFolder(const std::string& out_dir, bool overwrite) {
     }
   }
   for (const char* sub : {"img1", "gt", "det", "calib"}) {
+    if (!with_calib && std::strcmp(sub, "calib") == 0) continue;
     fs::create_directories(out / sub, ec);
     if (ec) return IoError("create folder", (out / sub).string(), ec.value());
   }
@@ -563,7 +714,7 @@ absl::Status Run(const SynthOptions& options, const std::string* out_dir, SynthS
   MOANA_RETURN_IF_ERROR(options.Validate());
   const bool render = out_dir != nullptr && options.write_images;
   if (out_dir != nullptr) {
-    MOANA_RETURN_IF_ERROR(PrepareFolder(*out_dir, options.overwrite));
+    MOANA_RETURN_IF_ERROR(PrepareFolder(*out_dir, options.overwrite, !options.CameraMoves()));
   }
   Simulator sim(options);
   std::unique_ptr<Renderer> renderer;
@@ -578,6 +729,7 @@ absl::Status Run(const SynthOptions& options, const std::string* out_dir, SynthS
   double render_s = 0;
   for (int frame = 1; frame <= options.frames; ++frame) {
     if (frame > 1) sim.Step();
+    sim.MoveCamera(frame);
     std::vector<SynthTruth> truth = sim.Truth(frame);
     std::vector<SynthDetection> dets = sim.Detect(truth, frame);
     if (render) {
@@ -613,7 +765,9 @@ absl::Status Run(const SynthOptions& options, const std::string* out_dir, SynthS
     }
     MOANA_RETURN_IF_ERROR(WriteText(*out_dir + "/gt/gt.txt", gt));
     MOANA_RETURN_IF_ERROR(WriteText(*out_dir + "/det/det.txt", det));
-    MOANA_RETURN_IF_ERROR(WriteText(*out_dir + "/calib/camera.txt", CameraText(sim.camera())));
+    if (!options.CameraMoves()) {
+      MOANA_RETURN_IF_ERROR(WriteText(*out_dir + "/calib/camera.txt", CameraText(sim.camera())));
+    }
     MOANA_RETURN_IF_ERROR(WriteText(*out_dir + "/seqinfo.ini", SeqInfoText(options)));
   }
   if (summary != nullptr) *summary = std::move(s);
@@ -661,7 +815,77 @@ absl::Status SynthOptions::Validate() const {
   MOANA_RETURN_IF_ERROR(CheckRange("detector_recall", detector_recall, 0, 1));
   MOANA_RETURN_IF_ERROR(CheckRange("false_positives_per_frame", false_positives_per_frame, 0, 50));
   MOANA_RETURN_IF_ERROR(CheckRange("box_jitter", box_jitter, 0, 0.5));
+  double floor_lo = 0, floor_hi = 100;
+  switch (score_model) {
+    case ScoreModel::kAcf:
+      break;
+    case ScoreModel::kProbability:
+      floor_hi = 1;
+      break;
+    case ScoreModel::kMargin:
+      floor_lo = -5;
+      floor_hi = 5;
+      break;
+    default:
+      return absl::InvalidArgumentError(absl::StrCat("SynthOptions.score_model is ",
+                                                     static_cast<int>(score_model),
+                                                     ": not a ScoreModel"));
+  }
+  if (score_floor != -std::numeric_limits<double>::infinity() &&
+      !(score_floor >= floor_lo && score_floor <= floor_hi)) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "SynthOptions.score_floor is %g: must be -inf or in [%g, %g] for score_model %s", score_floor,
+        floor_lo, floor_hi, ScoreModelName(score_model)));
+  }
+  if (jitter_style != JitterStyle::kGaussian && jitter_style != JitterStyle::kGrid) {
+    return absl::InvalidArgumentError(absl::StrCat("SynthOptions.jitter_style is ",
+                                                   static_cast<int>(jitter_style), ": not a JitterStyle"));
+  }
+  if (!(grid_scale_step > 1 && grid_scale_step <= 2)) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("SynthOptions.grid_scale_step is %g: must be in (1, 2]", grid_scale_step));
+  }
+  MOANA_RETURN_IF_ERROR(CheckRange("grid_stride_px", grid_stride_px, 0.5, 32));
+  MOANA_RETURN_IF_ERROR(CheckRange("box_bias", box_bias, 0, 0.3));
+  MOANA_RETURN_IF_ERROR(CheckRange("pan_deg_per_s", pan_deg_per_s, -90, 90));
+  MOANA_RETURN_IF_ERROR(CheckRange("pan_sweep_deg", pan_sweep_deg, 0, 90));
+  MOANA_RETURN_IF_ERROR(CheckRange("pan_sweep_period_s", pan_sweep_period_s, 0.5, 3600));
+  MOANA_RETURN_IF_ERROR(CheckRange("shake_px", shake_px, 0, 50));
   return absl::OkStatus();
+}
+
+absl::StatusOr<ScoreModel> ParseScoreModel(absl::string_view name) {
+  std::vector<std::string> names;
+  for (const auto& m : kScoreModels) {
+    if (name == m.name) return m.model;
+    names.emplace_back(m.name);
+  }
+  return absl::InvalidArgumentError(
+      absl::StrCat("unknown score model '", name, "': valid models are ", absl::StrJoin(names, ", ")));
+}
+
+const char* ScoreModelName(ScoreModel model) {
+  for (const auto& m : kScoreModels) {
+    if (m.model == model) return m.name;
+  }
+  return "?";
+}
+
+absl::StatusOr<JitterStyle> ParseJitterStyle(absl::string_view name) {
+  std::vector<std::string> names;
+  for (const auto& j : kJitterStyles) {
+    if (name == j.name) return j.style;
+    names.emplace_back(j.name);
+  }
+  return absl::InvalidArgumentError(
+      absl::StrCat("unknown jitter style '", name, "': valid styles are ", absl::StrJoin(names, ", ")));
+}
+
+const char* JitterStyleName(JitterStyle style) {
+  for (const auto& j : kJitterStyles) {
+    if (j.style == style) return j.name;
+  }
+  return "?";
 }
 
 std::vector<std::string> SynthPresetNames() {
@@ -786,6 +1010,134 @@ absl::StatusOr<SynthOptions> SynthPreset(absl::string_view name) {
     o.pillar_width_m = 0.6;
     o.group_fraction = 0.3;
     o.false_positives_per_frame = 0.2;
+  } else if (name == "pets-prob") {
+    // The pets scene through a Faster R-CNN-like detector: probabilities,
+    // nothing released under 0.5, more misses and more (mostly low-scoring,
+    // so mostly dropped) false positives than the ACF-like default.
+    MOANA_ASSIGN_OR_RETURN(o, SynthPreset("pets"));
+    o.name = "SYNTH-PETS-PROB";
+    o.score_model = ScoreModel::kProbability;
+    o.score_floor = 0.5;
+    o.detector_recall = 0.9;
+    o.false_positives_per_frame = 1.2;
+    o.box_jitter = 0.04;
+  } else if (name == "tud-margin") {
+    // The tud scene through a DPM-like detector: raw margins, looser boxes
+    // that are consistently off for a given person.
+    MOANA_ASSIGN_OR_RETURN(o, SynthPreset("tud"));
+    o.name = "SYNTH-TUD-MARGIN";
+    o.score_model = ScoreModel::kMargin;
+    o.detector_recall = 0.86;
+    o.false_positives_per_frame = 0.9;
+    o.box_jitter = 0.06;
+    o.box_bias = 0.04;
+  } else if (name == "grid") {
+    o.name = "SYNTH-GRID";
+    o.width = 640;
+    o.height = 480;
+    o.fps = 10;
+    o.frames = 200;
+    o.people = 6;
+    o.camera_height_m = 5;
+    o.camera_tilt_deg = 28;
+    o.region_far_m = 20;
+    o.pillars = 1;
+    o.jitter_style = JitterStyle::kGrid;
+    o.grid_scale_step = 1.09;
+    o.grid_stride_px = 6;
+    o.box_jitter = 0.03;
+    o.detector_recall = 0.9;
+    o.false_positives_per_frame = 0.6;
+  } else if (name == "pan") {
+    o.name = "SYNTH-PAN";
+    o.width = 640;
+    o.height = 480;
+    o.fps = 10;
+    o.frames = 200;
+    o.people = 7;
+    o.camera_height_m = 5;
+    o.camera_tilt_deg = 28;
+    o.region_far_m = 20;
+    o.pillars = 2;
+    o.pan_sweep_deg = 20;
+    o.pan_sweep_period_s = 16;
+    o.score_model = ScoreModel::kProbability;
+    o.detector_recall = 0.92;
+    o.false_positives_per_frame = 0.5;
+  } else if (name == "shake") {
+    o.name = "SYNTH-SHAKE";
+    o.width = 640;
+    o.height = 480;
+    o.fps = 25;
+    o.frames = 200;
+    o.people = 6;
+    o.camera_height_m = 3.5;
+    o.camera_tilt_deg = 20;
+    o.region_far_m = 16;
+    o.pillars = 1;
+    o.shake_px = 3;
+    o.detector_recall = 0.9;
+    o.false_positives_per_frame = 0.4;
+  } else if (name == "lowfps") {
+    o.name = "SYNTH-LOWFPS";
+    o.width = 640;
+    o.height = 480;
+    o.fps = 5;
+    o.frames = 100;
+    o.people = 7;
+    o.camera_height_m = 5;
+    o.camera_tilt_deg = 30;
+    o.region_far_m = 20;
+    o.pillars = 1;
+    o.speed_max_mps = 1.8;
+    o.detector_recall = 0.9;
+    o.false_positives_per_frame = 0.3;
+  } else if (name == "highfps") {
+    o.name = "SYNTH-HIGHFPS";
+    o.width = 640;
+    o.height = 480;
+    o.fps = 30;
+    o.frames = 300;
+    o.people = 6;
+    o.camera_height_m = 5;
+    o.camera_tilt_deg = 30;
+    o.region_far_m = 20;
+    o.pillars = 1;
+    o.detector_recall = 0.95;
+    o.false_positives_per_frame = 0.2;
+  } else if (name == "small") {
+    o.name = "SYNTH-SMALL";
+    o.width = 1920;
+    o.height = 1080;
+    o.fps = 25;
+    o.frames = 100;
+    o.people = 20;
+    o.camera_height_m = 20;
+    o.camera_tilt_deg = 22;
+    o.camera_hfov_deg = 62;
+    o.region_far_m = 80;
+    o.pillars = 2;
+    o.pillar_width_m = 0.8;
+    o.crates = 2;
+    o.illumination_drift = 0.08;
+    o.detector_recall = 0.85;
+    o.false_positives_per_frame = 1.0;
+  } else if (name == "large") {
+    o.name = "SYNTH-LARGE";
+    o.width = 1280;
+    o.height = 720;
+    o.fps = 25;
+    o.frames = 100;
+    o.people = 4;
+    o.camera_height_m = 1.7;
+    o.camera_tilt_deg = 8;
+    o.camera_hfov_deg = 60;
+    o.region_far_m = 7;
+    o.pillars = 0;
+    o.group_fraction = 0.2;
+    o.lateral_fraction = 0.8;
+    o.detector_recall = 0.96;
+    o.false_positives_per_frame = 0.3;
   } else {
     return absl::InvalidArgumentError(absl::StrCat("unknown synth preset '", name, "': valid presets are ",
                                                    absl::StrJoin(SynthPresetNames(), ", ")));

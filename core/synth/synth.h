@@ -10,7 +10,11 @@
 //   OUT/gt/gt.txt            frame,id,left,top,w,h,1,worldX,worldY,-1
 //   OUT/det/det.txt          frame,-1,left,top,w,h,score,worldX,worldY,-1
 //   OUT/calib/camera.txt     "moana-camera v1": 3x4 projection, world metres
-//                            (Z up, ground Z = 0) -> pixels
+//                            (Z up, ground Z = 0) -> pixels. Only for a static
+//                            camera: when it pans or shakes (pan_deg_per_s,
+//                            pan_sweep_deg or shake_px non-zero) no single
+//                            calibration exists, and neither calib/ nor the
+//                            file is written.
 // World coordinates are those of the person's foot point on the ground. A gt
 // box is symmetric about the projected foot point: its bottom centre is
 // exactly Project(worldX, worldY, 0); its top is the head top and its width
@@ -18,6 +22,9 @@
 // inside the image. Rows are sorted by frame, then id (gt) / emission (det).
 //
 // Determinism: the same options (seed included) give byte-identical files.
+// Options added later (score models, grid jitter, per-person bias, camera
+// motion) draw from their own random streams, or none, so a sequence made
+// with them at their defaults is the one made before they existed.
 //
 // Example:
 //   MOANA_ASSIGN_OR_RETURN(SynthOptions options, SynthPreset("ci"));
@@ -27,6 +34,7 @@
 #define MOANA_CORE_SYNTH_SYNTH_H_
 
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -36,6 +44,28 @@
 #include "core/common/types.h"
 
 namespace moana::core {
+
+// How the simulated detector scores a box. Each maps the same hidden quality
+// (visibility plus noise for a true positive, a uniform draw for a false
+// positive) onto the scale of a family of real detectors, so the tracker's
+// score thresholds can be checked against scales nobody tuned them for.
+enum class ScoreModel {
+  kAcf,          // ACF/DPM-like confidences, about 1..100 (MOT16's public detections)
+  kProbability,  // calibrated [0, 1], as Faster R-CNN or YOLO release them
+  kMargin,       // raw SVM/DPM margins, negatives allowed (about -1..3)
+};
+// "acf", "probability", "margin"; INVALID_ARGUMENT listing them otherwise.
+absl::StatusOr<ScoreModel> ParseScoreModel(absl::string_view name);
+const char* ScoreModelName(ScoreModel model);
+
+// How a detection's box departs from the truth.
+enum class JitterStyle {
+  kGaussian,  // independent Gaussian noise on centre, foot, height and width
+  kGrid,      // the same noise, then snapped to a sliding-window detector's grid
+};
+// "gaussian", "grid"; INVALID_ARGUMENT listing them otherwise.
+absl::StatusOr<JitterStyle> ParseJitterStyle(absl::string_view name);
+const char* JitterStyleName(JitterStyle style);
 
 struct SynthOptions {
   std::string name = "SYNTH";  // seqinfo.ini name
@@ -82,18 +112,60 @@ struct SynthOptions {
   double detector_recall = 0.94;          // detection chance when fully visible, [0, 1]
   double false_positives_per_frame = 0.3; // mean count, [0, 50]
   double box_jitter = 0.05;               // sigma of box noise as a fraction of h, [0, 0.5]
+  // Score scale; see ScoreModel. True-positive scores rise with visibility
+  // (and fall for boxes under ~50 px in the new models) and overlap the
+  // false positives' range, as a real detector's do.
+  ScoreModel score_model = ScoreModel::kAcf;
+  // Release threshold: detections scoring below it are not written (SORT's
+  // Faster R-CNN detections were released at 0.5). -infinity keeps all;
+  // otherwise it must be on the model's scale: [0, 100] for kAcf, [0, 1] for
+  // kProbability, [-5, 5] for kMargin.
+  double score_floor = -std::numeric_limits<double>::infinity();
+  JitterStyle jitter_style = JitterStyle::kGaussian;
+  // kGrid: a sliding-window detector (ACF) scans an image pyramid with a
+  // fixed stride, so box heights and widths come in steps of a constant ratio
+  // and positions in steps that grow with the box. grid_scale_step is that
+  // ratio, (1, 2]; grid_stride_px the position step of a 100 px tall box,
+  // [0.5, 32] (4 px for ACF's 100 px INRIA model at its own scale).
+  double grid_scale_step = 1.09;
+  double grid_stride_px = 6;
+  // A person's detections share a bias that lasts the whole sequence: sigma,
+  // as a fraction of the box height, of a fixed offset of the centre and foot
+  // and of a fixed relative change of height and width. [0, 0.3]; 0 is off.
+  // (Real detectors fit some people consistently loose or tight.)
+  double box_bias = 0;
+
+  // Camera motion about the camera's own centre (it stays at (0, 0, h)):
+  // yaw(t) = pan_deg_per_s * t + pan_sweep_deg * sin(2 pi t / pan_sweep_period_s),
+  // positive to the right (the scene moves left in the image). People walk in
+  // the region seen over the whole yaw range (capped at +-45 degrees), the
+  // background and occluders are rendered through the moving camera, gt and
+  // det boxes follow it and their world X, Y stay valid. A moving camera
+  // writes no calib/ (see the file list above).
+  double pan_deg_per_s = 0;        // [-90, 90]
+  double pan_sweep_deg = 0;        // amplitude, [0, 90]
+  double pan_sweep_period_s = 10;  // [0.5, 3600]
+  // Hand-held shake: each frame's yaw and pitch depart from the pan by a
+  // random angle whose image displacement has this standard deviation
+  // (pixels at the image centre), correlated from frame to frame. [0, 50];
+  // 0 is off.
+  double shake_px = 0;
 
   // Output.
   bool write_images = true;   // false writes everything but img1/ (faster tests)
   bool overwrite = false;     // allow a non-empty OUT (replaces our files there)
   bool show_progress = false; // one-line progress on stderr
 
+  // True when pan or shake make the camera move (and no calib/ is written).
+  bool CameraMoves() const { return pan_deg_per_s != 0 || pan_sweep_deg != 0 || shake_px != 0; }
+
   // INVALID_ARGUMENT naming the first bad field and its value.
   absl::Status Validate() const;
 };
 
 // The names of the presets, in a fixed order: pets, tud, crowd, similar,
-// occlusion, crossing, ci.
+// occlusion, crossing, ci, then the detector and camera variants pets-prob,
+// tud-margin, grid, pan, shake, lowfps, highfps, small, large.
 std::vector<std::string> SynthPresetNames();
 // A one-line description of a preset (empty for an unknown name).
 std::string SynthPresetDescription(absl::string_view name);

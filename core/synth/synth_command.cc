@@ -17,8 +17,18 @@ namespace {
 constexpr char kUsage[] =
     "usage: moana synth OUT_DIR [--preset NAME] [--seed N] [--frames N] [--people N]\n"
     "                   [--width W] [--height H] [--fps F] [--name NAME]\n"
+    "                   [--score-model acf|probability|margin] [--score-floor S]\n"
+    "                   [--jitter gaussian|grid] [--pan-deg-per-s D] [--pan-sweep-deg D]\n"
+    "                   [--pan-sweep-period-s T] [--shake-px P]\n"
     "                   [--no-images] [--motion-blur] [--overwrite] [--quiet]\n"
-    "       moana synth --list-presets\n";
+    "       moana synth --list-presets\n"
+    "A panning or shaking camera (--pan-*, --shake-px) writes no calib/camera.txt.\n";
+
+void PrintPresets(const char* indent) {
+  for (const std::string& name : SynthPresetNames()) {
+    std::printf("%s%-10s %s\n", indent, name.c_str(), SynthPresetDescription(name).c_str());
+  }
+}
 
 absl::Status GetIntInto(common::Args& args, const char* flag, int64_t lo, int64_t hi, int* out) {
   MOANA_ASSIGN_OR_RETURN(const int64_t v, args.GetInt(flag, *out));
@@ -57,6 +67,14 @@ absl::StatusOr<Parsed> Parse(int argc, const char* const* argv) {
   MOANA_RETURN_IF_ERROR(GetIntInto(args, "height", 1, kMax, &o.height));
   MOANA_ASSIGN_OR_RETURN(o.fps, args.GetDouble("fps", o.fps));
   o.name = args.GetString("name", o.name);
+  // Presets set these; a flag given overrides the preset's value.
+  MOANA_ASSIGN_OR_RETURN(o.score_model, ParseScoreModel(args.GetString("score-model", ScoreModelName(o.score_model))));
+  MOANA_ASSIGN_OR_RETURN(o.score_floor, args.GetDouble("score-floor", o.score_floor));
+  MOANA_ASSIGN_OR_RETURN(o.jitter_style, ParseJitterStyle(args.GetString("jitter", JitterStyleName(o.jitter_style))));
+  MOANA_ASSIGN_OR_RETURN(o.pan_deg_per_s, args.GetDouble("pan-deg-per-s", o.pan_deg_per_s));
+  MOANA_ASSIGN_OR_RETURN(o.pan_sweep_deg, args.GetDouble("pan-sweep-deg", o.pan_sweep_deg));
+  MOANA_ASSIGN_OR_RETURN(o.pan_sweep_period_s, args.GetDouble("pan-sweep-period-s", o.pan_sweep_period_s));
+  MOANA_ASSIGN_OR_RETURN(o.shake_px, args.GetDouble("shake-px", o.shake_px));
   o.overwrite = args.GetBool("overwrite");
   o.write_images = !args.GetBool("no-images");
   if (args.GetBool("motion-blur")) o.motion_blur = true;
@@ -81,12 +99,12 @@ int RunSynthCommand(int argc, const char* const* argv) {
   }
   if (parsed->help) {
     std::fputs(kUsage, stdout);
+    std::fputs("presets (--preset NAME, default pets):\n", stdout);
+    PrintPresets("  ");
     return 0;
   }
   if (parsed->list) {
-    for (const std::string& name : SynthPresetNames()) {
-      std::printf("%-10s %s\n", name.c_str(), SynthPresetDescription(name).c_str());
-    }
+    PrintPresets("");
     return 0;
   }
   SynthSummary summary;
