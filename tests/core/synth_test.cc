@@ -4,6 +4,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <set>
 #include <sstream>
@@ -19,6 +20,7 @@
 #include "core/synth/synth_world.h"
 #include "opencv2/core.hpp"
 #include "opencv2/imgcodecs.hpp"
+#include "opencv2/imgproc.hpp"
 #include "tests/testing/status_matchers.h"
 
 namespace moana::core {
@@ -395,7 +397,9 @@ TEST(SynthTest, CrossingPresetTurnsPeopleBackWhileHidden) {
 
 TEST(SynthTest, EveryPresetIsValid) {
   const std::vector<std::string> names = SynthPresetNames();
-  EXPECT_THAT(names, ::testing::ElementsAre("pets", "tud", "crowd", "similar", "occlusion", "crossing", "ci"));
+  EXPECT_THAT(names, ::testing::ElementsAre("pets", "tud", "crowd", "similar", "occlusion", "crossing", "ci",
+                                            "pets-prob", "tud-margin", "grid", "pan", "shake", "lowfps",
+                                            "highfps", "small", "large"));
   for (const std::string& name : names) {
     ASSERT_OK_AND_ASSIGN(SynthOptions o, SynthPreset(name));
     EXPECT_OK(o.Validate()) << name;
@@ -436,6 +440,21 @@ TEST(SynthTest, BadOptionsAreRejectedNamingTheField) {
   add("jpeg_quality", [](SynthOptions& o) { o.jpeg_quality = 0; });
   add("detector_recall", [](SynthOptions& o) { o.detector_recall = 1.5; });
   add("name", [](SynthOptions& o) { o.name = "a\nb"; });
+  add("score_model", [](SynthOptions& o) { o.score_model = static_cast<ScoreModel>(7); });
+  add("score_floor", [](SynthOptions& o) {
+    o.score_model = ScoreModel::kProbability;
+    o.score_floor = 2;
+  });
+  add("score_floor", [](SynthOptions& o) { o.score_floor = std::nan(""); });
+  add("score_floor", [](SynthOptions& o) { o.score_floor = -1; });  // below kAcf's 0
+  add("jitter_style", [](SynthOptions& o) { o.jitter_style = static_cast<JitterStyle>(5); });
+  add("grid_scale_step", [](SynthOptions& o) { o.grid_scale_step = 1; });
+  add("grid_stride_px", [](SynthOptions& o) { o.grid_stride_px = 0; });
+  add("box_bias", [](SynthOptions& o) { o.box_bias = 0.5; });
+  add("pan_deg_per_s", [](SynthOptions& o) { o.pan_deg_per_s = 100; });
+  add("pan_sweep_deg", [](SynthOptions& o) { o.pan_sweep_deg = -1; });
+  add("pan_sweep_period_s", [](SynthOptions& o) { o.pan_sweep_period_s = 0; });
+  add("shake_px", [](SynthOptions& o) { o.shake_px = -1; });
   for (const Case& c : cases) {
     EXPECT_THAT(c.options.Validate(), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr(c.field)));
     const std::string dir = FreshDir("bad");
@@ -493,6 +512,11 @@ TEST(SynthTest, CommandParsesFlagsAndExitsTwoOnBadInput) {
   EXPECT_EQ(RunSynthCommand(3, no_dir), 2);
   const char* bad_seed[] = {bad_dir.c_str(), "--seed", "x", "--quiet"};
   EXPECT_EQ(RunSynthCommand(4, bad_seed), 2);
+  const char* bad_model[] = {bad_dir.c_str(), "--preset", "ci", "--score-model", "svm", "--quiet"};
+  EXPECT_EQ(RunSynthCommand(6, bad_model), 2);
+  const char* bad_floor[] = {bad_dir.c_str(), "--preset", "ci", "--score-model", "probability",
+                             "--score-floor", "3", "--quiet"};
+  EXPECT_EQ(RunSynthCommand(8, bad_floor), 2);
   EXPECT_FALSE(fs::exists(bad_dir));
 }
 
@@ -562,6 +586,367 @@ TEST(SynthTest, IlluminationDriftsOverTime) {
   }
   EXPECT_GT(drift_range, 2.0);
   EXPECT_LT(steady_range, 0.5);
+}
+
+// ------------------------------------------------- detector and camera variants
+
+// FNV-1a 64 of a file's bytes.
+uint64_t Fnv1a(const std::string& bytes) {
+  uint64_t h = 0xcbf29ce484222325ULL;
+  for (const unsigned char c : bytes) h = (h ^ c) * 0x100000001b3ULL;
+  return h;
+}
+
+TEST(SynthTest, CiPresetTextFilesKeepTheirDigests) {
+  // Pinned before the score models, grid jitter and camera motion were
+  // added: options at their defaults must give the same sequence as before.
+  ASSERT_OK_AND_ASSIGN(SynthOptions options, SynthPreset("ci"));
+  options.write_images = false;
+  const std::string dir = FreshDir("ci_digest");
+  ASSERT_OK(GenerateSequence(options, dir));
+  EXPECT_EQ(Fnv1a(ReadAll(dir + "/gt/gt.txt")), 0xb6001c0b48b6e84bULL);
+  EXPECT_EQ(Fnv1a(ReadAll(dir + "/det/det.txt")), 0x3710fad6ce2efe7bULL);
+  EXPECT_EQ(Fnv1a(ReadAll(dir + "/calib/camera.txt")), 0x082332a4eb96501bULL);
+}
+
+// Detections split into true and false positives.
+struct Split {
+  std::vector<const SynthDetection*> tp, fp;
+};
+
+Split SplitDetections(const SynthSummary& s) {
+  Split out;
+  for (const SynthDetection& d : s.detections) (d.truth_id < 0 ? out.fp : out.tp).push_back(&d);
+  return out;
+}
+
+double MeanScore(const std::vector<const SynthDetection*>& dets) {
+  double sum = 0;
+  for (const SynthDetection* d : dets) sum += d->score;
+  return dets.empty() ? 0 : sum / dets.size();
+}
+
+TEST(SynthTest, ProbabilityScoresLieInUnitIntervalAndRespectTheFloor) {
+  ASSERT_OK_AND_ASSIGN(SynthOptions options, SynthPreset("pets-prob"));
+  options.frames = 250;
+  EXPECT_EQ(options.score_model, ScoreModel::kProbability);
+  EXPECT_EQ(options.score_floor, 0.5);
+  ASSERT_OK_AND_ASSIGN(SynthSummary floored, SimulateSequence(options));
+  ASSERT_GT(floored.detections.size(), 300u);
+  for (const SynthDetection& d : floored.detections) {
+    EXPECT_GE(d.score, 0.5);
+    EXPECT_LE(d.score, 1.0);
+  }
+  options.score_floor = -std::numeric_limits<double>::infinity();
+  ASSERT_OK_AND_ASSIGN(SynthSummary all, SimulateSequence(options));
+  int below = 0;
+  for (const SynthDetection& d : all.detections) {
+    EXPECT_GE(d.score, 0.0);
+    EXPECT_LE(d.score, 1.0);
+    below += d.score < 0.5;
+  }
+  EXPECT_GT(below, 50) << "false positives and hidden people score under the floor";
+  // The floor only removes rows: everything at or above it is as before.
+  EXPECT_EQ(floored.detections.size(), all.detections.size() - below);
+  // Fully visible true positives mostly score 0.8-0.99.
+  int visible = 0, confident = 0;
+  std::map<std::pair<int, int>, double> visibility;
+  for (const SynthTruth& t : all.truth) visibility[{t.frame, t.id}] = t.visibility;
+  for (const SynthDetection* d : SplitDetections(all).tp) {
+    if (visibility[{d->frame, d->truth_id}] < 0.9 || d->box.height < 50) continue;
+    ++visible;
+    confident += d->score >= 0.8 && d->score <= 0.995;
+  }
+  ASSERT_GT(visible, 200);
+  EXPECT_GT(static_cast<double>(confident) / visible, 0.85);
+}
+
+TEST(SynthTest, MarginScoresIncludeNegatives) {
+  ASSERT_OK_AND_ASSIGN(SynthOptions options, SynthPreset("tud-margin"));
+  EXPECT_EQ(options.score_model, ScoreModel::kMargin);
+  ASSERT_OK_AND_ASSIGN(SynthSummary s, SimulateSequence(options));
+  const Split split = SplitDetections(s);
+  ASSERT_GT(split.fp.size(), 40u);
+  int negative = 0;
+  for (const SynthDetection& d : s.detections) {
+    negative += d.score < 0;
+    EXPECT_GT(d.score, -3);
+    EXPECT_LT(d.score, 5);
+  }
+  EXPECT_GT(negative, 20);
+  for (const SynthDetection* d : split.fp) {
+    EXPECT_GE(d->score, -1.0);
+    EXPECT_LE(d->score, 1.0);
+  }
+  EXPECT_GT(MeanScore(split.tp), 1.5);
+}
+
+TEST(SynthTest, TruePositivesScoreHigherThanFalsePositivesAndRiseWithVisibility) {
+  for (const ScoreModel model : {ScoreModel::kAcf, ScoreModel::kProbability, ScoreModel::kMargin}) {
+    ASSERT_OK_AND_ASSIGN(SynthOptions options, SynthPreset("tud"));
+    options.score_model = model;
+    options.false_positives_per_frame = 1.5;
+    ASSERT_OK_AND_ASSIGN(SynthSummary s, SimulateSequence(options));
+    const Split split = SplitDetections(s);
+    ASSERT_GT(split.fp.size(), 100u) << ScoreModelName(model);
+    EXPECT_GT(MeanScore(split.tp), MeanScore(split.fp)) << ScoreModelName(model);
+    // The distributions overlap, as a real detector's do.
+    double tp_min = 1e9, fp_max = -1e9;
+    for (const SynthDetection* d : split.tp) tp_min = std::min(tp_min, d->score);
+    for (const SynthDetection* d : split.fp) fp_max = std::max(fp_max, d->score);
+    EXPECT_LT(tp_min, fp_max) << ScoreModelName(model);
+    // A low score carries information: partly hidden people score lower.
+    std::map<std::pair<int, int>, double> visibility;
+    for (const SynthTruth& t : s.truth) visibility[{t.frame, t.id}] = t.visibility;
+    std::vector<const SynthDetection*> hidden, seen;
+    for (const SynthDetection* d : split.tp) {
+      const double v = visibility[{d->frame, d->truth_id}];
+      if (v < 0.6) hidden.push_back(d);
+      if (v >= 0.9) seen.push_back(d);
+    }
+    ASSERT_GT(hidden.size(), 10u) << ScoreModelName(model);
+    EXPECT_GT(MeanScore(seen), MeanScore(hidden)) << ScoreModelName(model);
+  }
+}
+
+TEST(SynthTest, ScoreModelChangesScoresOnlyNotBoxes) {
+  SynthOptions options = CiOptions(60);
+  ASSERT_OK_AND_ASSIGN(SynthSummary acf, SimulateSequence(options));
+  options.score_model = ScoreModel::kMargin;
+  ASSERT_OK_AND_ASSIGN(SynthSummary margin, SimulateSequence(options));
+  ASSERT_EQ(acf.detections.size(), margin.detections.size());
+  for (size_t i = 0; i < acf.detections.size(); ++i) {
+    EXPECT_EQ(acf.detections[i].box, margin.detections[i].box) << i;
+  }
+}
+
+TEST(SynthTest, GridJitterQuantisesPositionsAndScales) {
+  ASSERT_OK_AND_ASSIGN(SynthOptions options, SynthPreset("grid"));
+  options.frames = 100;
+  // Fraction of unclipped true positives whose box is on the grid.
+  auto on_grid = [](const SynthOptions& o, const SynthSummary& s) {
+    int total = 0, on = 0;
+    for (const SynthDetection& d : s.detections) {
+      const Box& b = d.box;
+      if (d.truth_id < 0 || b.left <= 0 || b.top <= 0 || b.right() >= o.width || b.bottom() >= o.height) {
+        continue;  // clipped boxes leave the grid
+      }
+      ++total;
+      const double k_h = std::log(b.height) / std::log(o.grid_scale_step);
+      const double k_w = std::log(b.width) / std::log(o.grid_scale_step);
+      const double stride = o.grid_stride_px * b.height / 100;
+      const bool ok = std::abs(k_h - std::round(k_h)) < 1e-6 && std::abs(k_w - std::round(k_w)) < 1e-6 &&
+                      std::abs(b.left / stride - std::round(b.left / stride)) < 1e-6 &&
+                      std::abs(b.top / stride - std::round(b.top / stride)) < 1e-6;
+      on += ok;
+    }
+    EXPECT_GT(total, 200);
+    return total == 0 ? 0.0 : static_cast<double>(on) / total;
+  };
+  ASSERT_OK_AND_ASSIGN(SynthSummary grid, SimulateSequence(options));
+  EXPECT_EQ(on_grid(options, grid), 1.0);
+  // Distinct heights come in few steps: about log(range)/log(1.09).
+  std::set<double> heights;
+  for (const SynthDetection& d : grid.detections) {
+    if (d.truth_id >= 0) heights.insert(d.box.height);
+  }
+  EXPECT_LT(heights.size(), 60u);
+  options.jitter_style = JitterStyle::kGaussian;
+  ASSERT_OK_AND_ASSIGN(SynthSummary gaussian, SimulateSequence(options));
+  EXPECT_LT(on_grid(options, gaussian), 0.05);
+}
+
+TEST(SynthTest, BoxBiasIsConsistentForEachPerson) {
+  // Mean over a person's detections of the foot offset, as a fraction of the
+  // box height; with a bias the means spread out between people.
+  auto spread = [](const SynthSummary& s) {
+    std::map<std::pair<int, int>, const SynthTruth*> truth;
+    for (const SynthTruth& t : s.truth) truth[{t.frame, t.id}] = &t;
+    std::map<int, std::pair<double, int>> by_id;
+    for (const SynthDetection& d : s.detections) {
+      if (d.truth_id < 0) continue;
+      const SynthTruth* t = truth[{d.frame, d.truth_id}];
+      if (t->box.bottom() >= 480 || d.box.bottom() >= 480) continue;
+      auto& [sum, n] = by_id[d.truth_id];
+      sum += (d.box.bottom() - t->box.bottom()) / t->box.height;
+      ++n;
+    }
+    double s2 = 0;
+    int ids = 0;
+    for (const auto& [id, sn] : by_id) {
+      if (sn.second < 10) continue;
+      const double mean = sn.first / sn.second;
+      s2 += mean * mean;
+      ++ids;
+    }
+    EXPECT_GT(ids, 5);
+    return ids == 0 ? 0.0 : std::sqrt(s2 / ids);
+  };
+  ASSERT_OK_AND_ASSIGN(SynthOptions options, SynthPreset("tud"));
+  ASSERT_OK_AND_ASSIGN(SynthSummary plain, SimulateSequence(options));
+  options.box_bias = 0.08;
+  ASSERT_OK_AND_ASSIGN(SynthSummary biased, SimulateSequence(options));
+  EXPECT_GT(spread(biased), 0.04);
+  EXPECT_LT(spread(plain), 0.02);
+}
+
+// Sub-pixel shift of frame b against frame a over a central window of the
+// ground (phase correlation of the grey images).
+cv::Point2d FrameShift(const std::string& a, const std::string& b, const cv::Rect& window) {
+  cv::Mat ga = cv::imread(a, cv::IMREAD_GRAYSCALE), gb = cv::imread(b, cv::IMREAD_GRAYSCALE);
+  EXPECT_FALSE(ga.empty() || gb.empty()) << a << " " << b;
+  if (ga.empty() || gb.empty()) return {};
+  cv::Mat fa, fb;
+  ga(window).convertTo(fa, CV_64F);
+  gb(window).convertTo(fb, CV_64F);
+  return cv::phaseCorrelate(fa, fb);
+}
+
+SynthOptions EmptyScene(int frames) {
+  SynthOptions o = CiOptions(frames);
+  o.width = 640;
+  o.height = 480;
+  o.people = 0;
+  o.false_positives_per_frame = 0;
+  o.noise_sigma = 0;
+  o.illumination_drift = 0;
+  o.pillars = 0;
+  return o;
+}
+
+TEST(SynthTest, PanningCameraMovesTheBackgroundByThePanAndWritesNoCalib) {
+  SynthOptions o = EmptyScene(3);
+  o.pan_deg_per_s = 5;  // 0.5 degrees a frame at 10 fps
+  const std::string dir = FreshDir("pan");
+  ASSERT_OK(GenerateSequence(o, dir));
+  EXPECT_FALSE(fs::exists(dir + "/calib/camera.txt"));
+  EXPECT_FALSE(fs::exists(dir + "/calib"));
+  EXPECT_TRUE(fs::exists(dir + "/gt/gt.txt"));
+  // At the image centre a yaw about the world vertical moves the image
+  // sideways by f tan(dyaw) cos(tilt); panning right moves the scene left.
+  const double f = 0.5 * o.width / std::tan(0.5 * o.camera_hfov_deg * kPi / 180);
+  const double expected = f * std::tan(0.5 * kPi / 180) * std::cos(o.camera_tilt_deg * kPi / 180);
+  const cv::Rect window(200, 260, 240, 160);
+  for (const char* next : {"/img1/000002.jpg", "/img1/000003.jpg"}) {
+    const cv::Point2d shift = FrameShift(dir + "/img1/000001.jpg", dir + next, window);
+    const double frames = next[11] - '1';
+    EXPECT_NEAR(shift.x, -expected * frames, 0.2 * expected * frames + 0.5) << next;
+    EXPECT_NEAR(shift.y, 0, 1.0) << next;
+  }
+  // A static camera: the same background every frame.
+  o.pan_deg_per_s = 0;
+  const std::string still = FreshDir("still");
+  ASSERT_OK(GenerateSequence(o, still));
+  EXPECT_TRUE(fs::exists(still + "/calib/camera.txt"));
+  const cv::Point2d none = FrameShift(still + "/img1/000001.jpg", still + "/img1/000003.jpg", window);
+  EXPECT_NEAR(none.x, 0, 0.1);
+  EXPECT_NEAR(none.y, 0, 0.1);
+}
+
+TEST(SynthTest, PanningCameraGroundTruthFollowsTheCameraAndKeepsWorldPoints) {
+  // The camera of frame f is the static one turned by the sweep's yaw; each
+  // gt world point seen through it lands on its box's bottom centre.
+  ASSERT_OK_AND_ASSIGN(SynthOptions o, SynthPreset("pan"));
+  o.frames = 80;
+  ASSERT_OK_AND_ASSIGN(SynthSummary s, SimulateSequence(o));
+  ASSERT_GT(s.truth.size(), 100u);
+  double largest_yaw = 0;
+  for (const SynthTruth& t : s.truth) {
+    const double time_s = (t.frame - 1) / o.fps;
+    const double yaw = o.pan_deg_per_s * time_s + o.pan_sweep_deg * std::sin(2 * kPi * time_s / o.pan_sweep_period_s);
+    largest_yaw = std::max(largest_yaw, std::abs(yaw));
+    const SynthCamera cam = MakeSynthCamera(o.width, o.height, o.camera_height_m, o.camera_tilt_deg,
+                                            o.camera_hfov_deg, yaw);
+    const auto foot = cam.Project(Eigen::Vector3d(t.world_x, t.world_y, 0));
+    ASSERT_TRUE(foot.has_value());
+    EXPECT_NEAR(foot->x(), t.box.center_x(), 1e-6) << "frame " << t.frame;
+    EXPECT_NEAR(foot->y(), t.box.bottom(), 1e-6) << "frame " << t.frame;
+  }
+  EXPECT_GT(largest_yaw, 15);
+}
+
+TEST(SynthTest, ShakingCameraChangesTheImageOffsetEveryFrame) {
+  SynthOptions o = EmptyScene(8);
+  o.fps = 25;
+  o.shake_px = 3;
+  const std::string dir = FreshDir("shake");
+  ASSERT_OK(GenerateSequence(o, dir));
+  EXPECT_FALSE(fs::exists(dir + "/calib/camera.txt"));
+  const cv::Rect window(200, 260, 240, 160);
+  int moved = 0;
+  double largest = 0;
+  for (int f = 2; f <= 8; ++f) {
+    char a[32], b[32];
+    std::snprintf(a, sizeof(a), "/img1/%06d.jpg", f - 1);
+    std::snprintf(b, sizeof(b), "/img1/%06d.jpg", f);
+    const cv::Point2d shift = FrameShift(dir + a, dir + b, window);
+    const double norm = std::hypot(shift.x, shift.y);
+    moved += norm > 0.5;
+    largest = std::max(largest, norm);
+  }
+  EXPECT_GE(moved, 5);
+  EXPECT_LT(largest, 20);
+  EXPECT_GT(largest, 1);
+}
+
+TEST(SynthTest, FrameRateAndSizePresetsHaveWhatTheirNamesSay) {
+  ASSERT_OK_AND_ASSIGN(SynthOptions low, SynthPreset("lowfps"));
+  EXPECT_EQ(low.fps, 5);
+  ASSERT_OK_AND_ASSIGN(SynthOptions high, SynthPreset("highfps"));
+  EXPECT_EQ(high.fps, 30);
+  // Median height of the people wholly in the image.
+  auto median_height = [](const std::string& preset) {
+    auto o = SynthPreset(preset);
+    EXPECT_THAT(o, IsOk());
+    o->frames = 30;
+    auto s = SimulateSequence(*o);
+    EXPECT_THAT(s, IsOk());
+    std::vector<double> h;
+    for (const SynthTruth& t : s->truth) {
+      if (t.box.top >= 0 && t.box.left >= 0 && t.box.right() <= o->width && t.box.bottom() <= o->height) {
+        h.push_back(t.box.height);
+      }
+    }
+    EXPECT_GT(h.size(), 20u) << preset;
+    if (h.empty()) return 0.0;
+    std::nth_element(h.begin(), h.begin() + h.size() / 2, h.end());
+    return h[h.size() / 2];
+  };
+  const double small = median_height("small");
+  EXPECT_GT(small, 40);
+  EXPECT_LT(small, 60);
+  EXPECT_GT(median_height("large"), 250);
+  for (const char* moving : {"pan", "shake"}) {
+    ASSERT_OK_AND_ASSIGN(SynthOptions o, SynthPreset(moving));
+    EXPECT_TRUE(o.CameraMoves()) << moving;
+  }
+}
+
+TEST(SynthTest, ScoreModelAndJitterNamesParse) {
+  EXPECT_THAT(ParseScoreModel("probability"), IsOk());
+  EXPECT_EQ(*ParseScoreModel("margin"), ScoreModel::kMargin);
+  EXPECT_EQ(*ParseScoreModel(ScoreModelName(ScoreModel::kAcf)), ScoreModel::kAcf);
+  EXPECT_THAT(ParseScoreModel("svm"), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("margin")));
+  EXPECT_EQ(*ParseJitterStyle("grid"), JitterStyle::kGrid);
+  EXPECT_THAT(ParseJitterStyle("box"), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("gaussian")));
+}
+
+TEST(SynthTest, CommandTakesDetectorAndCameraFlagsAndHelpListsPresets) {
+  const std::string dir = FreshDir("command_variants");
+  const char* args[] = {dir.c_str(), "--preset", "ci", "--frames", "3", "--score-model", "probability",
+                        "--score-floor", "0.6", "--jitter", "grid", "--shake-px", "2", "--quiet"};
+  EXPECT_EQ(RunSynthCommand(14, args), 0);
+  EXPECT_FALSE(fs::exists(dir + "/calib/camera.txt"));
+  for (const auto& row : ReadCsv(dir + "/det/det.txt")) {
+    EXPECT_GE(row[6], 0.6);
+    EXPECT_LE(row[6], 1.0);
+  }
+  ::testing::internal::CaptureStdout();
+  const char* help[] = {"--help"};
+  EXPECT_EQ(RunSynthCommand(1, help), 0);
+  const std::string out = ::testing::internal::GetCapturedStdout();
+  for (const std::string& name : SynthPresetNames()) EXPECT_THAT(out, HasSubstr(name));
+  EXPECT_THAT(out, HasSubstr("--score-model"));
 }
 
 }  // namespace
