@@ -760,8 +760,13 @@ absl::Status Run(const SynthOptions& options, const std::string* out_dir, SynthS
   if (out_dir != nullptr) {
     std::string gt, det;
     for (const SynthTruth& t : s.truth) absl::StrAppend(&gt, Row(t.frame, t.id, t.box, 1, t.world_x, t.world_y));
+    // A moving camera's det.txt leaves out the world columns: a tracker that
+    // fits one ground homography to them (moana track does when calib/ is
+    // absent) would get a calibration that holds for no frame.
+    const bool det_world = !options.CameraMoves();
     for (const SynthDetection& d : s.detections) {
-      absl::StrAppend(&det, Row(d.frame, -1, d.box, d.score, d.world_x, d.world_y));
+      absl::StrAppend(&det, Row(d.frame, -1, d.box, d.score, det_world ? d.world_x : -1,
+                                det_world ? d.world_y : -1));
     }
     MOANA_RETURN_IF_ERROR(WriteText(*out_dir + "/gt/gt.txt", gt));
     MOANA_RETURN_IF_ERROR(WriteText(*out_dir + "/det/det.txt", det));

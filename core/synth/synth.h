@@ -14,7 +14,9 @@
 //                            camera: when it pans or shakes (pan_deg_per_s,
 //                            pan_sweep_deg or shake_px non-zero) no single
 //                            calibration exists, and neither calib/ nor the
-//                            file is written.
+//                            file is written; det.txt then writes -1 for the
+//                            world columns too (one homography fitted to them
+//                            would hold for no frame). gt keeps them.
 // World coordinates are those of the person's foot point on the ground. A gt
 // box is symmetric about the projected foot point: its bottom centre is
 // exactly Project(worldX, worldY, 0); its top is the head top and its width
@@ -140,8 +142,9 @@ struct SynthOptions {
   // positive to the right (the scene moves left in the image). People walk in
   // the region seen over the whole yaw range (capped at +-45 degrees), the
   // background and occluders are rendered through the moving camera, gt and
-  // det boxes follow it and their world X, Y stay valid. A moving camera
-  // writes no calib/ (see the file list above).
+  // det boxes follow it and gt world X, Y stay valid. A moving camera
+  // writes no calib/ and no det.txt world columns (see the file list above);
+  // SynthSummary still has them.
   double pan_deg_per_s = 0;        // [-90, 90]
   double pan_sweep_deg = 0;        // amplitude, [0, 90]
   double pan_sweep_period_s = 10;  // [0.5, 3600]

@@ -68,9 +68,11 @@ absl::StatusOr<Parsed> Parse(int argc, const char* const* argv) {
   MOANA_ASSIGN_OR_RETURN(o.fps, args.GetDouble("fps", o.fps));
   o.name = args.GetString("name", o.name);
   // Presets set these; a flag given overrides the preset's value.
-  MOANA_ASSIGN_OR_RETURN(o.score_model, ParseScoreModel(args.GetString("score-model", ScoreModelName(o.score_model))));
+  MOANA_ASSIGN_OR_RETURN(o.score_model,
+                         ParseScoreModel(args.GetString("score-model", ScoreModelName(o.score_model))));
   MOANA_ASSIGN_OR_RETURN(o.score_floor, args.GetDouble("score-floor", o.score_floor));
-  MOANA_ASSIGN_OR_RETURN(o.jitter_style, ParseJitterStyle(args.GetString("jitter", JitterStyleName(o.jitter_style))));
+  MOANA_ASSIGN_OR_RETURN(o.jitter_style,
+                         ParseJitterStyle(args.GetString("jitter", JitterStyleName(o.jitter_style))));
   MOANA_ASSIGN_OR_RETURN(o.pan_deg_per_s, args.GetDouble("pan-deg-per-s", o.pan_deg_per_s));
   MOANA_ASSIGN_OR_RETURN(o.pan_sweep_deg, args.GetDouble("pan-sweep-deg", o.pan_sweep_deg));
   MOANA_ASSIGN_OR_RETURN(o.pan_sweep_period_s, args.GetDouble("pan-sweep-period-s", o.pan_sweep_period_s));

@@ -822,6 +822,23 @@ TEST(SynthTest, PanningCameraMovesTheBackgroundByThePanAndWritesNoCalib) {
   EXPECT_FALSE(fs::exists(dir + "/calib/camera.txt"));
   EXPECT_FALSE(fs::exists(dir + "/calib"));
   EXPECT_TRUE(fs::exists(dir + "/gt/gt.txt"));
+  o.people = 4;
+  o.false_positives_per_frame = 1;
+  o.write_images = false;
+  const std::string rows = FreshDir("pan_rows");
+  ASSERT_OK(GenerateSequence(o, rows));
+  const auto det = ReadCsv(rows + "/det/det.txt");
+  ASSERT_FALSE(det.empty());
+  for (const auto& row : det) {
+    EXPECT_EQ(row[7], -1) << "no world columns a single homography could be fitted to";
+    EXPECT_EQ(row[8], -1);
+  }
+  bool gt_world = false;
+  for (const auto& row : ReadCsv(rows + "/gt/gt.txt")) gt_world |= row[7] != -1 || row[8] != -1;
+  EXPECT_TRUE(gt_world);
+  o.people = 0;
+  o.false_positives_per_frame = 0;
+  o.write_images = true;
   // At the image centre a yaw about the world vertical moves the image
   // sideways by f tan(dyaw) cos(tilt); panning right moves the scene left.
   const double f = 0.5 * o.width / std::tan(0.5 * o.camera_hfov_deg * kPi / 180);
@@ -853,7 +870,8 @@ TEST(SynthTest, PanningCameraGroundTruthFollowsTheCameraAndKeepsWorldPoints) {
   double largest_yaw = 0;
   for (const SynthTruth& t : s.truth) {
     const double time_s = (t.frame - 1) / o.fps;
-    const double yaw = o.pan_deg_per_s * time_s + o.pan_sweep_deg * std::sin(2 * kPi * time_s / o.pan_sweep_period_s);
+    const double yaw = o.pan_deg_per_s * time_s +
+                       o.pan_sweep_deg * std::sin(2 * kPi * time_s / o.pan_sweep_period_s);
     largest_yaw = std::max(largest_yaw, std::abs(yaw));
     const SynthCamera cam = MakeSynthCamera(o.width, o.height, o.camera_height_m, o.camera_tilt_deg,
                                             o.camera_hfov_deg, yaw);
