@@ -1,0 +1,146 @@
+// The offline runner on streams nobody tuned it for: a detector on another
+// score scale, a camera that is wrong, and a run that tracks nothing. Every
+// sequence is one the project renders itself (moana synth's ci preset).
+#include "core/cli/track_command.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <sstream>
+#include <string>
+#include <tuple>
+#include <vector>
+
+#include "core/eval/mot_metrics.h"
+#include "core/synth/synth.h"
+#include "tests/testing/status_matchers.h"
+
+namespace moana::cli {
+namespace {
+
+namespace fs = std::filesystem;
+using ::testing::HasSubstr;
+
+struct Ci {
+  core::Sequence seq;
+  std::shared_ptr<const core::Camera> camera;
+  std::vector<core::MotRow> gt;
+};
+
+Ci RenderCi(int seed) {
+  const std::string dir =
+      std::string(MOANA_TEST_TMPDIR) + "/track_command/ci-" + std::to_string(seed);
+  if (!fs::exists(dir + "/seqinfo.ini")) {
+    auto options = core::SynthPreset("ci");
+    EXPECT_TRUE(options.ok());
+    options->seed = static_cast<uint64_t>(seed);
+    options->overwrite = true;
+    EXPECT_OK(core::GenerateSequence(*options, dir));
+  }
+  Ci ci;
+  auto seq = core::LoadSequence(dir);
+  EXPECT_OK(seq.status());
+  ci.seq = *seq;
+  std::string how;
+  auto cam = ChooseCamera(ci.seq, "", &how);
+  EXPECT_OK(cam.status());
+  ci.camera = *cam;
+  auto gt = core::ReadMotFile(ci.seq.ground_truth_path, core::MotFileKind::kGroundTruth);
+  EXPECT_OK(gt.status());
+  ci.gt = *gt;
+  return ci;
+}
+
+OfflineRun TrackCi(const Ci& ci, std::shared_ptr<const core::Camera> camera,
+               core::TrackerOptions o = core::TrackerOptions::Tuned()) {
+  o.frame_rate_hz = ci.seq.info.frame_rate;
+  auto run = TrackSequence(ci.seq, o, std::move(camera), /*use_images=*/true, false);
+  EXPECT_OK(run.status());
+  return run.ok() ? *run : OfflineRun{};
+}
+
+double Mota(const Ci& ci, const OfflineRun& run) {
+  core::eval::EvalOptions e;
+  e.seq_length = ci.seq.info.seq_length;
+  auto m = core::eval::EvaluateSequence(ci.gt, run.rows, e);
+  EXPECT_OK(m.status());
+  return m.ok() ? m->mota : 0;
+}
+
+// (frame, id, box) of every row: the tracks, without the confidence column.
+std::vector<std::tuple<int, int, double, double, double, double>> Tracks(const OfflineRun& r) {
+  std::vector<std::tuple<int, int, double, double, double, double>> out;
+  for (const core::MotRow& row : r.rows) {
+    out.emplace_back(row.frame, row.id, row.box.left, row.box.top, row.box.width,
+                     row.box.height);
+  }
+  return out;
+}
+
+TEST(TrackCommandTest, ProbabilityScoresTrackExactlyAsTheirAcfLikeOriginals) {
+  // The same boxes, once with ci's ACF-like scores (about 1..100) and once
+  // squashed into (0, 1) as a Faster R-CNN or YOLO detector would score them.
+  Ci acf = RenderCi(1);
+  Ci prob = acf;
+  for (core::MotRow& r : prob.seq.detections) r.conf = 1 / (1 + std::exp(-(r.conf - 50) / 12));
+  const OfflineRun a = TrackCi(acf, acf.camera);
+  const OfflineRun p = TrackCi(prob, prob.camera);
+  ASSERT_GT(a.rows.size(), 100u);
+  EXPECT_EQ(Tracks(a), Tracks(p));
+  // And a raw margin scale with negatives.
+  Ci margin = acf;
+  for (core::MotRow& r : margin.seq.detections) r.conf = (r.conf - 40) / 20;
+  EXPECT_EQ(Tracks(TrackCi(margin, margin.camera)), Tracks(a));
+}
+
+TEST(TrackCommandTest, AnUnusableCameraIsReportedAndDroppedForTwoDimensions) {
+  const Ci ci = RenderCi(2);
+  ASSERT_NE(ci.camera, nullptr);
+  // The true camera with its world units 3 times too large: every person
+  // measures about 0.6 m tall.
+  // ci writes a projection camera: "projection" then its 3 x 4 rows.
+  const std::string text = ci.camera->Serialize();
+  const auto at = text.find("projection\n");
+  ASSERT_NE(at, std::string::npos) << text;
+  std::istringstream rows(text.substr(at + 11));
+  Eigen::Matrix<double, 3, 4> p;
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 4; ++c) ASSERT_TRUE(rows >> p(r, c)) << text;
+  }
+  p.leftCols<3>() *= 3.0;
+  auto wrong = core::MakeProjectionCamera(p, ci.seq.info.im_width, ci.seq.info.im_height);
+  ASSERT_OK(wrong.status());
+
+  const OfflineRun dropped = TrackCi(ci, std::shared_ptr<const core::Camera>(std::move(*wrong)));
+  EXPECT_EQ(dropped.camera.state, core::CameraState::kDropped);
+  EXPECT_THAT(dropped.camera.reason, HasSubstr("camera unusable"));
+  EXPECT_GT(dropped.camera.dropped_at_frame, 0);
+  // Dropped means tracked in 2D: nearly as well as with no camera at all,
+  // and no ground columns.
+  const OfflineRun none = TrackCi(ci, nullptr);
+  EXPECT_GT(Mota(ci, dropped), Mota(ci, none) - 0.05);
+  ASSERT_FALSE(dropped.rows.empty());
+  EXPECT_FALSE(dropped.rows.front().world_x.has_value());
+  // The true camera passes.
+  const OfflineRun good = TrackCi(ci, ci.camera);
+  EXPECT_EQ(good.camera.state, core::CameraState::kInUse);
+  EXPECT_TRUE(good.rows.front().world_x.has_value());
+}
+
+TEST(TrackCommandTest, ZeroTracksFromManyDetectionsIsReported) {
+  const Ci ci = RenderCi(3);
+  core::TrackerOptions o = core::TrackerOptions::Tuned();
+  o.birth_min_score = 1e9;  // a limit on a scale the detector does not use
+  const OfflineRun run = TrackCi(ci, ci.camera, o);
+  EXPECT_TRUE(run.rows.empty());
+  const std::string warning = core::QuietStreamWarning(run.stats);
+  EXPECT_THAT(warning, HasSubstr("not one track confirmed"));
+  EXPECT_THAT(warning, HasSubstr("detections received"));
+  // A normal run has no warning.
+  EXPECT_EQ(core::QuietStreamWarning(TrackCi(ci, ci.camera).stats), "");
+}
+
+}  // namespace
+}  // namespace moana::cli
