@@ -1,0 +1,475 @@
+#include "core/motion/camera_motion.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <utility>
+
+#include "Eigen/LU"
+#include "absl/strings/str_cat.h"
+#include "opencv2/calib3d.hpp"
+#include "opencv2/imgproc.hpp"
+#include "opencv2/video/tracking.hpp"
+
+namespace moana::core {
+namespace {
+
+// ----------------------------------------------------------------- geometry
+
+// The downscaled frame's size for a full-resolution `cols` x `rows` frame.
+cv::Size WorkSize(int cols, int rows, int work_width) {
+  if (cols <= work_width) return {cols, rows};
+  const int h = std::max(1, static_cast<int>(std::lround(static_cast<double>(rows) * work_width / cols)));
+  return {work_width, h};
+}
+
+// Work -> full-resolution pixel coordinates as cv::resize samples them (pixel
+// centres: x_full = (x_work + 0.5) / s - 0.5), as a 3x3 homogeneous matrix.
+Eigen::Matrix3d WorkToFull(cv::Size work, int cols, int rows) {
+  const double sx = static_cast<double>(work.width) / cols;
+  const double sy = static_cast<double>(work.height) / rows;
+  Eigen::Matrix3d m = Eigen::Matrix3d::Identity();
+  m(0, 0) = 1 / sx;
+  m(1, 1) = 1 / sy;
+  m(0, 2) = 0.5 / sx - 0.5;
+  m(1, 2) = 0.5 / sy - 0.5;
+  return m;
+}
+
+// ------------------------------------------------------------ serialization
+
+constexpr char kMagic[4] = {'M', 'O', 'C', 'M'};
+constexpr uint16_t kVersion = 1;
+
+class ByteWriter {
+ public:
+  void Raw(const void* p, size_t n) { out_.append(static_cast<const char*>(p), n); }
+  void U8(uint8_t v) { out_.push_back(static_cast<char>(v)); }
+  void U16(uint16_t v) { Le(v, 2); }
+  void U32(uint32_t v) { Le(v, 4); }
+  void I64(int64_t v) { Le(static_cast<uint64_t>(v), 8); }
+  void F64(double v) {
+    uint64_t bits;
+    std::memcpy(&bits, &v, 8);
+    Le(bits, 8);
+  }
+  void F32(float v) {
+    uint32_t bits;
+    std::memcpy(&bits, &v, 4);
+    Le(bits, 4);
+  }
+  std::string& bytes() { return out_; }
+
+ private:
+  void Le(uint64_t v, int n) {
+    for (int i = 0; i < n; ++i) out_.push_back(static_cast<char>((v >> (8 * i)) & 0xFF));
+  }
+  std::string out_;
+};
+
+// Reads little-endian fields; every read past the end fails (ok() false)
+// instead of reading garbage, so the caller checks once at the end.
+class ByteReader {
+ public:
+  explicit ByteReader(absl::string_view in) : in_(in) {}
+  bool ok() const { return ok_; }
+  size_t remaining() const { return ok_ ? in_.size() - pos_ : 0; }
+  const char* Raw(size_t n) {
+    if (!Need(n)) return nullptr;
+    const char* p = in_.data() + pos_;
+    pos_ += n;
+    return p;
+  }
+  uint8_t U8() { return static_cast<uint8_t>(Le(1)); }
+  uint16_t U16() { return static_cast<uint16_t>(Le(2)); }
+  uint32_t U32() { return static_cast<uint32_t>(Le(4)); }
+  int64_t I64() { return static_cast<int64_t>(Le(8)); }
+  double F64() {
+    const uint64_t bits = Le(8);
+    double v;
+    std::memcpy(&v, &bits, 8);
+    return v;
+  }
+  float F32() {
+    const uint32_t bits = static_cast<uint32_t>(Le(4));
+    float v;
+    std::memcpy(&v, &bits, 4);
+    return v;
+  }
+
+ private:
+  bool Need(size_t n) {
+    if (!ok_ || in_.size() - pos_ < n) ok_ = false;
+    return ok_;
+  }
+  uint64_t Le(int n) {
+    if (!Need(n)) return 0;
+    uint64_t v = 0;
+    for (int i = 0; i < n; ++i) v |= static_cast<uint64_t>(static_cast<unsigned char>(in_[pos_ + i])) << (8 * i);
+    pos_ += n;
+    return v;
+  }
+  absl::string_view in_;
+  size_t pos_ = 0;
+  bool ok_ = true;
+};
+
+uint64_t Fnv1a(absl::string_view bytes) {
+  uint64_t h = 0xcbf29ce484222325ULL;
+  for (const char c : bytes) h = (h ^ static_cast<unsigned char>(c)) * 0x100000001b3ULL;
+  return h;
+}
+
+bool Finite(const Box& b) {
+  return std::isfinite(b.left) && std::isfinite(b.top) && std::isfinite(b.width) && std::isfinite(b.height);
+}
+
+}  // namespace
+
+// ------------------------------------------------------------------ options
+
+absl::Status CameraMotionOptions::Validate() const {
+  auto bad = [](absl::string_view field, absl::string_view range, double value) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("CameraMotionOptions.", field, " = ", value, " is out of range (want ", range, ")"));
+  };
+  if (work_width < 32 || work_width > 4096) return bad("work_width", "32..4096", work_width);
+  if (probe_every < 1) return bad("probe_every", ">= 1", probe_every);
+  if (!(moving_threshold > 0) || !std::isfinite(moving_threshold)) {
+    return bad("moving_threshold", "finite, > 0", moving_threshold);
+  }
+  if (confirm_frames < 0 || confirm_frames > 1000) return bad("confirm_frames", "0..1000", confirm_frames);
+  if (max_features < 3 || max_features > 10000) return bad("max_features", "3..10000", max_features);
+  if (!(feature_quality > 0 && feature_quality < 1)) return bad("feature_quality", "(0, 1)", feature_quality);
+  if (!(min_feature_distance_px > 0) || !std::isfinite(min_feature_distance_px)) {
+    return bad("min_feature_distance_px", "finite, > 0", min_feature_distance_px);
+  }
+  if (!(box_margin >= 0) || !std::isfinite(box_margin)) return bad("box_margin", "finite, >= 0", box_margin);
+  if (lk_window_px < 5 || lk_window_px > 101 || lk_window_px % 2 == 0) {
+    return bad("lk_window_px", "odd, 5..101", lk_window_px);
+  }
+  if (lk_pyramid_levels < 0 || lk_pyramid_levels > 8) return bad("lk_pyramid_levels", "0..8", lk_pyramid_levels);
+  if (!(ransac_threshold_px > 0) || !std::isfinite(ransac_threshold_px)) {
+    return bad("ransac_threshold_px", "finite, > 0", ransac_threshold_px);
+  }
+  if (min_inliers < 3 || min_inliers > max_features) {
+    return bad("min_inliers", absl::StrCat("3..max_features (", max_features, ")"), min_inliers);
+  }
+  return absl::OkStatus();
+}
+
+// ---------------------------------------------------------------- estimator
+
+CameraMotionEstimator::CameraMotionEstimator(const CameraMotionOptions& options) : options_(options) {}
+
+absl::Status CameraMotionEstimator::CheckInput(const cv::Mat& bgr, const std::vector<Box>& boxes,
+                                               double timestamp_s) const {
+  if (absl::Status s = options_.Validate(); !s.ok()) return s;
+  if (bgr.empty() || bgr.type() != CV_8UC3) {
+    return absl::InvalidArgumentError(absl::StrCat("CameraMotionEstimator::Next: bgr must be a non-empty 8-bit ",
+                                                   "3-channel image (got ", bgr.cols, "x", bgr.rows,
+                                                   ", type ", bgr.type(), ")"));
+  }
+  if (state_ != State::kEmpty && (bgr.cols != frame_cols_ || bgr.rows != frame_rows_)) {
+    return absl::InvalidArgumentError(absl::StrCat("CameraMotionEstimator::Next: bgr is ", bgr.cols, "x", bgr.rows,
+                                                   ", the stream's frames are ", frame_cols_, "x", frame_rows_));
+  }
+  if (!std::isfinite(timestamp_s)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("CameraMotionEstimator::Next: timestamp_s = ", timestamp_s, " is not finite"));
+  }
+  if (state_ != State::kEmpty && timestamp_s < last_timestamp_s_) {
+    return absl::InvalidArgumentError(absl::StrCat("CameraMotionEstimator::Next: timestamp_s = ", timestamp_s,
+                                                   " goes back (previous ", last_timestamp_s_, ")"));
+  }
+  for (size_t i = 0; i < boxes.size(); ++i) {
+    if (!Finite(boxes[i])) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("CameraMotionEstimator::Next: boxes[", i, "] has a non-finite coordinate"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+CameraMotionEstimator::Kept CameraMotionEstimator::Prepare(const cv::Mat& bgr, const std::vector<Box>& boxes,
+                                                           double timestamp_s) const {
+  Kept kept;
+  kept.timestamp_s = timestamp_s;
+  const cv::Size work = WorkSize(bgr.cols, bgr.rows, options_.work_width);
+  // Shrink first, then convert: the colour conversion then touches a sixth of
+  // the pixels. INTER_AREA averages the dropped pixels (less aliasing of
+  // sensor and JPEG noise than INTER_LINEAR).
+  cv::Mat small;
+  if (work.width == bgr.cols) {
+    small = bgr;
+  } else {
+    cv::resize(bgr, small, work, 0, 0, cv::INTER_AREA);
+  }
+  cv::cvtColor(small, kept.grey, cv::COLOR_BGR2GRAY);
+
+  cv::Mat mask;
+  if (!boxes.empty()) {
+    mask = cv::Mat(work, CV_8UC1, cv::Scalar(255));
+    const double sx = static_cast<double>(work.width) / bgr.cols;
+    const double sy = static_cast<double>(work.height) / bgr.rows;
+    for (const Box& b : boxes) {
+      if (!(b.width > 0 && b.height > 0)) continue;
+      const double mx = options_.box_margin * b.width, my = options_.box_margin * b.height;
+      // Box edges are on the pixel grid (types.h), so they scale without the
+      // half-pixel shift of pixel centres. Clamp before converting to int.
+      auto clamp = [](double v, int hi) { return static_cast<int>(std::clamp(v, 0.0, static_cast<double>(hi))); };
+      const int x0 = clamp(std::floor((b.left - mx) * sx), work.width);
+      const int y0 = clamp(std::floor((b.top - my) * sy), work.height);
+      const int x1 = clamp(std::ceil((b.right() + mx) * sx), work.width);
+      const int y1 = clamp(std::ceil((b.bottom() + my) * sy), work.height);
+      if (x1 > x0 && y1 > y0) mask(cv::Rect(x0, y0, x1 - x0, y1 - y0)).setTo(0);
+    }
+  }
+  cv::goodFeaturesToTrack(kept.grey, kept.corners, options_.max_features, options_.feature_quality,
+                          options_.min_feature_distance_px, mask, /*blockSize=*/3,
+                          /*useHarrisDetector=*/false);
+  return kept;
+}
+
+CameraMotionEstimator::Fit CameraMotionEstimator::Estimate(const Kept& current) const {
+  Fit fit;
+  if (static_cast<int>(kept_.corners.size()) < options_.min_inliers) return fit;
+  std::vector<cv::Point2f> tracked;
+  std::vector<uint8_t> status;
+  std::vector<float> error;
+  const cv::Size window(options_.lk_window_px, options_.lk_window_px);
+  cv::calcOpticalFlowPyrLK(kept_.grey, current.grey, kept_.corners, tracked, status, error, window,
+                           options_.lk_pyramid_levels,
+                           cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 0.01));
+  std::vector<cv::Point2f> from, to;
+  from.reserve(tracked.size());
+  to.reserve(tracked.size());
+  for (size_t i = 0; i < tracked.size(); ++i) {
+    if (!status[i]) continue;
+    from.push_back(kept_.corners[i]);
+    to.push_back(tracked[i]);
+  }
+  if (static_cast<int>(from.size()) < options_.min_inliers) return fit;
+
+  std::vector<uint8_t> inlier;
+  const cv::Mat m = cv::estimateAffinePartial2D(from, to, inlier, cv::RANSAC, options_.ransac_threshold_px,
+                                                /*maxIters=*/2000, /*confidence=*/0.99,
+                                                /*refineIters=*/10);
+  if (m.empty()) return fit;
+  const int inliers = static_cast<int>(std::count(inlier.begin(), inlier.end(), uint8_t{1}));
+  if (inliers < options_.min_inliers) return fit;
+
+  // Full-resolution motion: full -> work, the fitted work motion, work -> full.
+  Eigen::Matrix3d work_motion = Eigen::Matrix3d::Identity();
+  for (int r = 0; r < 2; ++r) {
+    for (int c = 0; c < 3; ++c) work_motion(r, c) = m.at<double>(r, c);
+  }
+  const Eigen::Matrix3d to_full = WorkToFull(current.grey.size(), frame_cols_, frame_rows_);
+  const Eigen::Matrix3d full_motion = to_full * work_motion * to_full.inverse();
+  fit.affine = full_motion.topRows<2>();
+
+  std::vector<double> displacement;
+  displacement.reserve(inliers);
+  for (size_t i = 0; i < from.size(); ++i) {
+    if (!inlier[i]) continue;
+    const Eigen::Vector3d p = to_full * Eigen::Vector3d(from[i].x, from[i].y, 1);
+    displacement.push_back((fit.affine * p - p.head<2>()).norm());
+  }
+  // Upper median for an even count: one element, no averaging, exact.
+  auto mid = displacement.begin() + displacement.size() / 2;
+  std::nth_element(displacement.begin(), mid, displacement.end());
+  fit.ok = true;
+  fit.inliers = inliers;
+  fit.displacement_px = *mid;
+  return fit;
+}
+
+void CameraMotionEstimator::Decide(const Fit& fit, double dt_s) {
+  const double diagonal_px = std::hypot(static_cast<double>(frame_cols_), static_cast<double>(frame_rows_));
+  // A repeated timestamp gives no speed: it neither raises nor clears a doubt.
+  const bool timed = dt_s > 0;
+  const bool fast = fit.ok && timed && fit.displacement_px / diagonal_px / dt_s > options_.moving_threshold;
+  switch (state_) {
+    case State::kStatic:
+      if (fast) {
+        confirmations_ = 0;
+        state_ = options_.confirm_frames == 0 ? State::kMoving : State::kSuspect;
+      }
+      break;
+    case State::kSuspect:
+      if (fit.ok && !timed) break;
+      if (fast && ++confirmations_ >= options_.confirm_frames) {
+        state_ = State::kMoving;
+      } else if (!fast) {
+        state_ = State::kStatic;
+        confirmations_ = 0;
+      }
+      break;
+    case State::kEmpty:
+    case State::kMoving:
+      break;
+  }
+}
+
+absl::StatusOr<FrameMotion> CameraMotionEstimator::Next(const cv::Mat& bgr, const std::vector<Box>& boxes,
+                                                        double timestamp_s) {
+  if (absl::Status s = CheckInput(bgr, boxes, timestamp_s); !s.ok()) return s;
+  FrameMotion out;
+  if (state_ == State::kEmpty) {
+    try {
+      kept_ = Prepare(bgr, boxes, timestamp_s);
+    } catch (const cv::Exception& e) {
+      return absl::InternalError(absl::StrCat("CameraMotionEstimator::Next: OpenCV: ", e.what()));
+    }
+    frame_cols_ = bgr.cols;
+    frame_rows_ = bgr.rows;
+    frame_index_ = 0;
+    kept_.frame_index = 0;
+    last_timestamp_s_ = timestamp_s;
+    state_ = State::kStatic;
+    return out;
+  }
+
+  const int64_t index = frame_index_ + 1;
+  const int64_t span = index - kept_.frame_index;
+  if (state_ == State::kStatic && span < options_.probe_every) {
+    frame_index_ = index;
+    last_timestamp_s_ = timestamp_s;
+    return out;  // the static camera's common case: no image work at all
+  }
+
+  Kept current;
+  Fit fit;
+  try {
+    current = Prepare(bgr, boxes, timestamp_s);
+    fit = Estimate(current);
+  } catch (const cv::Exception& e) {
+    return absl::InternalError(absl::StrCat("CameraMotionEstimator::Next: OpenCV: ", e.what()));
+  }
+  current.frame_index = index;
+  out.span_frames = static_cast<int>(span);
+  if (fit.ok) {
+    out.inliers = fit.inliers;
+    out.displacement_px = fit.displacement_px;
+    if (span == 1) {
+      out.estimated = true;
+      out.affine = fit.affine;
+    }
+  }
+  Decide(fit, timestamp_s - kept_.timestamp_s);
+  kept_ = std::move(current);
+  frame_index_ = index;
+  last_timestamp_s_ = timestamp_s;
+  return out;
+}
+
+// ------------------------------------------------------------ serialization
+
+// Layout (little-endian): magic "MOCM", u16 version, u8 state, u32
+// work_width, u32 frame cols, u32 frame rows, i64 frame index, f64 last
+// timestamp, u32 confirmations; the kept frame: i64 frame index, f64
+// timestamp, u32 cols, u32 rows, cols x rows grey bytes, u32 corner count,
+// count x (f32 x, f32 y); u64 FNV-1a of everything before it.
+std::string CameraMotionEstimator::Serialize() const {
+  ByteWriter w;
+  w.Raw(kMagic, 4);
+  w.U16(kVersion);
+  w.U8(static_cast<uint8_t>(state_));
+  w.U32(static_cast<uint32_t>(options_.work_width));
+  w.U32(static_cast<uint32_t>(frame_cols_));
+  w.U32(static_cast<uint32_t>(frame_rows_));
+  w.I64(frame_index_);
+  w.F64(last_timestamp_s_);
+  w.U32(static_cast<uint32_t>(confirmations_));
+  w.I64(kept_.frame_index);
+  w.F64(kept_.timestamp_s);
+  w.U32(static_cast<uint32_t>(kept_.grey.cols));
+  w.U32(static_cast<uint32_t>(kept_.grey.rows));
+  for (int r = 0; r < kept_.grey.rows; ++r) w.Raw(kept_.grey.ptr(r), kept_.grey.cols);
+  w.U32(static_cast<uint32_t>(kept_.corners.size()));
+  for (const cv::Point2f& p : kept_.corners) {
+    w.F32(p.x);
+    w.F32(p.y);
+  }
+  const uint64_t checksum = Fnv1a(w.bytes());
+  for (int i = 0; i < 8; ++i) w.U8(static_cast<uint8_t>((checksum >> (8 * i)) & 0xFF));
+  return std::move(w.bytes());
+}
+
+absl::StatusOr<CameraMotionEstimator> CameraMotionEstimator::Deserialize(absl::string_view bytes,
+                                                                         const CameraMotionOptions& options) {
+  auto bad = [](absl::string_view what) {
+    return absl::InvalidArgumentError(absl::StrCat("CameraMotionEstimator::Deserialize: ", what));
+  };
+  if (absl::Status s = options.Validate(); !s.ok()) return s;
+  if (bytes.size() < 4 + 2 + 8) return bad(absl::StrCat("too short (", bytes.size(), " bytes)"));
+  if (std::memcmp(bytes.data(), kMagic, 4) != 0) return bad("bad magic (want \"MOCM\")");
+  const absl::string_view body = bytes.substr(0, bytes.size() - 8);
+  ByteReader tail(bytes.substr(bytes.size() - 8));
+  const uint64_t stored_checksum = static_cast<uint64_t>(tail.I64());
+  ByteReader r(body);
+  r.Raw(4);
+  const uint16_t version = r.U16();
+  if (version != kVersion) return bad(absl::StrCat("unsupported version ", version, " (want ", kVersion, ")"));
+  if (stored_checksum != Fnv1a(body)) return bad("checksum mismatch (truncated or corrupted)");
+
+  CameraMotionEstimator e(options);
+  const uint8_t state = r.U8();
+  const uint32_t work_width = r.U32();
+  const uint32_t cols = r.U32(), rows = r.U32();
+  e.frame_index_ = r.I64();
+  e.last_timestamp_s_ = r.F64();
+  const uint32_t confirmations = r.U32();
+  e.kept_.frame_index = r.I64();
+  e.kept_.timestamp_s = r.F64();
+  const uint32_t grey_cols = r.U32(), grey_rows = r.U32();
+  if (!r.ok()) return bad("header truncated");
+  if (state > static_cast<uint8_t>(State::kMoving)) return bad(absl::StrCat("unknown state ", state));
+  if (work_width != static_cast<uint32_t>(options.work_width)) {
+    return bad(absl::StrCat("stored work_width ", work_width, " does not match options.work_width ",
+                            options.work_width));
+  }
+  e.state_ = static_cast<State>(state);
+  constexpr uint32_t kMaxSide = 1 << 16;
+  if (cols > kMaxSide || rows > kMaxSide || grey_cols > kMaxSide || grey_rows > kMaxSide) {
+    return bad("frame size out of range");
+  }
+  if (e.state_ == State::kEmpty) {
+    if (cols != 0 || rows != 0 || grey_cols != 0 || grey_rows != 0) return bad("empty state with a frame");
+  } else {
+    const cv::Size want = WorkSize(static_cast<int>(cols), static_cast<int>(rows), options.work_width);
+    if (cols == 0 || rows == 0 || want != cv::Size(static_cast<int>(grey_cols), static_cast<int>(grey_rows))) {
+      return bad(absl::StrCat("kept frame ", grey_cols, "x", grey_rows, " does not match a ", cols, "x", rows,
+                              " stream at work_width ", options.work_width));
+    }
+  }
+  if (confirmations > static_cast<uint32_t>(options.confirm_frames)) {
+    return bad(absl::StrCat("confirmations ", confirmations, " exceed options.confirm_frames ",
+                            options.confirm_frames));
+  }
+  e.frame_cols_ = static_cast<int>(cols);
+  e.frame_rows_ = static_cast<int>(rows);
+  e.confirmations_ = static_cast<int>(confirmations);
+  const size_t pixels = static_cast<size_t>(grey_cols) * grey_rows;
+  const char* grey = r.Raw(pixels);
+  const uint32_t corners = r.U32();
+  if (!r.ok() || r.remaining() != static_cast<size_t>(corners) * 8) {
+    return bad("size does not match the header");
+  }
+  if (pixels > 0) {
+    e.kept_.grey = cv::Mat(static_cast<int>(grey_rows), static_cast<int>(grey_cols), CV_8UC1);
+    std::memcpy(e.kept_.grey.data, grey, pixels);
+  }
+  e.kept_.corners.resize(corners);
+  for (cv::Point2f& p : e.kept_.corners) {
+    p.x = r.F32();
+    p.y = r.F32();
+  }
+  if (e.state_ != State::kEmpty && (e.kept_.frame_index > e.frame_index_ || e.kept_.frame_index < 0 ||
+                                    e.kept_.timestamp_s > e.last_timestamp_s_)) {
+    return bad("kept frame is newer than the last frame");
+  }
+  return e;
+}
+
+}  // namespace moana::core
