@@ -140,6 +140,9 @@ absl::Status CameraMotionOptions::Validate() const {
   }
   if (confirm_frames < 0 || confirm_frames > 1000) return bad("confirm_frames", "0..1000", confirm_frames);
   if (max_features < 3 || max_features > 10000) return bad("max_features", "3..10000", max_features);
+  if (probe_features < 3 || probe_features > max_features) {
+    return bad("probe_features", absl::StrCat("3..max_features (", max_features, ")"), probe_features);
+  }
   if (!(feature_quality > 0 && feature_quality < 1)) return bad("feature_quality", "(0, 1)", feature_quality);
   if (!(min_feature_distance_px > 0) || !std::isfinite(min_feature_distance_px)) {
     return bad("min_feature_distance_px", "finite, > 0", min_feature_distance_px);
@@ -152,8 +155,8 @@ absl::Status CameraMotionOptions::Validate() const {
   if (!(ransac_threshold_px > 0) || !std::isfinite(ransac_threshold_px)) {
     return bad("ransac_threshold_px", "finite, > 0", ransac_threshold_px);
   }
-  if (min_inliers < 3 || min_inliers > max_features) {
-    return bad("min_inliers", absl::StrCat("3..max_features (", max_features, ")"), min_inliers);
+  if (min_inliers < 3 || min_inliers > probe_features) {
+    return bad("min_inliers", absl::StrCat("3..probe_features (", probe_features, ")"), min_inliers);
   }
   return absl::OkStatus();
 }
@@ -191,44 +194,89 @@ absl::Status CameraMotionEstimator::CheckInput(const cv::Mat& bgr, const std::ve
   return absl::OkStatus();
 }
 
-CameraMotionEstimator::Kept CameraMotionEstimator::Prepare(const cv::Mat& bgr, const std::vector<Box>& boxes,
-                                                           double timestamp_s) const {
+cv::Rect2d CameraMotionEstimator::WorkBox(const Box& b, cv::Size work) const {
+  // Box edges are on the pixel grid (types.h), so they scale without the
+  // half-pixel shift of pixel centres.
+  const double sx = static_cast<double>(work.width) / frame_cols_;
+  const double sy = static_cast<double>(work.height) / frame_rows_;
+  const double mx = options_.box_margin * b.width, my = options_.box_margin * b.height;
+  return {(b.left - mx) * sx, (b.top - my) * sy, (b.width + 2 * mx) * sx, (b.height + 2 * my) * sy};
+}
+
+CameraMotionEstimator::Kept CameraMotionEstimator::Prepare(const cv::Mat& bgr, double timestamp_s,
+                                                           int64_t frame_index) const {
   Kept kept;
   kept.timestamp_s = timestamp_s;
+  kept.frame_index = frame_index;
   const cv::Size work = WorkSize(bgr.cols, bgr.rows, options_.work_width);
-  // Shrink first, then convert: the colour conversion then touches a sixth of
-  // the pixels. INTER_AREA averages the dropped pixels (less aliasing of
-  // sensor and JPEG noise than INTER_LINEAR).
-  cv::Mat small;
-  if (work.width == bgr.cols) {
-    small = bgr;
-  } else {
-    cv::resize(bgr, small, work, 0, 0, cv::INTER_AREA);
+  // Cost matters here (every probe pays it): OpenCV's INTER_AREA is fast only
+  // for integer factors (768 -> 384: 0.07 ms; 768 -> 320: 2 ms here), so the
+  // frame is first area-averaged by the largest integer factor that stays at
+  // or above the work size, then converted to grey (a fraction of the
+  // pixels), then linearly resampled to the work size (a factor under 2:
+  // little aliasing).
+  const int factor = bgr.cols / work.width;
+  cv::Mat reduced = bgr;
+  if (factor >= 2) {
+    cv::resize(bgr, reduced, cv::Size(bgr.cols / factor, bgr.rows / factor), 0, 0, cv::INTER_AREA);
   }
-  cv::cvtColor(small, kept.grey, cv::COLOR_BGR2GRAY);
+  cv::Mat grey;
+  cv::cvtColor(reduced, grey, cv::COLOR_BGR2GRAY);
+  if (grey.size() == work) {
+    kept.grey = grey;
+  } else {
+    cv::resize(grey, kept.grey, work, 0, 0, cv::INTER_LINEAR);
+  }
+  BuildPyramid(kept);
+  return kept;
+}
 
+void CameraMotionEstimator::BuildPyramid(Kept& kept) const {
+  kept.pyramid.clear();
+  if (kept.grey.empty()) return;
+  cv::buildOpticalFlowPyramid(kept.grey, kept.pyramid, cv::Size(options_.lk_window_px, options_.lk_window_px),
+                              options_.lk_pyramid_levels, /*withDerivatives=*/true);
+}
+
+void CameraMotionEstimator::ChooseCorners(Kept& current, std::vector<cv::Point2f> survivors,
+                                          const std::vector<Box>& boxes) const {
+  const int wanted = state_ == State::kStatic ? options_.probe_features : options_.max_features;
+  const cv::Size work = current.grey.size();
+  std::vector<cv::Rect2d> foreground;
+  foreground.reserve(boxes.size());
+  for (const Box& b : boxes) {
+    if (b.width > 0 && b.height > 0) foreground.push_back(WorkBox(b, work));
+  }
+  auto background = [&](const cv::Point2f& p) {
+    if (p.x < 0 || p.y < 0 || p.x > work.width - 1 || p.y > work.height - 1) return false;
+    for (const cv::Rect2d& r : foreground) {
+      if (r.contains(cv::Point2d(p.x, p.y))) return false;
+    }
+    return true;
+  };
+  survivors.erase(std::remove_if(survivors.begin(), survivors.end(), [&](const cv::Point2f& p) { return !background(p); }),
+                  survivors.end());
+  if (2 * static_cast<int>(survivors.size()) >= wanted) {
+    // Survivors keep the detector's order (strongest first).
+    if (static_cast<int>(survivors.size()) > wanted) survivors.resize(wanted);
+    current.corners = std::move(survivors);
+    return;
+  }
   cv::Mat mask;
-  if (!boxes.empty()) {
+  if (!foreground.empty()) {
     mask = cv::Mat(work, CV_8UC1, cv::Scalar(255));
-    const double sx = static_cast<double>(work.width) / bgr.cols;
-    const double sy = static_cast<double>(work.height) / bgr.rows;
-    for (const Box& b : boxes) {
-      if (!(b.width > 0 && b.height > 0)) continue;
-      const double mx = options_.box_margin * b.width, my = options_.box_margin * b.height;
-      // Box edges are on the pixel grid (types.h), so they scale without the
-      // half-pixel shift of pixel centres. Clamp before converting to int.
-      auto clamp = [](double v, int hi) { return static_cast<int>(std::clamp(v, 0.0, static_cast<double>(hi))); };
-      const int x0 = clamp(std::floor((b.left - mx) * sx), work.width);
-      const int y0 = clamp(std::floor((b.top - my) * sy), work.height);
-      const int x1 = clamp(std::ceil((b.right() + mx) * sx), work.width);
-      const int y1 = clamp(std::ceil((b.bottom() + my) * sy), work.height);
-      if (x1 > x0 && y1 > y0) mask(cv::Rect(x0, y0, x1 - x0, y1 - y0)).setTo(0);
+    const cv::Rect frame(0, 0, work.width, work.height);
+    for (const cv::Rect2d& r : foreground) {
+      auto lo = [](double v) { return static_cast<int>(std::floor(std::clamp(v, -1.0, 1e6))); };
+      auto hi = [](double v) { return static_cast<int>(std::ceil(std::clamp(v, -1.0, 1e6))); };
+      const int x0 = lo(r.x), y0 = lo(r.y), x1 = hi(r.x + r.width), y1 = hi(r.y + r.height);
+      const cv::Rect cell = cv::Rect(x0, y0, x1 - x0, y1 - y0) & frame;
+      if (!cell.empty()) mask(cell).setTo(0);
     }
   }
-  cv::goodFeaturesToTrack(kept.grey, kept.corners, options_.max_features, options_.feature_quality,
+  cv::goodFeaturesToTrack(current.grey, current.corners, wanted, options_.feature_quality,
                           options_.min_feature_distance_px, mask, /*blockSize=*/3,
                           /*useHarrisDetector=*/false);
-  return kept;
 }
 
 CameraMotionEstimator::Fit CameraMotionEstimator::Estimate(const Kept& current) const {
@@ -238,7 +286,7 @@ CameraMotionEstimator::Fit CameraMotionEstimator::Estimate(const Kept& current) 
   std::vector<uint8_t> status;
   std::vector<float> error;
   const cv::Size window(options_.lk_window_px, options_.lk_window_px);
-  cv::calcOpticalFlowPyrLK(kept_.grey, current.grey, kept_.corners, tracked, status, error, window,
+  cv::calcOpticalFlowPyrLK(kept_.pyramid, current.pyramid, kept_.corners, tracked, status, error, window,
                            options_.lk_pyramid_levels,
                            cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 0.01));
   std::vector<cv::Point2f> from, to;
@@ -270,10 +318,12 @@ CameraMotionEstimator::Fit CameraMotionEstimator::Estimate(const Kept& current) 
 
   std::vector<double> displacement;
   displacement.reserve(inliers);
+  fit.inlier_corners.reserve(inliers);
   for (size_t i = 0; i < from.size(); ++i) {
     if (!inlier[i]) continue;
     const Eigen::Vector3d p = to_full * Eigen::Vector3d(from[i].x, from[i].y, 1);
     displacement.push_back((fit.affine * p - p.head<2>()).norm());
+    fit.inlier_corners.push_back(to[i]);
   }
   // Upper median for an even count: one element, no averaging, exact.
   auto mid = displacement.begin() + displacement.size() / 2;
@@ -316,17 +366,21 @@ absl::StatusOr<FrameMotion> CameraMotionEstimator::Next(const cv::Mat& bgr, cons
   if (absl::Status s = CheckInput(bgr, boxes, timestamp_s); !s.ok()) return s;
   FrameMotion out;
   if (state_ == State::kEmpty) {
-    try {
-      kept_ = Prepare(bgr, boxes, timestamp_s);
-    } catch (const cv::Exception& e) {
-      return absl::InternalError(absl::StrCat("CameraMotionEstimator::Next: OpenCV: ", e.what()));
-    }
+    // Set the frame size first (WorkBox reads it); undone if OpenCV fails.
     frame_cols_ = bgr.cols;
     frame_rows_ = bgr.rows;
-    frame_index_ = 0;
-    kept_.frame_index = 0;
-    last_timestamp_s_ = timestamp_s;
     state_ = State::kStatic;
+    try {
+      Kept first = Prepare(bgr, timestamp_s, 0);
+      ChooseCorners(first, {}, boxes);
+      kept_ = std::move(first);
+    } catch (const cv::Exception& e) {
+      frame_cols_ = frame_rows_ = 0;
+      state_ = State::kEmpty;
+      return absl::InternalError(absl::StrCat("CameraMotionEstimator::Next: OpenCV: ", e.what()));
+    }
+    frame_index_ = 0;
+    last_timestamp_s_ = timestamp_s;
     return out;
   }
 
@@ -341,12 +395,11 @@ absl::StatusOr<FrameMotion> CameraMotionEstimator::Next(const cv::Mat& bgr, cons
   Kept current;
   Fit fit;
   try {
-    current = Prepare(bgr, boxes, timestamp_s);
+    current = Prepare(bgr, timestamp_s, index);
     fit = Estimate(current);
   } catch (const cv::Exception& e) {
     return absl::InternalError(absl::StrCat("CameraMotionEstimator::Next: OpenCV: ", e.what()));
   }
-  current.frame_index = index;
   out.span_frames = static_cast<int>(span);
   if (fit.ok) {
     out.inliers = fit.inliers;
@@ -356,7 +409,17 @@ absl::StatusOr<FrameMotion> CameraMotionEstimator::Next(const cv::Mat& bgr, cons
       out.affine = fit.affine;
     }
   }
+  // Decide first: the new state sets how many corners the next estimate wants.
+  const State state_before = state_;
+  const int confirmations_before = confirmations_;
   Decide(fit, timestamp_s - kept_.timestamp_s);
+  try {
+    ChooseCorners(current, std::move(fit.inlier_corners), boxes);
+  } catch (const cv::Exception& e) {
+    state_ = state_before;
+    confirmations_ = confirmations_before;
+    return absl::InternalError(absl::StrCat("CameraMotionEstimator::Next: OpenCV: ", e.what()));
+  }
   kept_ = std::move(current);
   frame_index_ = index;
   last_timestamp_s_ = timestamp_s;
@@ -464,6 +527,11 @@ absl::StatusOr<CameraMotionEstimator> CameraMotionEstimator::Deserialize(absl::s
   for (cv::Point2f& p : e.kept_.corners) {
     p.x = r.F32();
     p.y = r.F32();
+  }
+  try {
+    e.BuildPyramid(e.kept_);
+  } catch (const cv::Exception& ex) {
+    return absl::InternalError(absl::StrCat("CameraMotionEstimator::Deserialize: OpenCV: ", ex.what()));
   }
   if (e.state_ != State::kEmpty && (e.kept_.frame_index > e.frame_index_ || e.kept_.frame_index < 0 ||
                                     e.kept_.timestamp_s > e.last_timestamp_s_)) {

@@ -86,9 +86,16 @@ struct CameraMotionOptions {
   // 0..1000.
   int confirm_frames = 2;
 
-  // Corner detection (cv::goodFeaturesToTrack, min-eigenvalue score) on the
-  // downscaled frame.
-  int max_features = 200;                 // corners per frame, 3..10000
+  // Background corners (cv::goodFeaturesToTrack, min-eigenvalue score) on
+  // the downscaled frame. Corners are detected once and then followed: the
+  // inliers of each fit, where the flow put them and outside this frame's
+  // boxes, are the next estimate's corners; detection runs again only when
+  // fewer than half the wanted number survive (it costs more than the flow).
+  // Per-frame estimates (suspect, moving) want `max_features`; static probes
+  // only decide "moved or not", and want `probe_features`, which keeps a probe
+  // near 0.4 ms.
+  int max_features = 100;                 // 3..10000
+  int probe_features = 40;                // 3..max_features
   double feature_quality = 0.01;          // relative to the best corner, (0, 1)
   double min_feature_distance_px = 8;     // work-resolution px, > 0
   // Detection boxes are grown by this fraction of their width and height on
@@ -97,12 +104,14 @@ struct CameraMotionOptions {
   double box_margin = 0.1;
 
   // Pyramidal Lucas-Kanade (cv::calcOpticalFlowPyrLK).
-  int lk_window_px = 21;                  // odd, 5..101, work-resolution px
+  // The window's area sets the flow's cost; 11 px at 320 wide is 26 px at
+  // 768 wide, plenty of texture for a corner.
+  int lk_window_px = 11;                  // odd, 5..101, work-resolution px
   int lk_pyramid_levels = 3;              // 0..8; reach ~ window x 2^levels / 2
 
   // RANSAC inlier threshold of the similarity fit, work-resolution px. > 0.
   double ransac_threshold_px = 1.0;
-  // Fewer inliers than this: no estimate. 3..max_features.
+  // Fewer inliers than this: no estimate. 3..probe_features.
   int min_inliers = 12;
 
   // INVALID_ARGUMENT naming the field and its value when one is out of range.
@@ -162,9 +171,10 @@ class CameraMotionEstimator {
  private:
   enum class State : uint8_t { kEmpty = 0, kStatic = 1, kSuspect = 2, kMoving = 3 };
 
-  // One downscaled grey frame with the background corners found in it.
+  // One downscaled grey frame with the background corners to follow from it.
   struct Kept {
     cv::Mat grey;                      // CV_8UC1, work size
+    std::vector<cv::Mat> pyramid;      // of `grey`, with derivatives (not serialized: rebuilt)
     std::vector<cv::Point2f> corners;  // work-resolution px
     double timestamp_s = 0;
     int64_t frame_index = 0;
@@ -175,17 +185,25 @@ class CameraMotionEstimator {
     Eigen::Matrix<double, 2, 3> affine = Eigen::Matrix<double, 2, 3>::Identity();
     int inliers = 0;
     double displacement_px = 0;
+    std::vector<cv::Point2f> inlier_corners;  // where the inliers are now, work px
   };
 
   absl::Status CheckInput(const cv::Mat& bgr, const std::vector<Box>& boxes,
                           double timestamp_s) const;
-  // Downscales `bgr` and finds its background corners (throws cv::Exception).
-  Kept Prepare(const cv::Mat& bgr, const std::vector<Box>& boxes, double timestamp_s) const;
-  // Tracks kept_'s corners into `current` and fits the similarity (throws
-  // cv::Exception).
+  // The downscaled grey frame and its pyramid, no corners yet (throws
+  // cv::Exception, as do the two below).
+  Kept Prepare(const cv::Mat& bgr, double timestamp_s, int64_t frame_index) const;
+  void BuildPyramid(Kept& kept) const;
+  // Tracks kept_'s corners into `current` and fits the similarity.
   Fit Estimate(const Kept& current) const;
+  // Gives `current` the corners the next estimate starts from: `survivors`
+  // outside `boxes`, or freshly detected ones when too few survive.
+  void ChooseCorners(Kept& current, std::vector<cv::Point2f> survivors,
+                     const std::vector<Box>& boxes) const;
   // Applies one measured speed (or failure) to the state machine.
   void Decide(const Fit& fit, double dt_s);
+  // The full-resolution box `b`, grown by box_margin, in work pixels.
+  cv::Rect2d WorkBox(const Box& b, cv::Size work) const;
 
   CameraMotionOptions options_;
   State state_ = State::kEmpty;

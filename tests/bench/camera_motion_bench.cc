@@ -6,12 +6,13 @@
 //   MovingCamera:  a panning camera, every frame estimated (what BoT-SORT's
 //                  GMC pays on every frame).
 // Frames are generated, noised and JPEG-compressed beforehand; the loop times
-// Next() only.
+// Next() only. *ColdFrames: the frame is not in cache (see Run).
 //
 //   build-*/tests/camera_motion_bench --benchmark_repetitions=5
 #include <benchmark/benchmark.h>
 
-#include <cstdio>
+#include <chrono>
+#include <string>
 #include <vector>
 
 #include "core/motion/camera_motion.h"
@@ -70,26 +71,40 @@ Sequence MakeSequence(int pan_px) {
   return seq;
 }
 
-void Run(benchmark::State& state, const CameraMotionOptions& options, int pan_px, bool want_moving) {
+// `fresh_frames`: each frame is first copied into one buffer, as a decoder
+// would have just written it, so it is in cache when Next() reads it (the
+// tracker's case: decode, then motion and appearance). Otherwise Next() reads
+// frames cycled from 100 MB of memory (cold, the worst case). Only Next() is
+// timed.
+void Run(benchmark::State& state, const CameraMotionOptions& options, int pan_px, bool want_moving,
+         bool fresh_frames) {
   const Sequence seq = MakeSequence(pan_px);
   CameraMotionEstimator motion(options);
+  cv::Mat decoded;
   double t = 0;
   size_t i = 0;
   int estimated = 0;
-  auto next = [&]() {
+  auto next = [&]() -> double {
     const size_t k = i++ % seq.frames.size();
-    absl::StatusOr<FrameMotion> m = motion.Next(seq.frames[k], seq.boxes[k], t += kDt);
+    const cv::Mat* frame = &seq.frames[k];
+    if (fresh_frames) {
+      seq.frames[k].copyTo(decoded);
+      frame = &decoded;
+    }
+    const auto start = std::chrono::steady_clock::now();
+    absl::StatusOr<FrameMotion> m = motion.Next(*frame, seq.boxes[k], t += kDt);
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     if (!m.ok()) {
       state.SkipWithError(std::string(m.status().message()).c_str());
-      return false;
+      return -1;
     }
     estimated += m->estimated ? 1 : 0;
-    return true;
+    return seconds;
   };
   // Warm up into the state being measured (a moving camera latches after
   // probe_every + confirm_frames frames).
   for (int k = 0; k < 2 * options.probe_every + options.confirm_frames + 2; ++k) {
-    if (!next()) return;
+    if (next() < 0) return;
   }
   if (motion.moving() != want_moving) {
     state.SkipWithError(want_moving ? "camera not found moving" : "static camera found moving");
@@ -97,24 +112,32 @@ void Run(benchmark::State& state, const CameraMotionOptions& options, int pan_px
   }
   estimated = 0;
   for (auto _ : state) {
-    if (!next()) return;
+    const double seconds = next();
+    if (seconds < 0) return;
+    state.SetIterationTime(seconds);
   }
   state.counters["estimated_fraction"] =
       benchmark::Counter(static_cast<double>(estimated) / static_cast<double>(state.iterations()));
 }
 
-void BM_StaticCamera(benchmark::State& state) { Run(state, CameraMotionOptions(), 0, false); }
-BENCHMARK(BM_StaticCamera)->Unit(benchmark::kMillisecond);
+void BM_StaticCamera(benchmark::State& state) { Run(state, CameraMotionOptions(), 0, false, true); }
+BENCHMARK(BM_StaticCamera)->UseManualTime()->Unit(benchmark::kMillisecond);
+
+void BM_StaticCameraColdFrames(benchmark::State& state) { Run(state, CameraMotionOptions(), 0, false, false); }
+BENCHMARK(BM_StaticCameraColdFrames)->UseManualTime()->Unit(benchmark::kMillisecond);
 
 void BM_ProbeFrame(benchmark::State& state) {
   CameraMotionOptions o;
   o.probe_every = 1;
-  Run(state, o, 0, false);
+  Run(state, o, 0, false, true);
 }
-BENCHMARK(BM_ProbeFrame)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ProbeFrame)->UseManualTime()->Unit(benchmark::kMillisecond);
 
-void BM_MovingCamera(benchmark::State& state) { Run(state, CameraMotionOptions(), 3, true); }
-BENCHMARK(BM_MovingCamera)->Unit(benchmark::kMillisecond);
+void BM_MovingCamera(benchmark::State& state) { Run(state, CameraMotionOptions(), 3, true, true); }
+BENCHMARK(BM_MovingCamera)->UseManualTime()->Unit(benchmark::kMillisecond);
+
+void BM_MovingCameraColdFrames(benchmark::State& state) { Run(state, CameraMotionOptions(), 3, true, false); }
+BENCHMARK(BM_MovingCameraColdFrames)->UseManualTime()->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace moana::core

@@ -99,6 +99,7 @@ TEST(CameraMotionOptionsTest, BadValuesAreInvalidArgumentsNamingTheField) {
       {"moving_threshold", [](CameraMotionOptions& o) { o.moving_threshold = std::nan(""); }},
       {"confirm_frames", [](CameraMotionOptions& o) { o.confirm_frames = -1; }},
       {"max_features", [](CameraMotionOptions& o) { o.max_features = 2; }},
+      {"probe_features", [](CameraMotionOptions& o) { o.probe_features = o.max_features + 1; }},
       {"feature_quality", [](CameraMotionOptions& o) { o.feature_quality = 1; }},
       {"min_feature_distance_px", [](CameraMotionOptions& o) { o.min_feature_distance_px = -1; }},
       {"box_margin", [](CameraMotionOptions& o) { o.box_margin = -0.1; }},
@@ -154,6 +155,7 @@ TEST(CameraMotionEstimatorTest, RecoversAKnownTranslationRotationAndScaleWithinA
   };
   const Case cases[] = {{5.3, -2.7, 0, 1}, {-11.6, 4.2, 0, 1}, {3.4, 1.9, 1.0, 1}, {-2.2, 6.1, -0.7, 1.02},
                         {0.4, -0.3, 0.3, 0.985}};
+  double worst_error_px = 0;
   for (const Case& c : cases) {
     cv::Mat m = cv::getRotationMatrix2D(cv::Point2f(kWidth / 2.0f, kHeight / 2.0f), c.degrees, c.scale);
     m.at<double>(0, 2) += c.dx;
@@ -167,10 +169,13 @@ TEST(CameraMotionEstimatorTest, RecoversAKnownTranslationRotationAndScaleWithinA
     ASSERT_TRUE(fm.estimated) << c.dx << "," << c.dy;
     EXPECT_EQ(fm.span_frames, 1);
     EXPECT_GE(fm.inliers, o.min_inliers);
-    EXPECT_LT(MaxGridError(fm.affine, ToEigen(m)), 0.3)
+    const double error_px = MaxGridError(fm.affine, ToEigen(m));
+    worst_error_px = std::max(worst_error_px, error_px);
+    EXPECT_LT(error_px, 0.3)
         << "dx " << c.dx << " dy " << c.dy << " rot " << c.degrees << " scale " << c.scale << "\n"
         << fm.affine;
   }
+  RecordProperty("worst_error_px", std::to_string(worst_error_px));
 }
 
 TEST(CameraMotionEstimatorTest, FirstFrameAndStaticFramesBetweenProbesAreNotEstimated) {
@@ -214,6 +219,7 @@ TEST(CameraMotionEstimatorTest, StaticSceneWithWalkersNoiseJpegAndLightDriftStay
     if (fm.span_frames > 0) worst_probe_px = std::max(worst_probe_px, fm.displacement_px);
   }
   // 0.005 diagonal/s over a 0.4 s probe is 1.9 px: the noise stays far below.
+  RecordProperty("worst_probe_px", std::to_string(worst_probe_px));
   EXPECT_LT(worst_probe_px, 0.2);
 }
 
