@@ -36,6 +36,10 @@ Eigen::Matrix3d WorkToFull(cv::Size work, int cols, int rows) {
   return m;
 }
 
+// Standard deviation every work frame is scaled to (grey levels): a typical
+// scene's, leaving room below saturation.
+constexpr double kGreyContrast = 40;
+
 // ------------------------------------------------------------ serialization
 
 constexpr char kMagic[4] = {'M', 'O', 'C', 'M'};
@@ -203,11 +207,10 @@ cv::Rect2d CameraMotionEstimator::WorkBox(const Box& b, cv::Size work) const {
   return {(b.left - mx) * sx, (b.top - my) * sy, (b.width + 2 * mx) * sx, (b.height + 2 * my) * sy};
 }
 
-CameraMotionEstimator::Kept CameraMotionEstimator::Prepare(const cv::Mat& bgr, double timestamp_s,
-                                                           int64_t frame_index) const {
-  Kept kept;
-  kept.timestamp_s = timestamp_s;
-  kept.frame_index = frame_index;
+void CameraMotionEstimator::Prepare(const cv::Mat& bgr, double timestamp_s, int64_t frame_index, Kept& into) {
+  into.timestamp_s = timestamp_s;
+  into.frame_index = frame_index;
+  into.corners.clear();
   const cv::Size work = WorkSize(bgr.cols, bgr.rows, options_.work_width);
   // Cost matters here (every probe pays it): OpenCV's INTER_AREA is fast only
   // for integer factors (768 -> 384: 0.07 ms; 768 -> 320: 2 ms here), so the
@@ -216,19 +219,25 @@ CameraMotionEstimator::Kept CameraMotionEstimator::Prepare(const cv::Mat& bgr, d
   // pixels), then linearly resampled to the work size (a factor under 2:
   // little aliasing).
   const int factor = bgr.cols / work.width;
-  cv::Mat reduced = bgr;
+  const cv::Mat* reduced = &bgr;
   if (factor >= 2) {
-    cv::resize(bgr, reduced, cv::Size(bgr.cols / factor, bgr.rows / factor), 0, 0, cv::INTER_AREA);
+    cv::resize(bgr, reduced_, cv::Size(bgr.cols / factor, bgr.rows / factor), 0, 0, cv::INTER_AREA);
+    reduced = &reduced_;
   }
-  cv::Mat grey;
-  cv::cvtColor(reduced, grey, cv::COLOR_BGR2GRAY);
-  if (grey.size() == work) {
-    kept.grey = grey;
-  } else {
-    cv::resize(grey, kept.grey, work, 0, 0, cv::INTER_LINEAR);
+  cv::cvtColor(*reduced, reduced_grey_, cv::COLOR_BGR2GRAY);
+  const cv::Mat* sized = &reduced_grey_;
+  if (reduced_grey_.size() != work) {
+    cv::resize(reduced_grey_, sized_grey_, work, 0, 0, cv::INTER_LINEAR);
+    sized = &sized_grey_;
   }
-  BuildPyramid(kept);
-  return kept;
+  // Lucas-Kanade assumes constant brightness: a light switched on or an
+  // auto-exposure step reads as motion (3 px on a 35% step, measured). Giving
+  // every frame the same mean and contrast removes global gain and offset.
+  cv::Scalar mean, stddev;
+  cv::meanStdDev(*sized, mean, stddev);
+  const double gain = stddev[0] > 1 ? kGreyContrast / stddev[0] : 1.0;
+  sized->convertTo(into.grey, CV_8U, gain, 128 - gain * mean[0]);
+  BuildPyramid(into);
 }
 
 void CameraMotionEstimator::BuildPyramid(Kept& kept) const {
@@ -371,9 +380,9 @@ absl::StatusOr<FrameMotion> CameraMotionEstimator::Next(const cv::Mat& bgr, cons
     frame_rows_ = bgr.rows;
     state_ = State::kStatic;
     try {
-      Kept first = Prepare(bgr, timestamp_s, 0);
-      ChooseCorners(first, {}, boxes);
-      kept_ = std::move(first);
+      Prepare(bgr, timestamp_s, 0, spare_);
+      ChooseCorners(spare_, {}, boxes);
+      std::swap(kept_, spare_);
     } catch (const cv::Exception& e) {
       frame_cols_ = frame_rows_ = 0;
       state_ = State::kEmpty;
@@ -392,10 +401,10 @@ absl::StatusOr<FrameMotion> CameraMotionEstimator::Next(const cv::Mat& bgr, cons
     return out;  // the static camera's common case: no image work at all
   }
 
-  Kept current;
+  Kept& current = spare_;
   Fit fit;
   try {
-    current = Prepare(bgr, timestamp_s, index);
+    Prepare(bgr, timestamp_s, index, current);
     fit = Estimate(current);
   } catch (const cv::Exception& e) {
     return absl::InternalError(absl::StrCat("CameraMotionEstimator::Next: OpenCV: ", e.what()));
@@ -420,7 +429,7 @@ absl::StatusOr<FrameMotion> CameraMotionEstimator::Next(const cv::Mat& bgr, cons
     confirmations_ = confirmations_before;
     return absl::InternalError(absl::StrCat("CameraMotionEstimator::Next: OpenCV: ", e.what()));
   }
-  kept_ = std::move(current);
+  std::swap(kept_, spare_);
   frame_index_ = index;
   last_timestamp_s_ = timestamp_s;
   return out;

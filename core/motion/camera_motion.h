@@ -144,6 +144,12 @@ class CameraMotionEstimator {
  public:
   // `options` must be valid (Validate()); Next() returns its error otherwise.
   explicit CameraMotionEstimator(const CameraMotionOptions& options);
+  // Move-only: its cv::Mat buffers are reused in place, so a shallow copy
+  // would write into the original's frames. Serialize() makes a deep copy.
+  CameraMotionEstimator(const CameraMotionEstimator&) = delete;
+  CameraMotionEstimator& operator=(const CameraMotionEstimator&) = delete;
+  CameraMotionEstimator(CameraMotionEstimator&&) = default;
+  CameraMotionEstimator& operator=(CameraMotionEstimator&&) = default;
 
   // Feeds the next frame of the stream. `bgr`: 8-bit 3-channel frame, every
   // frame the size of the first. `boxes`: this frame's detections (their
@@ -190,9 +196,9 @@ class CameraMotionEstimator {
 
   absl::Status CheckInput(const cv::Mat& bgr, const std::vector<Box>& boxes,
                           double timestamp_s) const;
-  // The downscaled grey frame and its pyramid, no corners yet (throws
-  // cv::Exception, as do the two below).
-  Kept Prepare(const cv::Mat& bgr, double timestamp_s, int64_t frame_index) const;
+  // Fills `into` with the downscaled grey frame and its pyramid, no corners
+  // yet, reusing its buffers (throws cv::Exception, as do the two below).
+  void Prepare(const cv::Mat& bgr, double timestamp_s, int64_t frame_index, Kept& into);
   void BuildPyramid(Kept& kept) const;
   // Tracks kept_'s corners into `current` and fits the similarity.
   Fit Estimate(const Kept& current) const;
@@ -212,6 +218,13 @@ class CameraMotionEstimator {
   double last_timestamp_s_ = 0;
   int confirmations_ = 0;                // fast per-frame estimates while suspect
   Kept kept_;                            // the frame the next estimate starts from
+
+  // Buffers only, no state (not serialized): the previous kept frame's
+  // images, refilled in place for the next frame, and the downscaling
+  // intermediates. Reusing them keeps a probe from allocating (and
+  // page-faulting) about 1 MB.
+  Kept spare_;
+  cv::Mat reduced_, reduced_grey_, sized_grey_;
 };
 
 }  // namespace moana::core

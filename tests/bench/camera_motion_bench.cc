@@ -6,12 +6,14 @@
 //   MovingCamera:  a panning camera, every frame estimated (what BoT-SORT's
 //                  GMC pays on every frame).
 // Frames are generated, noised and JPEG-compressed beforehand; the loop times
-// Next() only. *ColdFrames: the frame is not in cache (see Run).
+// Next() only, in this thread's CPU time, OpenCV on one thread. *ColdFrames:
+// the frame is not in cache (see Run).
 //
 //   build-*/tests/camera_motion_bench --benchmark_repetitions=5
 #include <benchmark/benchmark.h>
 
-#include <chrono>
+#include <time.h>
+
 #include <string>
 #include <vector>
 
@@ -43,6 +45,16 @@ cv::Mat Jpeg(const cv::Mat& frame, uint64_t seed) {
   std::vector<uint8_t> jpeg;
   cv::imencode(".jpg", noisy, jpeg, {cv::IMWRITE_JPEG_QUALITY, 80});
   return cv::imdecode(jpeg, cv::IMREAD_COLOR);
+}
+
+// CPU time of this thread: on a machine shared with builds, wall time
+// would count the time other processes hold the core. OpenCV runs on this
+// thread alone (main sets one thread), as the tracker's figures in
+// BENCHMARKS.md are taken.
+double ThreadCpuSeconds() {
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
 struct Sequence {
@@ -91,9 +103,9 @@ void Run(benchmark::State& state, const CameraMotionOptions& options, int pan_px
       seq.frames[k].copyTo(decoded);
       frame = &decoded;
     }
-    const auto start = std::chrono::steady_clock::now();
+    const double start = ThreadCpuSeconds();
     absl::StatusOr<FrameMotion> m = motion.Next(*frame, seq.boxes[k], t += kDt);
-    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    const double seconds = ThreadCpuSeconds() - start;
     if (!m.ok()) {
       state.SkipWithError(std::string(m.status().message()).c_str());
       return -1;
@@ -142,4 +154,11 @@ BENCHMARK(BM_MovingCameraColdFrames)->UseManualTime()->Unit(benchmark::kMillisec
 }  // namespace
 }  // namespace moana::core
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) {
+  cv::setNumThreads(1);
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

@@ -223,6 +223,21 @@ TEST(CameraMotionEstimatorTest, StaticSceneWithWalkersNoiseJpegAndLightDriftStay
   EXPECT_LT(worst_probe_px, 0.2);
 }
 
+TEST(CameraMotionEstimatorTest, LightsSwitchedOnDoNotMakeTheCameraMoving) {
+  // Brightness steps by a third between two probes, then back: a flow
+  // without brightness constancy, which must still not read as motion.
+  const cv::Mat background = Texture(13, kWidth, kHeight);
+  CameraMotionOptions o;
+  o.probe_every = 1;  // every frame a probe: each step is measured directly
+  CameraMotionEstimator motion(o);
+  for (int k = 0; k < 30; ++k) {
+    const double gain = (k / 10) % 2 == 1 ? 1.35 : 1.0;
+    ASSERT_OK_AND_ASSIGN(const FrameMotion fm, motion.Next(Camera(background, 500 + k, 2.0, gain, 80), {}, k / kFps));
+    EXPECT_LT(fm.displacement_px, 0.1) << k;
+    EXPECT_FALSE(motion.moving()) << k;
+  }
+}
+
 TEST(CameraMotionEstimatorTest, PanningCameraBecomesMovingWithinTheFirstProbeInterval) {
   const cv::Mat world = Texture(21, kWidth + 3 * 100, kHeight);
   const CameraMotionOptions o;
