@@ -50,6 +50,8 @@ std::string TrackerFlagsHelp() {
          "  --birth-score X  absolute birth limit on top of the quantile (default: no limit)\n"
          "  --stages S       one | two: weak boxes (below the birth limit) matched only to\n"
          "                   the targets the strong ones left\n"
+         "  --camera-motion C on (default: a moving camera is found from the frames, then\n"
+         "                   tracked in 2D with its image motion compensated) | off\n"
          "  --camera-check C on (default: a camera whose measurements of the first\n"
          "                   detections are not people's is dropped for 2D) | off\n"
          "  --confirm K      observations before a new target is confirmed (3)\n"
@@ -155,7 +157,9 @@ absl::Status ApplyTrackerFlags(common::Args& args, core::TrackerOptions& o) {
                           Choice{"filter-noise", "iso", "camera", &o.camera_noise_filter},
                           Choice{"ground-out", "kf", "camera", &o.camera_noise_output},
                           Choice{"camera-check", "off", "on", &o.check_camera},
-                          Choice{"stages", "one", "two", &o.two_stage_association}}) {
+                          Choice{"stages", "one", "two", &o.two_stage_association},
+                          Choice{"camera-motion", "off", "on", &o.compensate_camera_motion},
+                          Choice{"gate-2d", "fixed", "box", &o.scale_gate_2d}}) {
     if (!args.Has(c.flag)) continue;
     const std::string v = args.GetString(c.flag, "");
     if (v == c.off) {

@@ -123,6 +123,12 @@ absl::Status TrackerOptions::Validate() const {
         absl::StrCat("tracker.score_window must be in [1, 1000000], got ", score_window));
   }
   if (check_camera) MOANA_RETURN_IF_ERROR(camera_check.Validate());
+  if (compensate_camera_motion) {
+    absl::Status st = camera_motion.Validate();
+    if (!st.ok()) {
+      return absl::InvalidArgumentError(absl::StrCat("tracker.camera_motion: ", st.message()));
+    }
+  }
   MOANA_RETURN_IF_ERROR(kalman.Validate());
   if (use_appearance) {
     AppearanceOptions a = appearance;
@@ -216,6 +222,7 @@ class MoanaTracker final : public Tracker {
     if (camera_ != nullptr) {
       camera_status_.state = options_.check_camera ? CameraState::kChecking : CameraState::kInUse;
     }
+    if (options_.compensate_camera_motion) motion_.emplace(options_.camera_motion);
     appearance_options_ = options_.appearance;
     appearance_options_.samples = options_.SamplesPerCell();
     if (options_.use_appearance) extractor_.emplace(appearance_options_);
@@ -236,7 +243,12 @@ class MoanaTracker final : public Tracker {
   void GateScores(const FrameInput& frame);
   void SetPixelScale(const FrameInput& frame);
   void CheckCamera(const FrameInput& frame);
-  void DropCamera(const FrameInput& frame);
+  void DropCamera(const FrameInput& frame, const std::string& reason);
+  // The camera motion of this frame (nullopt without frames or estimator);
+  // fails, with the state unchanged, on a frame the estimator refuses.
+  absl::StatusOr<std::optional<FrameMotion>> EstimateCameraMotion(const FrameInput& frame);
+  void FollowCameraMotion(const FrameInput& frame, const std::optional<FrameMotion>& motion);
+  void WarpTargets(const Eigen::Matrix<double, 2, 3>& affine);
   void Measure(const FrameInput& frame, std::vector<Obs>& obs);
   void ComputeVisibility(const FrameInput& frame, std::vector<Obs>& obs) const;
   double Distance(const Eigen::Vector2d& prediction, const Obs& o) const;
@@ -270,6 +282,7 @@ class MoanaTracker final : public Tracker {
   double birth_score_now_ = -std::numeric_limits<double>::infinity();
   CameraCheck camera_check_;
   CameraStatus camera_status_;
+  std::optional<CameraMotionEstimator> motion_;
 };
 
 absl::Status MoanaTracker::ValidateFrame(const FrameInput& frame) const {
@@ -333,13 +346,64 @@ void MoanaTracker::CheckCamera(const FrameInput& frame) {
     case CameraCheck::State::kUnusable:
       MOANA_LOG(WARNING) << "frame " << frame.frame_index << ": " << camera_check_.reason()
                          << "; tracking in 2D from now on";
-      DropCamera(frame);
+      DropCamera(frame, camera_check_.reason());
       return;
   }
 }
 
-void MoanaTracker::DropCamera(const FrameInput& frame) {
-  camera_status_ = {CameraState::kDropped, camera_check_.reason(), frame.frame_index};
+absl::StatusOr<std::optional<FrameMotion>> MoanaTracker::EstimateCameraMotion(
+    const FrameInput& frame) {
+  if (!motion_ || frame.image == nullptr || frame.image->empty()) return std::nullopt;
+  std::vector<Box> boxes;
+  boxes.reserve(frame.detections.size());
+  for (const Detection& d : frame.detections) boxes.push_back(d.box);
+  absl::StatusOr<FrameMotion> m = motion_->Next(*frame.image, boxes, frame.timestamp_s);
+  if (!m.ok()) return m.status();
+  return std::optional<FrameMotion>(*m);
+}
+
+void MoanaTracker::FollowCameraMotion(const FrameInput& frame,
+                                      const std::optional<FrameMotion>& m) {
+  if (!m.has_value() || !motion_->moving()) return;
+  if (camera_ != nullptr) {
+    const std::string reason = absl::StrFormat(
+        "the camera moves (background %.1f px between frames): no single calibration holds; "
+        "tracking in 2D with camera-motion compensation", m->displacement_px);
+    MOANA_LOG(WARNING) << "frame " << frame.frame_index << ": " << reason;
+    DropCamera(frame, reason);
+  }
+  if (m->estimated) WarpTargets(m->affine);
+}
+
+void MoanaTracker::WarpTargets(const Eigen::Matrix<double, 2, 3>& affine) {
+  if (pixel_scale_ == 0) return;  // no target has a state yet
+  // The 2D state is pixels x pixel_scale_: the image motion applies to the
+  // position in pixels, its linear part to the velocity, its scale to the
+  // size; the covariance follows the same linear map.
+  const Eigen::Matrix2d lin = affine.leftCols<2>();
+  const Eigen::Vector2d shift = affine.col(2);
+  const double scale = std::sqrt(std::abs(lin.determinant()));
+  KalmanCovariance j = KalmanCovariance::Zero();
+  j.block<2, 2>(0, 0) = lin;
+  j.block<2, 2>(2, 2) = lin;
+  j(4, 4) = j(5, 5) = scale;
+  auto warp = [&](GroundKalmanFilter& kf) {
+    KalmanState x = kf.state();
+    x.head<2>() = (lin * (x.head<2>() / pixel_scale_) + shift) * pixel_scale_;
+    x.segment<2>(2) = lin * x.segment<2>(2);
+    x.tail<2>() *= scale;
+    kf.set_state(x, j * kf.covariance() * j.transpose());
+  };
+  // last_box stays in the coordinates of the frame it was seen in: a
+  // re-identified gap is interpolated between the boxes as they were seen.
+  for (Target& t : targets_) {
+    warp(t.kf);
+    warp(t.output_kf);
+  }
+}
+
+void MoanaTracker::DropCamera(const FrameInput& frame, const std::string& reason) {
+  camera_status_ = {CameraState::kDropped, reason, frame.frame_index};
   camera_.reset();
   pixel_scale_ = 0;
   SetPixelScale(frame);
@@ -399,6 +463,12 @@ void MoanaTracker::Measure(const FrameInput& frame, std::vector<Obs>& obs) {
       continue;
     }
     o.wd = o.depth * options_.eta_d + options_.c_d;  // eq. 6
+    if (camera_ == nullptr && options_.scale_gate_2d) {
+      // 2D: the gate and the noise at the person's own scale (a box twice as
+      // tall as the reference is twice as near: its pixels are half the
+      // metres), which the camera gives in 3D and a fixed pixel scale lacks.
+      o.wd *= pixel_scale_ * d.box.height / options_.assumed_person_height_m;
+    }
     o.valid = true;
   }
   if (options_.nms_iou < 1.0) {
@@ -599,6 +669,7 @@ void MoanaTracker::Observe(Target& t, const FrameInput& frame, int j, std::vecto
 
 absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
   MOANA_RETURN_IF_ERROR(ValidateFrame(frame));
+  MOANA_ASSIGN_OR_RETURN(const std::optional<FrameMotion> motion, EstimateCameraMotion(frame));
   const double dt = started_ ? frame.timestamp_s - last_t_ : 0.0;
   started_ = true;
   last_frame_ = frame.frame_index;
@@ -612,6 +683,7 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
     t.kf.Predict(dt);
     if (options_.camera_noise_output) t.output_kf.Predict(dt);
   }
+  FollowCameraMotion(frame, motion);
 
   std::vector<Obs> obs(num_obs);
   Measure(frame, obs);
@@ -1027,6 +1099,8 @@ std::string MoanaTracker::Snapshot() const {
   w.Put<uint64_t>(check.heights.size());
   for (double h : check.heights) w.Put(h);
   w.PutBytes(check.reason);
+  w.Put<uint8_t>(motion_.has_value());
+  if (motion_) w.PutBytes(motion_->Serialize());
   return w.Take();
 }
 
@@ -1073,6 +1147,18 @@ absl::Status MoanaTracker::LoadVersion3State(SnapshotReader& r) {
   }
   if (!r.GetBytes(check.reason)) return bad("truncated camera check");
   camera_check_.Load(check);
+  uint8_t has_motion = 0;
+  if (!r.Get(has_motion) || (has_motion != 0) != motion_.has_value()) {
+    return bad("taken with other camera-motion options");
+  }
+  if (has_motion) {
+    std::string blob;
+    if (!r.GetBytes(blob)) return bad("truncated camera motion");
+    absl::StatusOr<CameraMotionEstimator> m =
+        CameraMotionEstimator::Deserialize(blob, options_.camera_motion);
+    if (!m.ok()) return m.status();
+    motion_ = *std::move(m);
+  }
   return absl::OkStatus();
 }
 

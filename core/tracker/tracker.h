@@ -38,6 +38,7 @@
 #include "core/common/types.h"
 #include "core/geometry/camera.h"
 #include "core/geometry/camera_check.h"
+#include "core/motion/camera_motion.h"
 #include "core/tracker/kalman_filter.h"
 #include "core/tracker/property_model.h"
 #include "opencv2/core.hpp"
@@ -104,6 +105,15 @@ struct TrackerOptions {
   // tracked with the camera.
   bool check_camera = true;
   CameraCheckOptions camera_check;
+  // Camera motion (a panning, shaking or carried camera), found from the
+  // frames by CameraMotionEstimator (streams without frames have none). Once
+  // the camera is found moving, a ground-plane camera is dropped (no single
+  // calibration holds) and each frame's estimated image motion is applied to
+  // the targets' 2D predictions before association, as BoT-SORT's camera
+  // motion compensation does. A static camera pays one probe every
+  // camera_motion.probe_every frames.
+  bool compensate_camera_motion = true;
+  CameraMotionOptions camera_motion;
   // Ground-position measurement noise at w_D = 1 (m); scales with w_D. Used
   // when pixel_noise_frac is 0 or there is no camera.
   double position_sigma_m = 0.15;
@@ -151,6 +161,11 @@ struct TrackerOptions {
   // A confirmed target that misses its observation stays active (predicted,
   // not output) for this long before it is lost. 0 = the paper: lost at once.
   double coast_s = 0.0;
+  // 2D mode: association distances and measurement noise in units of each
+  // box's own height (assumed_person_height_m per box height) instead of one
+  // pixel scale for the whole image, so that near and far people get gates
+  // of their own size.
+  bool scale_gate_2d = false;
   // Person height assumed by the 2D mode (no camera) to turn pixels into
   // pseudo-metres.
   double assumed_person_height_m = 1.7;
@@ -254,7 +269,7 @@ enum class CameraState {
 
 struct CameraStatus {
   CameraState state = CameraState::kNone;
-  std::string reason;  // the check's figures; empty before the decision
+  std::string reason;  // the check's figures, or why it was dropped; empty before
   int64_t dropped_at_frame = 0;  // kDropped: the frame of the decision
 };
 

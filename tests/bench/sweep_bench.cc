@@ -76,7 +76,7 @@ int Fail(const absl::Status& s) {
 }
 
 absl::Status LoadData(const std::string& dir, const std::string& det_rel, bool images,
-                      SeqData& d) {
+                      const std::string& calib, SeqData& d) {
   auto seq = core::LoadSequence(dir);
   if (!seq.ok()) return seq.status();
   d.seq = *std::move(seq);
@@ -90,7 +90,7 @@ absl::Status LoadData(const std::string& dir, const std::string& det_rel, bool i
     if (tag.empty()) tag = det_rel;
     d.label = absl::StrCat(d.label, "/", tag);
   }
-  auto cam = moana::cli::ChooseCamera(d.seq, "", &d.camera_how);
+  auto cam = moana::cli::ChooseCamera(d.seq, calib, &d.camera_how);
   if (!cam.ok()) return cam.status();
   d.camera = *cam;
   if (d.seq.ground_truth_path.empty()) {
@@ -150,6 +150,7 @@ int main(int argc, char** argv) {
   const std::string work = args.GetString("work", "/tmp/moana-sweep");
   const std::string configs_flag = args.GetString("configs", "");
   const bool no_images = args.GetBool("no-images");
+  const std::string calib = args.GetString("calib", "");
   auto jobs_or = args.GetInt("jobs", 2);
   if (!jobs_or.ok()) return Fail(jobs_or.status());
   st = args.CheckAllUsed();
@@ -173,7 +174,7 @@ int main(int argc, char** argv) {
   for (absl::string_view entry : absl::StrSplit(data_flag, ',', absl::SkipEmpty())) {
     std::vector<std::string> parts = absl::StrSplit(entry, absl::MaxSplits(':', 1));
     SeqData d;
-    st = LoadData(parts[0], parts.size() > 1 ? parts[1] : "", !no_images, d);
+    st = LoadData(parts[0], parts.size() > 1 ? parts[1] : "", !no_images, calib, d);
     if (!st.ok()) return Fail(st);
     data.push_back(std::move(d));
   }
@@ -187,7 +188,7 @@ int main(int argc, char** argv) {
       if (!st.ok()) return Fail(st);
     }
     SeqData d;
-    st = LoadData(dir, "", !no_images, d);
+    st = LoadData(dir, "", !no_images, calib, d);
     if (!st.ok()) return Fail(st);
     d.label = absl::StrCat("synth-", std::string(p));
     data.push_back(std::move(d));
