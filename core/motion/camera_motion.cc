@@ -263,8 +263,8 @@ void CameraMotionEstimator::ChooseCorners(Kept& current, std::vector<cv::Point2f
     }
     return true;
   };
-  survivors.erase(std::remove_if(survivors.begin(), survivors.end(), [&](const cv::Point2f& p) { return !background(p); }),
-                  survivors.end());
+  auto foreground_or_outside = [&](const cv::Point2f& p) { return !background(p); };
+  survivors.erase(std::remove_if(survivors.begin(), survivors.end(), foreground_or_outside), survivors.end());
   if (2 * static_cast<int>(survivors.size()) >= wanted) {
     // Survivors keep the detector's order (strongest first).
     if (static_cast<int>(survivors.size()) > wanted) survivors.resize(wanted);
@@ -293,9 +293,8 @@ CameraMotionEstimator::Fit CameraMotionEstimator::Estimate(const Kept& current) 
   if (static_cast<int>(kept_.corners.size()) < options_.min_inliers) return fit;
   std::vector<cv::Point2f> tracked;
   std::vector<uint8_t> status;
-  std::vector<float> error;
   const cv::Size window(options_.lk_window_px, options_.lk_window_px);
-  cv::calcOpticalFlowPyrLK(kept_.pyramid, current.pyramid, kept_.corners, tracked, status, error, window,
+  cv::calcOpticalFlowPyrLK(kept_.pyramid, current.pyramid, kept_.corners, tracked, status, cv::noArray(), window,
                            options_.lk_pyramid_levels,
                            cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 0.01));
   std::vector<cv::Point2f> from, to;
@@ -536,6 +535,9 @@ absl::StatusOr<CameraMotionEstimator> CameraMotionEstimator::Deserialize(absl::s
   for (cv::Point2f& p : e.kept_.corners) {
     p.x = r.F32();
     p.y = r.F32();
+    if (!(p.x >= 0 && p.y >= 0 && p.x <= static_cast<float>(grey_cols) && p.y <= static_cast<float>(grey_rows))) {
+      return bad("a corner lies outside the kept frame");
+    }
   }
   try {
     e.BuildPyramid(e.kept_);

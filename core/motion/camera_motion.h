@@ -93,7 +93,7 @@ struct CameraMotionOptions {
   // fewer than half the wanted number survive (it costs more than the flow).
   // Per-frame estimates (suspect, moving) want `max_features`; static probes
   // only decide "moved or not", and want `probe_features`, which keeps a probe
-  // near 0.4 ms.
+  // near 0.45 ms on 768x576 (one core).
   int max_features = 100;                 // 3..10000
   int probe_features = 40;                // 3..max_features
   double feature_quality = 0.01;          // relative to the best corner, (0, 1)
@@ -120,9 +120,11 @@ struct CameraMotionOptions {
 
 // The camera motion from the previous frame given to Next() to this one.
 struct FrameMotion {
-  // True when `affine` is a measured previous -> this frame motion. False on
-  // the first frame, on static frames (probes included: a probe spans several
-  // frames), and when too few background corners were tracked or fitted.
+  // True when `affine` is a measured previous -> this frame motion: every
+  // frame while suspect or moving (and static probes when probe_every is 1).
+  // False on the first frame, on static frames (probes included: a probe
+  // spans several frames), and when too few background corners were tracked
+  // or fitted.
   bool estimated = false;
   // Maps previous-frame full-resolution pixel coordinates (pixel centres at
   // integers) to this frame's: [x'; y'] = affine * [x; y; 1]. A similarity
