@@ -241,8 +241,11 @@ void CameraMotionEstimator::Prepare(const cv::Mat& bgr, double timestamp_s, int6
 }
 
 void CameraMotionEstimator::BuildPyramid(Kept& kept) const {
-  kept.pyramid.clear();
-  if (kept.grey.empty()) return;
+  if (kept.grey.empty()) {
+    kept.pyramid.clear();
+    return;
+  }
+  // Rebuilt into the same Mats: same sizes, so no allocation.
   cv::buildOpticalFlowPyramid(kept.grey, kept.pyramid, cv::Size(options_.lk_window_px, options_.lk_window_px),
                               options_.lk_pyramid_levels, /*withDerivatives=*/true);
 }

@@ -36,7 +36,13 @@
 //
 // Foreground: corners are detected outside this frame's detection boxes (grown
 // by `box_margin`), so walking people do not drag the estimate; corners that
-// a person walks over afterwards are RANSAC outliers.
+// a person walks over afterwards are RANSAC outliers. Illumination: every
+// downscaled frame is brought to one mean and contrast before the flow, so a
+// light switched on or an exposure step does not read as motion.
+//
+// Measured on 768x576 frames, one core of a shared 2-core VM (tests/bench/
+// camera_motion_bench.cc): static camera ~0.05 ms/frame on average, one probe
+// ~0.45 ms, a per-frame estimate (moving) ~0.6 ms.
 //
 // Determinism: the same options and inputs give the same outputs, bit for bit,
 // on one machine and OpenCV build. No global state is read or written:

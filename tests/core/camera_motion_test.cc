@@ -238,7 +238,7 @@ TEST(CameraMotionEstimatorTest, LightsSwitchedOnDoNotMakeTheCameraMoving) {
   }
 }
 
-TEST(CameraMotionEstimatorTest, PanningCameraBecomesMovingWithinTheFirstProbeInterval) {
+TEST(CameraMotionEstimatorTest, PanningCameraBecomesMovingTwoFramesAfterTheFirstProbe) {
   const cv::Mat world = Texture(21, kWidth + 3 * 100, kHeight);
   const CameraMotionOptions o;
   CameraMotionEstimator motion(o);
