@@ -319,6 +319,24 @@ TEST(CameraMotionEstimatorTest, SameInputsGiveBitIdenticalOutputs) {
   EXPECT_EQ(a.Serialize(), b.Serialize());
 }
 
+TEST(CameraMotionEstimatorTest, OpenCvThreadCountDoesNotChangeTheOutput) {
+  const cv::Mat world = Texture(52, kWidth + 3 * 30, kHeight);
+  const int threads = cv::getNumThreads();
+  std::string state[2];
+  for (int run = 0; run < 2; ++run) {
+    cv::setNumThreads(run == 0 ? 4 : 1);
+    CameraMotionEstimator motion{CameraMotionOptions()};
+    for (int k = 0; k < 30; ++k) {
+      const cv::Mat frame = Camera(PanFrame(world, k, 3), 350 + k, 3.0, 1.0, 70);
+      ASSERT_THAT(motion.Next(frame, {Box{200.0 + 2 * k, 150, 60, 150}}, k / kFps), IsOk());
+    }
+    EXPECT_TRUE(motion.moving());
+    state[run] = motion.Serialize();
+  }
+  cv::setNumThreads(threads);
+  EXPECT_EQ(state[0], state[1]);
+}
+
 TEST(CameraMotionEstimatorTest, DeserializedEstimatorContinuesBitIdentically) {
   // Snapshots taken while empty, static between probes, suspect and moving.
   const cv::Mat world = Texture(61, kWidth + 3 * 40, kHeight);
