@@ -345,7 +345,7 @@ CameraMotionEstimator::Fit CameraMotionEstimator::Estimate(const Kept& current) 
   return fit;
 }
 
-void CameraMotionEstimator::Decide(const Fit& fit, double dt_s) {
+void CameraMotionEstimator::Decide(const Fit& fit, bool followable, double dt_s) {
   const double diagonal_px = std::hypot(static_cast<double>(frame_cols_), static_cast<double>(frame_rows_));
   // A repeated timestamp gives no speed: it neither raises nor clears a doubt.
   const bool timed = dt_s > 0;
@@ -355,6 +355,13 @@ void CameraMotionEstimator::Decide(const Fit& fit, double dt_s) {
       if (fast) {
         confirmations_ = 0;
         state_ = options_.confirm_frames == 0 ? State::kMoving : State::kSuspect;
+      } else if (!fit.ok && followable) {
+        // The corners were there but the flow lost them: over a whole probe
+        // interval a fast pan moves the background beyond the pyramid's
+        // reach (about 45 work px). One frame's motion is within it, so the
+        // per-frame estimates of the suspect state can measure it.
+        confirmations_ = 0;
+        state_ = State::kSuspect;
       }
       break;
     case State::kSuspect:
@@ -423,7 +430,8 @@ absl::StatusOr<FrameMotion> CameraMotionEstimator::Next(const cv::Mat& bgr, cons
   // Decide first: the new state sets how many corners the next estimate wants.
   const State state_before = state_;
   const int confirmations_before = confirmations_;
-  Decide(fit, timestamp_s - kept_.timestamp_s);
+  const bool followable = static_cast<int>(kept_.corners.size()) >= options_.min_inliers;
+  Decide(fit, followable, timestamp_s - kept_.timestamp_s);
   try {
     ChooseCorners(current, std::move(fit.inlier_corners), boxes);
   } catch (const cv::Exception& e) {

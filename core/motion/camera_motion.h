@@ -21,10 +21,12 @@
 //            background corners are tracked from the frame kept at the last
 //            probe, and the fitted motion's background displacement is turned
 //            into a speed (fraction of the image diagonal per second).
-//   suspect: a probe was faster than `moving_threshold`. Every frame is now
-//            estimated against the previous one (and reported: the tracker gets
-//            compensation at once); `confirm_frames` consecutive fast estimates
-//            make the camera moving, any slow or failed one returns to static.
+//   suspect: a probe was faster than `moving_threshold`, or lost corners it
+//            should have followed (a pan too fast for the flow over a whole
+//            probe interval). Every frame is now estimated against the
+//            previous one (and reported: the tracker gets compensation at
+//            once); `confirm_frames` consecutive fast estimates make the
+//            camera moving, any slow or failed one returns to static.
 //            This is the hysteresis: one noisy probe costs a few frames of full
 //            estimation, never a false "moving".
 //   moving:  every frame is estimated against the previous one, for good. The
@@ -215,7 +217,9 @@ class CameraMotionEstimator {
   void ChooseCorners(Kept& current, std::vector<cv::Point2f> survivors,
                      const std::vector<Box>& boxes) const;
   // Applies one measured speed (or failure) to the state machine.
-  void Decide(const Fit& fit, double dt_s);
+  // `followable`: the kept frame had enough corners for a fit, so a failed
+  // fit means the flow lost them (not a blank view).
+  void Decide(const Fit& fit, bool followable, double dt_s);
   // The full-resolution box `b`, grown by box_margin, in work pixels.
   cv::Rect2d WorkBox(const Box& b, cv::Size work) const;
 

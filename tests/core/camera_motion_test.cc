@@ -257,6 +257,23 @@ TEST(CameraMotionEstimatorTest, PanningCameraBecomesMovingTwoFramesAfterTheFirst
   EXPECT_EQ(moving_at, o.probe_every + o.confirm_frames);
 }
 
+TEST(CameraMotionEstimatorTest, FastPanBeyondTheProbesFlowReachBecomesMoving) {
+  // 16 px per frame: 160 px between probes, beyond what the flow can follow
+  // (the probe fails), while one frame's 16 px is well within reach.
+  const cv::Mat world = Texture(23, kWidth + 16 * 40, kHeight);
+  const CameraMotionOptions o;
+  CameraMotionEstimator motion(o);
+  int moving_at = -1;
+  for (int k = 0; k < 40 && moving_at < 0; ++k) {
+    ASSERT_OK_AND_ASSIGN(const FrameMotion fm, motion.Next(PanFrame(world, k, 16), {}, k / kFps));
+    if (motion.moving()) {
+      moving_at = k;
+      EXPECT_NEAR(fm.affine(0, 2), -16.0, 0.3);
+    }
+  }
+  EXPECT_EQ(moving_at, o.probe_every + o.confirm_frames);
+}
+
 TEST(CameraMotionEstimatorTest, ShakingCameraBecomesMoving) {
   const cv::Mat world = Texture(31, kWidth + 40, kHeight + 40);
   CameraMotionEstimator motion{CameraMotionOptions()};
