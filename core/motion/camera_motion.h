@@ -74,8 +74,8 @@ namespace moana::core {
 struct CameraMotionOptions {
   // Width (px) frames are downscaled to, in grey, before any work; the height
   // keeps the aspect ratio. Frames no wider are used at full size. 32..4096.
-  // 320 keeps a 768x576 estimate near 1 ms while corners still localise to a
-  // few hundredths of a full-resolution pixel.
+  // 320 keeps a 768x576 estimate near 0.6 ms while the fitted motion is still
+  // right to ~0.05 full-resolution px (tests).
   int work_width = 320;
   // While static, a full estimate (a probe) every this many frames, against
   // the frame kept at the previous probe; the frames between cost nothing.
@@ -89,8 +89,9 @@ struct CameraMotionOptions {
   // frame (0.7 px per frame at 7 Hz): JPEG noise and illumination drift
   // measure well below 1 px/s, a slow pan or a hand-held camera well above.
   double moving_threshold = 0.005;
-  // Hysteresis: after a fast probe, this many consecutive per-frame estimates
-  // must also be fast before moving() turns true. 0: the probe alone decides.
+  // Hysteresis: after a fast (or lost) probe, this many consecutive
+  // per-frame estimates must also be fast before moving() turns true. 0: a
+  // fast probe alone decides (a lost one still needs one fast estimate).
   // 0..1000.
   int confirm_frames = 2;
 
@@ -167,7 +168,7 @@ class CameraMotionEstimator {
   // finite and non-decreasing (a repeated timestamp gives a speed no vote in
   // the moving decision). Returns the motion from the previous frame given to
   // Next() to this one (see FrameMotion); once moving() is true every frame is
-  // estimated. INVALID_ARGUMENT, naming `bgr`, `boxes[i]`, `timestamp_s` or
+  // measured (estimated unless too few corners fit). INVALID_ARGUMENT, naming `bgr`, `boxes[i]`, `timestamp_s` or
   // the option, with the state unchanged; INTERNAL if OpenCV fails.
   absl::StatusOr<FrameMotion> Next(const cv::Mat& bgr, const std::vector<Box>& boxes,
                                    double timestamp_s);
