@@ -3,6 +3,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <string>
@@ -341,7 +342,7 @@ TEST(CameraMotionEstimatorTest, OpenCvThreadCountDoesNotChangeTheOutput) {
   const int threads = cv::getNumThreads();
   std::string state[2];
   for (int run = 0; run < 2; ++run) {
-    cv::setNumThreads(run == 0 ? 4 : 1);
+    cv::setNumThreads(run == 0 ? std::max(2, cv::getNumberOfCPUs()) : 1);
     CameraMotionEstimator motion{CameraMotionOptions()};
     for (int k = 0; k < 30; ++k) {
       const cv::Mat frame = Camera(PanFrame(world, k, 3), 350 + k, 3.0, 1.0, 70);
