@@ -241,8 +241,11 @@ void CameraMotionEstimator::Prepare(const cv::Mat& bgr, double timestamp_s, int6
 }
 
 void CameraMotionEstimator::BuildPyramid(Kept& kept) const {
-  kept.pyramid.clear();
-  if (kept.grey.empty()) return;
+  if (kept.grey.empty()) {
+    kept.pyramid.clear();
+    return;
+  }
+  // Rebuilt into the same Mats: same sizes, so no allocation.
   cv::buildOpticalFlowPyramid(kept.grey, kept.pyramid, cv::Size(options_.lk_window_px, options_.lk_window_px),
                               options_.lk_pyramid_levels, /*withDerivatives=*/true);
 }
@@ -263,8 +266,8 @@ void CameraMotionEstimator::ChooseCorners(Kept& current, std::vector<cv::Point2f
     }
     return true;
   };
-  survivors.erase(std::remove_if(survivors.begin(), survivors.end(), [&](const cv::Point2f& p) { return !background(p); }),
-                  survivors.end());
+  auto foreground_or_outside = [&](const cv::Point2f& p) { return !background(p); };
+  survivors.erase(std::remove_if(survivors.begin(), survivors.end(), foreground_or_outside), survivors.end());
   if (2 * static_cast<int>(survivors.size()) >= wanted) {
     // Survivors keep the detector's order (strongest first).
     if (static_cast<int>(survivors.size()) > wanted) survivors.resize(wanted);
@@ -293,9 +296,8 @@ CameraMotionEstimator::Fit CameraMotionEstimator::Estimate(const Kept& current) 
   if (static_cast<int>(kept_.corners.size()) < options_.min_inliers) return fit;
   std::vector<cv::Point2f> tracked;
   std::vector<uint8_t> status;
-  std::vector<float> error;
   const cv::Size window(options_.lk_window_px, options_.lk_window_px);
-  cv::calcOpticalFlowPyrLK(kept_.pyramid, current.pyramid, kept_.corners, tracked, status, error, window,
+  cv::calcOpticalFlowPyrLK(kept_.pyramid, current.pyramid, kept_.corners, tracked, status, cv::noArray(), window,
                            options_.lk_pyramid_levels,
                            cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 0.01));
   std::vector<cv::Point2f> from, to;
@@ -343,7 +345,7 @@ CameraMotionEstimator::Fit CameraMotionEstimator::Estimate(const Kept& current) 
   return fit;
 }
 
-void CameraMotionEstimator::Decide(const Fit& fit, double dt_s) {
+void CameraMotionEstimator::Decide(const Fit& fit, bool followable, double dt_s) {
   const double diagonal_px = std::hypot(static_cast<double>(frame_cols_), static_cast<double>(frame_rows_));
   // A repeated timestamp gives no speed: it neither raises nor clears a doubt.
   const bool timed = dt_s > 0;
@@ -356,6 +358,13 @@ void CameraMotionEstimator::Decide(const Fit& fit, double dt_s) {
       if (fast || (!fit.ok && timed)) {
         confirmations_ = 0;
         state_ = options_.confirm_frames == 0 ? State::kMoving : State::kSuspect;
+      } else if (!fit.ok && followable) {
+        // The corners were there but the flow lost them: over a whole probe
+        // interval a fast pan moves the background beyond the pyramid's
+        // reach (about 45 work px). One frame's motion is within it, so the
+        // per-frame estimates of the suspect state can measure it.
+        confirmations_ = 0;
+        state_ = State::kSuspect;
       }
       break;
     case State::kSuspect:
@@ -424,7 +433,8 @@ absl::StatusOr<FrameMotion> CameraMotionEstimator::Next(const cv::Mat& bgr, cons
   // Decide first: the new state sets how many corners the next estimate wants.
   const State state_before = state_;
   const int confirmations_before = confirmations_;
-  Decide(fit, timestamp_s - kept_.timestamp_s);
+  const bool followable = static_cast<int>(kept_.corners.size()) >= options_.min_inliers;
+  Decide(fit, followable, timestamp_s - kept_.timestamp_s);
   try {
     ChooseCorners(current, std::move(fit.inlier_corners), boxes);
   } catch (const cv::Exception& e) {
@@ -539,6 +549,9 @@ absl::StatusOr<CameraMotionEstimator> CameraMotionEstimator::Deserialize(absl::s
   for (cv::Point2f& p : e.kept_.corners) {
     p.x = r.F32();
     p.y = r.F32();
+    if (!(p.x >= 0 && p.y >= 0 && p.x <= static_cast<float>(grey_cols) && p.y <= static_cast<float>(grey_rows))) {
+      return bad("a corner lies outside the kept frame");
+    }
   }
   try {
     e.BuildPyramid(e.kept_);

@@ -21,10 +21,12 @@
 //            background corners are tracked from the frame kept at the last
 //            probe, and the fitted motion's background displacement is turned
 //            into a speed (fraction of the image diagonal per second).
-//   suspect: a probe was faster than `moving_threshold`. Every frame is now
-//            estimated against the previous one (and reported: the tracker gets
-//            compensation at once); `confirm_frames` consecutive fast estimates
-//            make the camera moving, any slow or failed one returns to static.
+//   suspect: a probe was faster than `moving_threshold`, or lost corners it
+//            should have followed (a pan too fast for the flow over a whole
+//            probe interval). Every frame is now estimated against the
+//            previous one (and reported: the tracker gets compensation at
+//            once); `confirm_frames` consecutive fast estimates make the
+//            camera moving, any slow or failed one returns to static.
 //            This is the hysteresis: one noisy probe costs a few frames of full
 //            estimation, never a false "moving".
 //   moving:  every frame is estimated against the previous one, for good. The
@@ -36,7 +38,13 @@
 //
 // Foreground: corners are detected outside this frame's detection boxes (grown
 // by `box_margin`), so walking people do not drag the estimate; corners that
-// a person walks over afterwards are RANSAC outliers.
+// a person walks over afterwards are RANSAC outliers. Illumination: every
+// downscaled frame is brought to one mean and contrast before the flow, so a
+// light switched on or an exposure step does not read as motion.
+//
+// Measured on 768x576 frames, one core of a shared 2-core VM (tests/bench/
+// camera_motion_bench.cc): static camera ~0.05 ms/frame on average, one probe
+// ~0.45 ms, a per-frame estimate (moving) ~0.6 ms.
 //
 // Determinism: the same options and inputs give the same outputs, bit for bit,
 // on one machine and OpenCV build. No global state is read or written:
@@ -66,8 +74,8 @@ namespace moana::core {
 struct CameraMotionOptions {
   // Width (px) frames are downscaled to, in grey, before any work; the height
   // keeps the aspect ratio. Frames no wider are used at full size. 32..4096.
-  // 320 keeps a 768x576 estimate near 1 ms while corners still localise to a
-  // few hundredths of a full-resolution pixel.
+  // 320 keeps a 768x576 estimate near 0.6 ms while the fitted motion is still
+  // right to ~0.05 full-resolution px (tests).
   int work_width = 320;
   // While static, a full estimate (a probe) every this many frames, against
   // the frame kept at the previous probe; the frames between cost nothing.
@@ -81,8 +89,9 @@ struct CameraMotionOptions {
   // frame (0.7 px per frame at 7 Hz): JPEG noise and illumination drift
   // measure well below 1 px/s, a slow pan or a hand-held camera well above.
   double moving_threshold = 0.005;
-  // Hysteresis: after a fast probe, this many consecutive per-frame estimates
-  // must also be fast before moving() turns true. 0: the probe alone decides.
+  // Hysteresis: after a fast (or lost) probe, this many consecutive
+  // per-frame estimates must also be fast before moving() turns true. 0: a
+  // fast probe alone decides (a lost one still needs one fast estimate).
   // 0..1000.
   int confirm_frames = 2;
 
@@ -93,7 +102,7 @@ struct CameraMotionOptions {
   // fewer than half the wanted number survive (it costs more than the flow).
   // Per-frame estimates (suspect, moving) want `max_features`; static probes
   // only decide "moved or not", and want `probe_features`, which keeps a probe
-  // near 0.4 ms.
+  // near 0.45 ms on 768x576 (one core).
   int max_features = 100;                 // 3..10000
   int probe_features = 40;                // 3..max_features
   double feature_quality = 0.01;          // relative to the best corner, (0, 1)
@@ -120,9 +129,11 @@ struct CameraMotionOptions {
 
 // The camera motion from the previous frame given to Next() to this one.
 struct FrameMotion {
-  // True when `affine` is a measured previous -> this frame motion. False on
-  // the first frame, on static frames (probes included: a probe spans several
-  // frames), and when too few background corners were tracked or fitted.
+  // True when `affine` is a measured previous -> this frame motion: every
+  // frame while suspect or moving (and static probes when probe_every is 1).
+  // False on the first frame, on static frames (probes included: a probe
+  // spans several frames), and when too few background corners were tracked
+  // or fitted.
   bool estimated = false;
   // Maps previous-frame full-resolution pixel coordinates (pixel centres at
   // integers) to this frame's: [x'; y'] = affine * [x; y; 1]. A similarity
@@ -157,7 +168,7 @@ class CameraMotionEstimator {
   // finite and non-decreasing (a repeated timestamp gives a speed no vote in
   // the moving decision). Returns the motion from the previous frame given to
   // Next() to this one (see FrameMotion); once moving() is true every frame is
-  // estimated. INVALID_ARGUMENT, naming `bgr`, `boxes[i]`, `timestamp_s` or
+  // measured (estimated unless too few corners fit). INVALID_ARGUMENT, naming `bgr`, `boxes[i]`, `timestamp_s` or
   // the option, with the state unchanged; INTERNAL if OpenCV fails.
   absl::StatusOr<FrameMotion> Next(const cv::Mat& bgr, const std::vector<Box>& boxes,
                                    double timestamp_s);
@@ -207,7 +218,9 @@ class CameraMotionEstimator {
   void ChooseCorners(Kept& current, std::vector<cv::Point2f> survivors,
                      const std::vector<Box>& boxes) const;
   // Applies one measured speed (or failure) to the state machine.
-  void Decide(const Fit& fit, double dt_s);
+  // `followable`: the kept frame had enough corners for a fit, so a failed
+  // fit means the flow lost them (not a blank view).
+  void Decide(const Fit& fit, bool followable, double dt_s);
   // The full-resolution box `b`, grown by box_margin, in work pixels.
   cv::Rect2d WorkBox(const Box& b, cv::Size work) const;
 

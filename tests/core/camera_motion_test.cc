@@ -3,6 +3,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <string>
@@ -238,7 +239,7 @@ TEST(CameraMotionEstimatorTest, LightsSwitchedOnDoNotMakeTheCameraMoving) {
   }
 }
 
-TEST(CameraMotionEstimatorTest, PanningCameraBecomesMovingWithinTheFirstProbeInterval) {
+TEST(CameraMotionEstimatorTest, PanningCameraBecomesMovingTwoFramesAfterTheFirstProbe) {
   const cv::Mat world = Texture(21, kWidth + 3 * 100, kHeight);
   const CameraMotionOptions o;
   CameraMotionEstimator motion(o);
@@ -254,6 +255,23 @@ TEST(CameraMotionEstimatorTest, PanningCameraBecomesMovingWithinTheFirstProbeInt
     }
   }
   // First probe at frame 10, then confirm_frames per-frame estimates.
+  EXPECT_EQ(moving_at, o.probe_every + o.confirm_frames);
+}
+
+TEST(CameraMotionEstimatorTest, FastPanBeyondTheProbesFlowReachBecomesMoving) {
+  // 16 px per frame: 160 px between probes, beyond what the flow can follow
+  // (the probe fails), while one frame's 16 px is well within reach.
+  const cv::Mat world = Texture(23, kWidth + 16 * 40, kHeight);
+  const CameraMotionOptions o;
+  CameraMotionEstimator motion(o);
+  int moving_at = -1;
+  for (int k = 0; k < 40 && moving_at < 0; ++k) {
+    ASSERT_OK_AND_ASSIGN(const FrameMotion fm, motion.Next(PanFrame(world, k, 16), {}, k / kFps));
+    if (motion.moving()) {
+      moving_at = k;
+      EXPECT_NEAR(fm.affine(0, 2), -16.0, 0.3);
+    }
+  }
   EXPECT_EQ(moving_at, o.probe_every + o.confirm_frames);
 }
 
@@ -317,6 +335,24 @@ TEST(CameraMotionEstimatorTest, SameInputsGiveBitIdenticalOutputs) {
     ExpectSameMotion(ma, mb, k);
   }
   EXPECT_EQ(a.Serialize(), b.Serialize());
+}
+
+TEST(CameraMotionEstimatorTest, OpenCvThreadCountDoesNotChangeTheOutput) {
+  const cv::Mat world = Texture(52, kWidth + 3 * 30, kHeight);
+  const int threads = cv::getNumThreads();
+  std::string state[2];
+  for (int run = 0; run < 2; ++run) {
+    cv::setNumThreads(run == 0 ? std::max(2, cv::getNumberOfCPUs()) : 1);
+    CameraMotionEstimator motion{CameraMotionOptions()};
+    for (int k = 0; k < 30; ++k) {
+      const cv::Mat frame = Camera(PanFrame(world, k, 3), 350 + k, 3.0, 1.0, 70);
+      ASSERT_THAT(motion.Next(frame, {Box{200.0 + 2 * k, 150, 60, 150}}, k / kFps), IsOk());
+    }
+    EXPECT_TRUE(motion.moving());
+    state[run] = motion.Serialize();
+  }
+  cv::setNumThreads(threads);
+  EXPECT_EQ(state[0], state[1]);
 }
 
 TEST(CameraMotionEstimatorTest, DeserializedEstimatorContinuesBitIdentically) {
