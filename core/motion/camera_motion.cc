@@ -352,10 +352,7 @@ void CameraMotionEstimator::Decide(const Fit& fit, bool followable, double dt_s)
   const bool fast = fit.ok && timed && fit.displacement_px / diagonal_px / dt_s > options_.moving_threshold;
   switch (state_) {
     case State::kStatic:
-      // A probe that cannot be fitted at all is suspicious too: a camera
-      // that turned far between two probes leaves no corner to follow, and
-      // only frame-to-frame estimates can tell it from a passing crowd.
-      if (fast || (!fit.ok && timed)) {
+      if (fast) {
         confirmations_ = 0;
         state_ = options_.confirm_frames == 0 ? State::kMoving : State::kSuspect;
       } else if (!fit.ok && followable) {
