@@ -244,6 +244,7 @@ v1::StreamInfo StreamSession::Info() const {
   info.set_camera_state(core::CameraStateName(camera_.state));
   info.set_camera_note(camera_.reason);
   info.set_camera_dropped_at_frame(camera_.dropped_at_frame);
+  info.set_camera_moving(camera_.moving);
   info.set_detections(stats_.detections);
   info.set_rejected_score(stats_.rejected_score);
   info.set_rejected_geometry(stats_.rejected_geometry);

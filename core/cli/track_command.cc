@@ -447,6 +447,11 @@ int RunTrackCommand(int argc, const char* const* argv) {
   } else if (!run->camera.reason.empty()) {
     std::fprintf(stderr, "moana track: %s\n", run->camera.reason.c_str());
   }
+  if (run->camera.moving) {
+    std::fprintf(stderr,
+                 "moana track: the frames show a moving camera: tracked in 2D with its image "
+                 "motion compensated\n");
+  }
   const std::string warning = core::QuietStreamWarning(run->stats);
   if (!warning.empty()) {
     std::fprintf(stderr, "moana track: WARNING: %s\n", warning.c_str());

@@ -231,7 +231,11 @@ class MoanaTracker final : public Tracker {
   absl::StatusOr<StepResult> Step(const FrameInput& frame) override;
   StepResult Finish() override;
   TrackerStats Stats() const override;
-  CameraStatus camera_status() const override { return camera_status_; }
+  CameraStatus camera_status() const override {
+    CameraStatus s = camera_status_;
+    s.moving = motion_.has_value() && motion_->moving();
+    return s;
+  }
   const TrackerOptions& options() const override { return options_; }
   std::string Snapshot() const override;
   int64_t last_frame_index() const override { return started_ ? last_frame_ : 0; }

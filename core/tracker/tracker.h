@@ -271,6 +271,9 @@ struct CameraStatus {
   CameraState state = CameraState::kNone;
   std::string reason;  // the check's figures, or why it was dropped; empty before
   int64_t dropped_at_frame = 0;  // kDropped: the frame of the decision
+  // The frames show the camera moving (CameraMotionEstimator): 2D with the
+  // image motion compensated, whatever the camera was.
+  bool moving = false;
 };
 
 // "none", "checking", "in use", "dropped".

@@ -30,9 +30,13 @@ struct Floor {
   int64_t idsw;
   double mota_3d;
 };
-// ci seeds 1-3 combined, tuned profile, measured: MOTA 84.9, IDF1 91.2,
-// HOTA 72.5, 2 ID switches, ground MOTA 91.3.
-constexpr Floor kFull = {0.82, 0.88, 0.69, 6, 0.88};
+// ci seeds 1-3 combined, tuned profile, measured: MOTA 85.0, IDF1 91.7,
+// HOTA 72.5, 2 ID switches, ground MOTA 87.1. (Ground MOTA was 91.3 with
+// the old absolute ACF score limits; the stream-relative limits ignore the
+// lowest tenth of ci's boxes, which with ci's few false positives are true
+// but half-hidden people. On PETS09-S2L1 + TUD-Stadtmitte the same change
+// raised ground MOTA from 77.9 to 79.2: BENCHMARKS.md.)
+constexpr Floor kFull = {0.82, 0.88, 0.69, 6, 0.84};
 // Motion-only, measured: MOTA 84.6, IDF1 89.0, HOTA 70.7, 2 ID switches.
 constexpr Floor kMotion = {0.81, 0.86, 0.67, 6, 0.85};
 // PETS09-S2L1 + TUD-Stadtmitte combined, full MOANA, measured: 2D MOTA 77.7,

@@ -142,5 +142,61 @@ TEST(TrackCommandTest, ZeroTracksFromManyDetectionsIsReported) {
   EXPECT_EQ(core::QuietStreamWarning(TrackCi(ci, ci.camera).stats), "");
 }
 
+TEST(TrackCommandTest, APanningCameraIsDetectedAndCompensated) {
+  // The pan preset, sweeping faster: about 15 px of image motion a frame.
+  const std::string dir = std::string(MOANA_TEST_TMPDIR) + "/track_command/fast-pan";
+  if (!fs::exists(dir + "/seqinfo.ini")) {
+    auto options = core::SynthPreset("pan");
+    ASSERT_OK(options.status());
+    options->frames = 120;
+    options->pan_sweep_deg = 30;
+    options->pan_sweep_period_s = 4;
+    options->overwrite = true;
+    ASSERT_OK(core::GenerateSequence(*options, dir));
+  }
+  Ci pan;
+  auto seq = core::LoadSequence(dir);
+  ASSERT_OK(seq.status());
+  pan.seq = *seq;
+  auto gt = core::ReadMotFile(pan.seq.ground_truth_path, core::MotFileKind::kGroundTruth);
+  ASSERT_OK(gt.status());
+  pan.gt = *gt;
+  auto idf1 = [&](const OfflineRun& run) {
+    core::eval::EvalOptions e;
+    e.seq_length = pan.seq.info.seq_length;
+    auto m = core::eval::EvaluateSequence(pan.gt, run.rows, e);
+    EXPECT_OK(m.status());
+    return m.ok() ? m->idf1 : 0;
+  };
+  core::TrackerOptions off = core::TrackerOptions::Tuned();
+  off.compensate_camera_motion = false;
+  const OfflineRun compensated = TrackCi(pan, nullptr);
+  const OfflineRun plain = TrackCi(pan, nullptr, off);
+  EXPECT_TRUE(compensated.camera.moving);
+  EXPECT_FALSE(plain.camera.moving);
+  std::printf("IDF1 compensated %.3f, not %.3f\n", idf1(compensated), idf1(plain));
+  EXPECT_GT(idf1(compensated), idf1(plain) + 0.15);
+
+  // A camera given for a moving view is dropped, saying why.
+  std::string how;
+  auto self = ChooseCamera(pan.seq, "self", &how);
+  ASSERT_OK(self.status());
+  const OfflineRun dropped = TrackCi(pan, *self);
+  EXPECT_EQ(dropped.camera.state, core::CameraState::kDropped);
+  EXPECT_THAT(dropped.camera.reason, HasSubstr("camera moves"));
+}
+
+TEST(TrackCommandTest, AStaticCameraIsNeverFoundMoving) {
+  for (int seed : {1, 2, 3}) {
+    const Ci ci = RenderCi(seed);
+    core::TrackerOptions off = core::TrackerOptions::Tuned();
+    off.compensate_camera_motion = false;
+    const OfflineRun on = TrackCi(ci, ci.camera);
+    EXPECT_FALSE(on.camera.moving) << seed;
+    EXPECT_EQ(on.camera.state, core::CameraState::kInUse) << seed;
+    EXPECT_EQ(Tracks(on), Tracks(TrackCi(ci, ci.camera, off))) << seed;
+  }
+}
+
 }  // namespace
 }  // namespace moana::cli

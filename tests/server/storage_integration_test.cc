@@ -98,14 +98,14 @@ TEST_F(StorageIntegrationTest, ReplayIsStoredAndQueryable) {
   ASSERT_OK_AND_ASSIGN(client::ReplayResult r, client::ReplaySequence(*c, seq_, replay));
   ASSERT_EQ(r.frames_rejected, 0);
   ASSERT_TRUE(r.has_camera);
-  ASSERT_GT(r.rows.size(), 200u);
+  ASSERT_GT(r.rows.size(), 2 * 61u);  // enough for three pages below
   WaitUntilClosedInStore(*s, "ci-db");
 
-  // The whole window, in pages of 97: every row of the replay's result, once.
+  // The whole window, in pages of 61: every row of the replay's result, once.
   v1::QueryTrajectoriesRequest all = Query("ci-db");
-  all.set_page_size(97);
+  all.set_page_size(61);
   ASSERT_OK_AND_ASSIGN(v1::QueryTrajectoriesResponse first, c->QueryTrajectories(all));
-  EXPECT_THAT(first.points(), SizeIs(97));
+  EXPECT_THAT(first.points(), SizeIs(61));
   EXPECT_FALSE(first.next_page_token().empty());
   ASSERT_OK_AND_ASSIGN(std::vector<v1::TrackPoint> points, c->QueryAllPoints(all));
   ASSERT_EQ(points.size(), r.rows.size());
