@@ -54,14 +54,23 @@ void Usage() {
 }
 
 void PrintStream(const v1::StreamInfo& s) {
+  const std::string camera =
+      s.camera_state().empty() ? (s.has_camera() ? "3d" : "2d")
+                               : absl::StrCat("camera ", s.camera_state(),
+                                              s.camera_moving() ? " (moving)" : "");
   std::printf("%-24s site=%s camera=%s %s frames=%lld errors=%lld last=%lld active=%lld "
-              "lost=%lld tracks=%lld%s\n",
+              "lost=%lld tracks=%lld %s\n",
               s.stream_id().c_str(), s.site().c_str(), s.camera_id().c_str(),
               s.attached() ? "attached" : absl::StrCat("idle ", s.idle_seconds(), "s").c_str(),
               static_cast<long long>(s.frames()), static_cast<long long>(s.frame_errors()),
               static_cast<long long>(s.last_frame_index()),
               static_cast<long long>(s.active_targets()), static_cast<long long>(s.lost_targets()),
-              static_cast<long long>(s.confirmed_total()), s.has_camera() ? " 3d" : " 2d");
+              static_cast<long long>(s.confirmed_total()), camera.c_str());
+  if (s.camera_state() == "dropped") {
+    std::printf("  camera dropped at frame %lld: %s\n",
+                static_cast<long long>(s.camera_dropped_at_frame()), s.camera_note().c_str());
+  }
+  if (!s.warning().empty()) std::printf("  WARNING: %s\n", s.warning().c_str());
 }
 
 absl::Status WriteOutput(const std::string& text, const std::string& path) {

@@ -8,13 +8,13 @@
 
 #include <cmath>
 #include <filesystem>
-#include <sstream>
 #include <string>
 #include <tuple>
 #include <vector>
 
 #include "core/eval/mot_metrics.h"
 #include "core/synth/synth.h"
+#include "tests/testing/cameras.h"
 #include "tests/testing/status_matchers.h"
 
 namespace moana::cli {
@@ -100,17 +100,7 @@ TEST(TrackCommandTest, AnUnusableCameraIsReportedAndDroppedForTwoDimensions) {
   ASSERT_NE(ci.camera, nullptr);
   // The true camera with its world units 3 times too large: every person
   // measures about 0.6 m tall.
-  // ci writes a projection camera: "projection" then its 3 x 4 rows.
-  const std::string text = ci.camera->Serialize();
-  const auto at = text.find("projection\n");
-  ASSERT_NE(at, std::string::npos) << text;
-  std::istringstream rows(text.substr(at + 11));
-  Eigen::Matrix<double, 3, 4> p;
-  for (int r = 0; r < 3; ++r) {
-    for (int c = 0; c < 4; ++c) ASSERT_TRUE(rows >> p(r, c)) << text;
-  }
-  p.leftCols<3>() *= 3.0;
-  auto wrong = core::MakeProjectionCamera(p, ci.seq.info.im_width, ci.seq.info.im_height);
+  auto wrong = testing::ScaledWorldCamera(*ci.camera, 3.0);
   ASSERT_OK(wrong.status());
 
   const OfflineRun dropped = TrackCi(ci, std::shared_ptr<const core::Camera>(std::move(*wrong)));

@@ -16,6 +16,7 @@
 #include "gtest/gtest.h"
 #include "server/status_util.h"
 #include "tests/server/server_test_util.h"
+#include "tests/testing/cameras.h"
 #include "tests/testing/status_matchers.h"
 
 namespace moana::testing {
@@ -310,6 +311,53 @@ TEST_F(TrackServiceTest, BadFramesGetTheirStatusAndTheStreamGoesOn) {
   ASSERT_OK_AND_ASSIGN(std::string metrics, c->GetMetrics());
   EXPECT_THAT(metrics, HasSubstr("moana_errors_total{code=\"RESOURCE_EXHAUSTED\"} 2"));
   EXPECT_THAT(metrics, HasSubstr("moana_frames_total 4"));
+}
+
+TEST_F(TrackServiceTest, AWrongCameraIsDroppedAndDescribedAndItsPointsAre2d) {
+  ASSERT_OK_AND_ASSIGN(TestServer t, StartServer());
+  ASSERT_OK_AND_ASSIGN(auto c, t.Client());
+  v1::OpenStream open = MakeOpen("wrongcam");
+  std::string how;
+  ASSERT_OK_AND_ASSIGN(std::shared_ptr<const core::Camera> truth, cli::ChooseCamera(seq_, "", &how));
+  ASSERT_NE(truth, nullptr);
+  ASSERT_OK_AND_ASSIGN(std::unique_ptr<core::Camera> wrong, ScaledWorldCamera(*truth, 3.0));
+  open.set_calibration(wrong->Serialize());
+  ASSERT_OK_AND_ASSIGN(std::unique_ptr<client::TrackStream> s, c->OpenStream(open));
+  EXPECT_TRUE(s->opened().has_camera());
+  EXPECT_EQ(s->opened().camera_state(), "checking");
+  int ground = 0, flat = 0;
+  for (int f = 1; f <= seq_.info.seq_length; ++f) {
+    ASSERT_OK_AND_ASSIGN(v1::FrameResult r, s->Send(MakeFrame(f)));
+    ASSERT_FALSE(r.has_error()) << r.error().message();
+    for (const v1::TrackPoint& p : r.points()) (p.has_ground() ? ground : flat)++;
+  }
+  ASSERT_OK_AND_ASSIGN(v1::StreamInfo info, c->DescribeStream("wrongcam"));
+  EXPECT_EQ(info.camera_state(), "dropped");
+  EXPECT_THAT(info.camera_note(), HasSubstr("camera unusable"));
+  EXPECT_GT(info.camera_dropped_at_frame(), 0);
+  EXPECT_GT(info.confirmed_total(), 0) << "still tracks, in 2D";
+  // Only the points of the first frames, before the check decided, are on
+  // the (wrong) ground plane.
+  EXPECT_GT(flat, 100);
+  EXPECT_GT(flat, 5 * ground);
+  EXPECT_EQ(info.warning(), "");
+  EXPECT_EQ(info.detections(), static_cast<int64_t>(seq_.detections.size()));
+}
+
+TEST_F(TrackServiceTest, AStreamThatTracksNothingFromManyDetectionsIsFlagged) {
+  ASSERT_OK_AND_ASSIGN(TestServer t, StartServer());
+  ASSERT_OK_AND_ASSIGN(auto c, t.Client());
+  v1::OpenStream open = MakeOpen("quiet");
+  open.mutable_options()->set_birth_min_score(1e9);  // a scale the detector does not use
+  ASSERT_OK_AND_ASSIGN(std::unique_ptr<client::TrackStream> s, c->OpenStream(open));
+  for (int f = 1; f <= seq_.info.seq_length; ++f) {
+    ASSERT_OK_AND_ASSIGN(v1::FrameResult r, s->Send(MakeFrame(f, /*with_image=*/false)));
+    ASSERT_FALSE(r.has_error()) << r.error().message();
+  }
+  ASSERT_OK_AND_ASSIGN(v1::StreamInfo info, c->DescribeStream("quiet"));
+  EXPECT_EQ(info.confirmed_total(), 0);
+  EXPECT_THAT(info.warning(), HasSubstr("not one track confirmed"));
+  EXPECT_EQ(info.camera_state(), "in use");
 }
 
 TEST_F(TrackServiceTest, BadOpensAndUnaryCallsGetCanonicalStatuses) {
