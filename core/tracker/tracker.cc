@@ -408,20 +408,37 @@ void MoanaTracker::WarpTargets(const Eigen::Matrix<double, 2, 3>& affine) {
 
 void MoanaTracker::DropCamera(const FrameInput& frame, const std::string& reason) {
   camera_status_ = {CameraState::kDropped, reason, frame.frame_index};
+  const std::shared_ptr<const Camera> camera = std::move(camera_);
   camera_.reset();
   pixel_scale_ = 0;
   SetPixelScale(frame);
-  // The targets' states were in metres: restart each filter from its last
-  // box in the 2D frame (identities and appearance models stay), and forget
-  // the sizes learnt in metres.
+  if (pixel_scale_ == 0) pixel_scale_ = options_.assumed_person_height_m / 100;  // no box yet
+  // The targets' states were in metres: restart each filter in the 2D frame
+  // at its predicted ground point and velocity as the camera sees them
+  // (identities and appearance models stay; a lost target keeps moving as
+  // it was), and forget the sizes learnt in metres.
   properties_ = PropertyModel(options_.properties);
   const double wd = kDepth2dM * options_.eta_d + options_.c_d;
+  constexpr double kStepS = 0.1;
   for (Target& t : targets_) {
+    const KalmanState& x = t.kf.state();
+    Eigen::Vector2d foot(t.last_box.foot_x(), t.last_box.foot_y());
+    Eigen::Vector2d velocity = Eigen::Vector2d::Zero();
+    const std::optional<Eigen::Vector2d> now = camera->Project({x(0), x(1), 0});
+    const std::optional<Eigen::Vector2d> soon =
+        camera->Project({x(0) + kStepS * x(2), x(1) + kStepS * x(3), 0});
+    if (now && soon && now->allFinite() && soon->allFinite()) {
+      foot = *now;
+      velocity = (*soon - *now) / kStepS;
+    }
     KalmanMeasurement z;
-    z << t.last_box.foot_x() * pixel_scale_, t.last_box.foot_y() * pixel_scale_,
-        t.last_box.width * pixel_scale_, t.last_box.height * pixel_scale_;
+    z << foot.x() * pixel_scale_, foot.y() * pixel_scale_, t.last_box.width * pixel_scale_,
+        t.last_box.height * pixel_scale_;
     t.kf = GroundKalmanFilter(options_.kalman);
     t.kf.Initialize(z, t.kf.IsotropicNoise(options_.position_sigma_m * wd));
+    KalmanState x2 = t.kf.state();
+    x2.segment<2>(2) = velocity * pixel_scale_;
+    t.kf.set_state(x2, t.kf.covariance());
     t.output_kf = t.kf;
     t.last_ground = z.head<2>();
   }
