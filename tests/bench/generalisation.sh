@@ -49,7 +49,7 @@ row() {
                        END { print b[1], b[2], b[3] }')
   fi
   local camera
-  camera=$(grep -o "camera: [^,]*" "$out.log" | head -1 | cut -c9- | cut -c1-40)
+  camera=$(grep -o "camera: [a-z-]*" "$out.log" | head -1 | cut -c9-)
   grep -q "camera was dropped" "$out.log" && camera="$camera; dropped"
   grep -q "moving camera" "$out.log" && camera="$camera; moving"
   local ma mi mh sa si sh ba bi bh
