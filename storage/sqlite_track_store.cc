@@ -833,6 +833,26 @@ absl::Status SqliteTrackStore::Impl::ApplyBatch(
   return status;
 }
 
+namespace {
+
+// Binds ?1..?12 of the points statements: stream key, then the point.
+void BindPoint(Statement* s, int64_t key, const PointRecord& p) {
+  s->BindInt64(1, key);
+  s->BindInt64(2, p.timestamp_us);
+  s->BindInt64(3, p.track_id);
+  s->BindInt64(4, p.frame_index);
+  s->BindDouble(5, p.box.left);
+  s->BindDouble(6, p.box.top);
+  s->BindDouble(7, p.box.width);
+  s->BindDouble(8, p.box.height);
+  s->BindDouble(9, p.ground_x_m);
+  s->BindDouble(10, p.ground_y_m);
+  s->BindDouble(11, p.confidence);
+  s->BindInt64(12, p.interpolated ? kFlagInterpolated : 0);
+}
+
+}  // namespace
+
 absl::Status SqliteTrackStore::Impl::WriteTrackSummaries(
     absl::flat_hash_map<std::pair<int64_t, int64_t>, TrackInfo>* agg) {
   absl::Status status;
@@ -916,26 +936,29 @@ absl::Status SqliteTrackStore::Impl::ApplyOp(
       return s->Run();
     }
     case Op::Kind::kPoints: {
+      // A point written again (frames processed again after a crash resume)
+      // replaces the stored one and does not count towards the track's
+      // length: the length is the number of stored points.
       MOANA_ASSIGN_OR_RETURN(
-          Statement * s,
-          db.Cached("INSERT OR REPLACE INTO points(stream, ts_us, track_id, frame, box_left, "
+          Statement * insert,
+          db.Cached("INSERT INTO points(stream, ts_us, track_id, frame, box_left, "
                     "box_top, box_width, box_height, ground_x, ground_y, confidence, flags) "
-                    "VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)"));
+                    "VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12) "
+                    "ON CONFLICT(stream, ts_us, track_id) DO NOTHING"));
+      MOANA_ASSIGN_OR_RETURN(
+          Statement * update,
+          db.Cached("UPDATE points SET frame = ?4, box_left = ?5, box_top = ?6, box_width = ?7, "
+                    "box_height = ?8, ground_x = ?9, ground_y = ?10, confidence = ?11, "
+                    "flags = ?12 WHERE stream = ?1 AND ts_us = ?2 AND track_id = ?3"));
       int64_t max_frame = kMinI64;
       for (const PointRecord& p : op.points) {
-        s->BindInt64(1, key);
-        s->BindInt64(2, p.timestamp_us);
-        s->BindInt64(3, p.track_id);
-        s->BindInt64(4, p.frame_index);
-        s->BindDouble(5, p.box.left);
-        s->BindDouble(6, p.box.top);
-        s->BindDouble(7, p.box.width);
-        s->BindDouble(8, p.box.height);
-        s->BindDouble(9, p.ground_x_m);
-        s->BindDouble(10, p.ground_y_m);
-        s->BindDouble(11, p.confidence);
-        s->BindInt64(12, p.interpolated ? kFlagInterpolated : 0);
-        MOANA_RETURN_IF_ERROR(s->Run());
+        BindPoint(insert, key, p);
+        MOANA_RETURN_IF_ERROR(insert->Run());
+        const bool is_new = db.Changes() > 0;
+        if (!is_new) {
+          BindPoint(update, key, p);
+          MOANA_RETURN_IF_ERROR(update->Run());
+        }
         auto [it, inserted] = agg->try_emplace({key, p.track_id});
         TrackInfo& t = it->second;
         if (inserted) {
@@ -944,7 +967,7 @@ absl::Status SqliteTrackStore::Impl::ApplyOp(
           t.first_seen_us = std::min(t.first_seen_us, p.timestamp_us);
           t.last_seen_us = std::max(t.last_seen_us, p.timestamp_us);
         }
-        ++t.length;
+        if (is_new) ++t.length;
         max_frame = std::max(max_frame, p.frame_index);
       }
       *points += static_cast<int64_t>(op.points.size());

@@ -341,6 +341,35 @@ TEST_P(SqliteTrackStoreTest, TracksStatesGalleriesAndSnapshots) {
   EXPECT_EQ(b[0].stream_id, "t");
 }
 
+TEST_P(SqliteTrackStoreTest, PointsWrittenAgainReplaceAndTheLengthCountsStoredPoints) {
+  // After a crash the frames past the last snapshot are processed and their
+  // points written again, in other batches: the length must stay the count
+  // of stored points, however often that happens.
+  auto store = OpenOrDie(Options());
+  ASSERT_NE(store, nullptr);
+  ASSERT_OK(store->OpenStream(Stream("s")).status());
+  ASSERT_OK(store->AppendPoints("s", {Point(1, kT0), Point(1, kT0 + 10), Point(1, kT0 + 20)})
+                .status());
+  ASSERT_OK(store->Flush(Deadline()));
+  for (int again = 0; again < 3; ++again) {
+    PointRecord moved = Point(1, kT0 + 20, /*x=*/7.5);
+    ASSERT_OK(store->AppendPoints("s", {Point(1, kT0 + 10), moved}).status());
+    ASSERT_OK(store->Flush(Deadline()));
+  }
+  ASSERT_OK(store->AppendPoints("s", {Point(1, kT0 + 30)}).status());
+  ASSERT_OK(store->Flush(Deadline()));
+  ASSERT_OK_AND_ASSIGN(TrackInfo t, store->GetTrack("s", 1));
+  EXPECT_EQ(t.length, 4);
+  EXPECT_EQ(t.first_seen_us, kT0);
+  EXPECT_EQ(t.last_seen_us, kT0 + 30);
+  PointQuery q;
+  q.stream_ids = {"s"};
+  q.page_size = 100;
+  const std::vector<StoredPoint> all = QueryAll(*store, q);
+  ASSERT_THAT(all, SizeIs(4));
+  EXPECT_EQ(all[2].point.ground_x_m, 7.5) << "the later write replaced the point";
+}
+
 TEST_P(SqliteTrackStoreTest, RetentionDeletesOldRowsOnly) {
   SqliteTrackStoreOptions o = Options();
   o.retention = absl::Hours(1);
