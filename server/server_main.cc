@@ -34,6 +34,7 @@ void Usage() {
                "  --token [SITE:]TOKEN   access token (repeat with commas: a:t1,b:t2)\n"
                "  --tls-cert F --tls-key F [--tls-client-ca F] [--require-client-cert]\n"
                "  --max-streams N (64) --max-frame-bytes N (8 MiB) --max-detections N (1000)\n"
+               "  --max-frame-pixels N (33554432: width x height a frame may declare)\n"
                "  --idle-timeout S (300) --workers N (cores) --shutdown-deadline S (5)\n"
                "  --stream-window-bytes N (1 MiB): flow-control window per call, what a\n"
                "                         client not reading its replies can make us buffer\n"
@@ -75,6 +76,8 @@ absl::Status ApplyFlags(moana::common::Args& args, ServerOptions* o) {
   MOANA_ASSIGN_OR_RETURN(int64_t v, args.GetInt("max-streams", o->max_streams));
   o->max_streams = static_cast<int>(v);
   MOANA_ASSIGN_OR_RETURN(o->max_frame_bytes, args.GetInt("max-frame-bytes", o->max_frame_bytes));
+  MOANA_ASSIGN_OR_RETURN(o->max_frame_pixels,
+                         args.GetInt("max-frame-pixels", o->max_frame_pixels));
   MOANA_ASSIGN_OR_RETURN(v, args.GetInt("max-detections", o->max_detections));
   o->max_detections = static_cast<int>(v);
   MOANA_ASSIGN_OR_RETURN(o->idle_timeout_s, args.GetDouble("idle-timeout", o->idle_timeout_s));

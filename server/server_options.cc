@@ -44,6 +44,10 @@ absl::Status ServerOptions::Validate() const {
   if (max_frame_bytes < 1 || max_frame_bytes > (int64_t{1} << 30)) {
     return FieldError("max_frame_bytes", absl::StrCat(max_frame_bytes, ": must be in [1, 2^30]"));
   }
+  if (max_frame_pixels < 1 || max_frame_pixels > (int64_t{1} << 32)) {
+    return FieldError("max_frame_pixels",
+                      absl::StrCat(max_frame_pixels, ": must be in [1, 2^32]"));
+  }
   if (max_detections < 1) {
     return FieldError("max_detections", absl::StrCat(max_detections, ": must be >= 1"));
   }
@@ -135,6 +139,9 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& source_
     } else if (key == "max_frame_bytes") {
       if (!get_int(&i)) return bad("an integer");
       o->max_frame_bytes = i;
+    } else if (key == "max_frame_pixels") {
+      if (!get_int(&i)) return bad("an integer");
+      o->max_frame_pixels = i;
     } else if (key == "max_detections") {
       if (!get_int(&i)) return bad("an integer");
       o->max_detections = static_cast<int>(i);

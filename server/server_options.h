@@ -55,6 +55,11 @@ struct ServerOptions {
   int max_streams = 64;                     // live sessions; RESOURCE_EXHAUSTED beyond
   int64_t max_frame_bytes = 8 << 20;        // encoded image bytes per frame
   int max_detections = 1000;                // detections per frame
+  // Pixels (width x height) a frame's image header may declare; checked
+  // before decoding, so a small file that declares a huge image (a
+  // decompression bomb) is refused without being decoded. Also the limit on
+  // open.image_width x open.image_height.
+  int64_t max_frame_pixels = int64_t{32} << 20;
   double idle_timeout_s = 300;              // an unattached session is closed after this
   int worker_threads = 0;                   // tracking threads; 0 = hardware concurrency
   double shutdown_deadline_s = 5;           // graceful shutdown gives streams this long

@@ -13,6 +13,7 @@
 #include "core/common/logging.h"
 #include "opencv2/imgcodecs.hpp"
 #include "server/convert.h"
+#include "server/image_header.h"
 #include "server/sqlite_result_sink.h"
 
 namespace moana::server {
@@ -78,10 +79,12 @@ absl::StatusOr<std::shared_ptr<const core::Camera>> ParseCalibrationText(const s
 // ------------------------------------------------------------ StreamSession
 
 StreamSession::StreamSession(StreamRecord record, std::unique_ptr<core::Tracker> tracker,
-                             bool has_camera, int64_t max_frame_bytes, int max_detections)
+                             bool has_camera, int64_t max_frame_bytes, int max_detections,
+                             int64_t max_frame_pixels)
     : record_(std::move(record)),
       has_camera_(has_camera),
       max_frame_bytes_(max_frame_bytes),
+      max_frame_pixels_(max_frame_pixels),
       max_detections_(max_detections),
       tracker_(std::move(tracker)) {
   stats_ = tracker_->Stats();
@@ -143,10 +146,24 @@ absl::Status StreamSession::ProcessFrame(const v1::Frame& frame, v1::FrameResult
         absl::StrCat("frame.frame_index ", frame.frame_index(), " already processed (last ",
                      last_index, ")")));
   }
+  // |t| < 2^51 us: t / 1e6 and back by llround(s x 1e6) is then exact (the
+  // two roundings err by less than t x 2^-52 < 0.5 us), and no difference of
+  // two timestamps overflows.
+  constexpr int64_t kTimestampLimitUs = int64_t{1} << 51;
+  if (frame.timestamp_us() <= -kTimestampLimitUs || frame.timestamp_us() >= kTimestampLimitUs) {
+    return reject(absl::InvalidArgumentError(absl::StrCat(
+        "frame.timestamp_us ", frame.timestamp_us(), " is out of range: |timestamp_us| must be < ",
+        kTimestampLimitUs, " (2^51 us, unix time until 2041)")));
+  }
   if (has_ts && frame.timestamp_us() < last_ts) {
     return reject(absl::InvalidArgumentError(
         absl::StrCat("frame.timestamp_us ", frame.timestamp_us(), " goes backwards (last ",
                      last_ts, ")")));
+  }
+  if (has_ts && frame.timestamp_us() == last_ts) {
+    return reject(absl::InvalidArgumentError(
+        absl::StrCat("frame.timestamp_us ", frame.timestamp_us(),
+                     " repeats the last frame's: timestamps must increase")));
   }
   if (static_cast<int64_t>(frame.image().size()) > max_frame_bytes_) {
     return reject(absl::ResourceExhaustedError(absl::StrCat(
@@ -180,6 +197,22 @@ absl::Status StreamSession::ProcessFrame(const v1::Frame& frame, v1::FrameResult
   }
   cv::Mat image;
   if (tracker_->options().use_appearance && !frame.image().empty()) {
+    // The declared size first: nothing is decoded that could not be used.
+    absl::StatusOr<ImageSize> declared = ReadImageSize(frame.image());
+    if (!declared.ok()) return reject(declared.status());
+    if (declared->width * declared->height > max_frame_pixels_) {
+      return reject(absl::ResourceExhaustedError(absl::StrCat(
+          "frame.image declares ", declared->width, "x", declared->height, " = ",
+          declared->width * declared->height, " pixels, over max_frame_pixels ",
+          max_frame_pixels_)));
+    }
+    if (record_.image_width > 0 &&
+        (declared->width != record_.image_width || declared->height != record_.image_height)) {
+      return reject(absl::InvalidArgumentError(absl::StrCat(
+          "frame.image declares ", declared->width, "x", declared->height,
+          ", not the stream's open.image_width x open.image_height ", record_.image_width, "x",
+          record_.image_height)));
+    }
     try {
       const cv::Mat raw(1, static_cast<int>(frame.image().size()), CV_8UC1,
                         const_cast<char*>(frame.image().data()));
@@ -390,6 +423,12 @@ absl::StatusOr<SessionRegistry::Attached> SessionRegistry::OpenAndAttach(
         absl::StrCat("open.image_width x open.image_height ", open.image_width(), "x",
                      open.image_height(), ": both > 0, or both 0 (unknown)"));
   }
+  if (static_cast<int64_t>(open.image_width()) * open.image_height() >
+      options_.max_frame_pixels) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "open.image_width x open.image_height ", open.image_width(), "x", open.image_height(),
+        ": over the server's max_frame_pixels ", options_.max_frame_pixels));
+  }
   StreamRecord record;
   record.stream_id = open.stream_id();
   record.site = site;
@@ -426,7 +465,8 @@ absl::StatusOr<SessionRegistry::Attached> SessionRegistry::OpenAndAttach(
   const bool is_restored = *restored != nullptr;
   if (is_restored) tracker = std::move(restored);
   auto session = std::make_shared<StreamSession>(record, std::move(*tracker), camera != nullptr,
-                                                 options_.max_frame_bytes, options_.max_detections);
+                                                 options_.max_frame_bytes, options_.max_detections,
+                                                 options_.max_frame_pixels);
   session->last_frame_index_ = restored_frame;
   // The stored snapshot already covers everything up to it.
   session->last_snapshot_frame_ = restored_frame;

@@ -58,7 +58,8 @@ namespace moana::server {
 class StreamSession {
  public:
   StreamSession(StreamRecord record, std::unique_ptr<core::Tracker> tracker, bool has_camera,
-                int64_t max_frame_bytes, int max_detections);
+                int64_t max_frame_bytes, int max_detections,
+                int64_t max_frame_pixels = int64_t{32} << 20);
 
   const StreamRecord& record() const { return record_; }
   const std::string& id() const { return record_.stream_id; }
@@ -99,6 +100,7 @@ class StreamSession {
   const StreamRecord record_;
   const bool has_camera_;
   const int64_t max_frame_bytes_;
+  const int64_t max_frame_pixels_;
   const int max_detections_;
   std::unique_ptr<core::Tracker> tracker_;
 

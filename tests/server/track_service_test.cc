@@ -14,6 +14,7 @@
 #include "gmock/gmock.h"
 #include "grpcpp/generic/generic_stub.h"
 #include "gtest/gtest.h"
+#include "opencv2/imgcodecs.hpp"
 #include "server/status_util.h"
 #include "tests/server/server_test_util.h"
 #include "tests/testing/cameras.h"
@@ -280,7 +281,28 @@ TEST_F(TrackServiceTest, BadFramesGetTheirStatusAndTheStreamGoesOn) {
   expect_error(f, absl::StatusCode::kInvalidArgument, ".score is inf");
   f = MakeFrame(next);
   f.set_image("this is not a jpeg");
-  expect_error(f, absl::StatusCode::kInvalidArgument, "frame.image: 18 bytes are not a decodable");
+  expect_error(f, absl::StatusCode::kInvalidArgument,
+               "frame.image: 18 bytes are neither a JPEG nor a PNG");
+  {
+    // A decompression bomb: a small PNG that declares 20000 x 20000 is refused
+    // from its header, before any decoding.
+    cv::Mat small(8, 8, CV_8UC3, cv::Scalar(1, 2, 3));
+    std::vector<uchar> png;
+    ASSERT_TRUE(cv::imencode(".png", small, png));
+    const unsigned char big[8] = {0, 0, 0x4e, 0x20, 0, 0, 0x4e, 0x20};
+    std::copy(big, big + 8, png.begin() + 16);
+    f = MakeFrame(next);
+    f.set_image(std::string(png.begin(), png.end()));
+    expect_error(f, absl::StatusCode::kResourceExhausted,
+                 "declares 20000x20000 = 400000000 pixels, over max_frame_pixels");
+    // A real image of another size than the stream's.
+    cv::Mat other(50, 60, CV_8UC3, cv::Scalar(1, 2, 3));
+    std::vector<uchar> jpg;
+    ASSERT_TRUE(cv::imencode(".jpg", other, jpg));
+    f = MakeFrame(next);
+    f.set_image(std::string(jpg.begin(), jpg.end()));
+    expect_error(f, absl::StatusCode::kInvalidArgument, "declares 60x50, not the stream's");
+  }
   f = MakeFrame(next);
   f.set_image(std::string(300 * 1024, 'x'));
   expect_error(f, absl::StatusCode::kResourceExhausted, "exceeds max_frame_bytes 204800");
@@ -298,6 +320,12 @@ TEST_F(TrackServiceTest, BadFramesGetTheirStatusAndTheStreamGoesOn) {
   expect_error(f, absl::StatusCode::kInvalidArgument, "frame.timestamp_us 0 goes backwards");
   f = MakeFrame(next - 1);
   expect_error(f, absl::StatusCode::kInvalidArgument, "already processed");
+  f = MakeFrame(next);
+  f.set_timestamp_us(MakeFrame(next - 1).timestamp_us());
+  expect_error(f, absl::StatusCode::kInvalidArgument, "repeats the last frame's");
+  f = MakeFrame(next);
+  f.set_timestamp_us(std::numeric_limits<int64_t>::max());
+  expect_error(f, absl::StatusCode::kInvalidArgument, "is out of range");
   expect_ok();
   // Structural errors end the call with a status naming the field.
   v1::TrackRequest second_open;
@@ -307,9 +335,9 @@ TEST_F(TrackServiceTest, BadFramesGetTheirStatusAndTheStreamGoesOn) {
   // The server and the session live on.
   ASSERT_OK_AND_ASSIGN(v1::StreamInfo info, c->DescribeStream("bad"));
   EXPECT_EQ(info.frames(), 4);
-  EXPECT_EQ(info.frame_errors(), 8);
+  EXPECT_EQ(info.frame_errors(), 12);
   ASSERT_OK_AND_ASSIGN(std::string metrics, c->GetMetrics());
-  EXPECT_THAT(metrics, HasSubstr("moana_errors_total{code=\"RESOURCE_EXHAUSTED\"} 2"));
+  EXPECT_THAT(metrics, HasSubstr("moana_errors_total{code=\"RESOURCE_EXHAUSTED\"} 3"));
   EXPECT_THAT(metrics, HasSubstr("moana_frames_total 4"));
 }
 
