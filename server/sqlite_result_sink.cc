@@ -5,35 +5,11 @@
 
 #include "absl/strings/str_cat.h"
 #include "core/common/logging.h"
+#include "core/tracker/tracker_options.h"
 #include "server/stream_session.h"
 #include "storage/core_records.h"
 
 namespace moana::server {
-
-std::string TrackerOptionsText(const core::TrackerOptions& o) {
-  const char* policy =
-      o.occlusion_policy == core::TrackerOptions::OcclusionPolicy::kCoast ? "coast" : "lose";
-  const char* representation =
-      o.appearance.representation == core::AppearanceOptions::Representation::kHistogram
-          ? "histogram"
-          : "pixel_template";
-  auto b = [](bool v) { return v ? "true" : "false"; };
-  return absl::StrCat(
-      "frame_rate_hz=", o.frame_rate_hz, " tau_p_m=", o.tau_p_m, " eta_d=", o.eta_d,
-      " c_d=", o.c_d, " tau_s=", o.tau_s, " appearance_seconds=", o.appearance_seconds,
-      " use_appearance=", b(o.use_appearance), " cross_matching=", b(o.cross_matching),
-      " reidentification=", b(o.reidentification), " property_model=", b(o.property_model),
-      " interpolate_gaps=", b(o.interpolate_gaps),
-      " visibility_threshold=", o.visibility_threshold, " max_lost_s=", o.max_lost_s,
-      " confirm_hits=", o.confirm_hits, " min_score=", o.min_score,
-      " birth_min_score=", o.birth_min_score, " position_sigma_m=", o.position_sigma_m,
-      " reid_min_gap_s=", o.reid_min_gap_s, " reid_max_gap_s=", o.reid_max_gap_s,
-      " nms_iou=", o.nms_iou, " occlusion_policy=", policy, " coast_s=", o.coast_s,
-      " assumed_person_height_m=", o.assumed_person_height_m, " max_targets=", o.max_targets,
-      " seed=", o.seed, " appearance.representation=", representation,
-      " appearance.template=", o.appearance.template_width, "x", o.appearance.template_height,
-      " appearance.normalize_by_stored=", b(o.appearance.normalize_by_stored));
-}
 
 storage::StreamInfo ToStoreStream(const StreamRecord& s) {
   storage::StreamInfo info;
@@ -41,7 +17,9 @@ storage::StreamInfo ToStoreStream(const StreamRecord& s) {
   info.site = s.site;
   info.camera_id = s.camera_id;
   info.calibration = s.calibration;
-  info.options = TrackerOptionsText(s.options);
+  // Every field of the options (core::TrackerOptionsText), so that a resume
+  // with any different value is refused.
+  info.options = core::TrackerOptionsText(s.options);
   info.frame_rate_hz = s.frame_rate_hz;
   info.image_width = s.image_width;
   info.image_height = s.image_height;

@@ -42,11 +42,6 @@
 
 namespace moana::server {
 
-// The tracker options as a short "key=value" list separated by spaces (what
-// the store keeps in StreamInfo::options), e.g.
-// "frame_rate_hz=10 tau_p_m=1.5 tau_s=0.1 ... occlusion_policy=lose".
-std::string TrackerOptionsText(const core::TrackerOptions& options);
-
 // The store's stream record for a server stream.
 storage::StreamInfo ToStoreStream(const StreamRecord& stream);
 

@@ -11,6 +11,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "core/common/logging.h"
+#include "core/tracker/tracker_options.h"
 #include "opencv2/imgcodecs.hpp"
 #include "server/convert.h"
 #include "server/sqlite_result_sink.h"
@@ -307,7 +308,7 @@ absl::StatusOr<std::unique_ptr<core::Tracker>> SessionRegistry::RestoreFromStore
         "' was opened with before the server restarted", detail,
         "; open it with the same values, or use another stream_id"));
   };
-  const std::string options_text = TrackerOptionsText(record->options);
+  const std::string options_text = core::TrackerOptionsText(record->options);
   if (options_text != stored->options) {
     // Name the first differing key=value.
     const std::vector<std::string> now = absl::StrSplit(options_text, ' ');

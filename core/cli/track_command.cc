@@ -9,11 +9,13 @@
 #include <filesystem>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "core/common/logging.h"
 #include "core/common/progress.h"
 #include "core/common/status_macros.h"
 #include "core/geometry/self_calibration.h"
+#include "core/tracker/tracker_options.h"
 #include "opencv2/imgcodecs.hpp"
 
 namespace moana::cli {
@@ -27,52 +29,40 @@ double Seconds(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
 }
 
+// The help of one table field: "  --tau-p X   association distance ... (0, 100]; paper 2, tuned 1.5".
+std::string FieldHelp(const core::OptionField& f) {
+  std::string meta = f.words.empty() ? (f.type == core::OptionType::kDouble ? "X" : "N")
+                                     : absl::StrJoin(f.words, "|");
+  std::string line = absl::StrCat("  --", f.flag, " ", meta);
+  line.resize(std::max<size_t>(line.size() + 1, 27), ' ');
+  auto shown = [&f](const core::OptionValue& v) {
+    // Readable (6 digits) in the help; the options text keeps every digit.
+    if (f.type == core::OptionType::kDouble) return absl::StrCat(std::get<double>(v));
+    return core::FormatOptionValue(f, v);
+  };
+  std::string defaults = f.paper == f.tuned
+                             ? absl::StrCat("default ", shown(f.paper))
+                             : absl::StrCat("paper ", shown(f.paper), ", tuned ", shown(f.tuned));
+  if (f.words.empty()) absl::StrAppend(&defaults, "; in ", f.bounds.ToString());
+  return absl::StrCat(line, f.help, " (", defaults, ")\n");
+}
+
 }  // namespace
 
 std::string TrackerFlagsHelp() {
- return "  --profile P      tuned (default: our values, see BENCHMARKS.md) | paper (the paper's\n"
-         "                   tau_P 2 m, tau_s 0.30, eq. 10 over d x n); flags below override\n"
-         "  --mode M         full (default) | motion (motion-only: no appearance) | baseline\n"
-         "                   | no-cross | no-reid | no-adaptive | no-spatial | rpt\n"
-         "  --features F     comma list of rgb, lbp, grad (default rgb,lbp)\n"
-         "  --hist           histogram representation instead of pixel templates\n"
-         "  --tau-p M        association distance tau_P in metres (2.0)\n"
-         "  --tau-s S        re-identification threshold tau_s (0.30)\n"
-         "  --tau-f T        feature distance threshold tau_f for all groups (30)\n"
-         "  --n-seconds S    appearance memory n in seconds (3)\n"
-         "  --eta-d X        depth step eta_D (1/30)   --c-d X  constant c_D (1)\n"
-         "  --min-score-q Q  ignore detections below this quantile of the stream's recent\n"
-         "                   scores (any detector's scale; 0 = off)\n"
-         "  --birth-score-q Q only detections at or above this quantile start targets\n"
-         "  --score-window N recent scores the quantiles are taken over (1000)\n"
-         "  --min-score X    absolute limit on top of the quantile, in the detector's own\n"
-         "                   scale (default: no limit)\n"
-         "  --birth-score X  absolute birth limit on top of the quantile (default: no limit)\n"
-         "  --stages S       one | two: weak boxes (below the birth limit) matched only to\n"
-         "                   the targets the strong ones left\n"
-         "  --camera-motion C on (default: a moving camera is found from the frames, then\n"
-         "                   tracked in 2D with its image motion compensated) | off\n"
-         "  --camera-check C on (default: a camera whose measurements of the first\n"
-         "                   detections are not people's is dropped for 2D) | off\n"
-         "  --confirm K      observations before a new target is confirmed (3)\n"
-         "  --max-lost S     seconds a lost target waits for re-identification (6)\n"
-         "  --visibility V   serious-occlusion threshold on visible fraction (0.5)\n"
-         "  --reid-min-gap S floor of the time term of eq. 12 (1.0)\n"
-         "  --reid-max-gap S ceiling of the time term of eq. 12 (none)\n"
-"  --pos-sigma M    ground-position measurement noise at w_D = 1, metres (0.15)\n"
-         "  --pixel-noise F  camera noise model: box-edge pixel noise as a fraction of the\n"
-         "                   box height, pushed through the camera (tuned 0.05; paper 0 = off)\n"
-         "  --gate G         euclid (paper) | camera (tuned): association distances shaped\n"
-         "                   by the camera noise (stretched along the line of sight)\n"
-         "  --filter-noise N iso (default: --pos-sigma x w_D) | camera: association Kalman\n"
-         "                   measurement noise\n"
-         "  --ground-out O   kf (paper: association filter) | camera (tuned): written ground\n"
-         "                   X, Y from a second filter fed the camera noise\n"
-         "  --accel-sigma A  Kalman acceleration noise, m/s^2 (1.5)\n"
-         "  --nms IOU        drop detections overlapping a better one by more (1 = off)\n"
-         "  --occlusion P    lose (paper: occluded targets wait for re-id) | coast\n"
-         "  --coast S        seconds a missed target stays active before it is lost (0)\n"
-         "  --seed N         random seed of the appearance updates (1)\n";
+  std::string help =
+      "  --profile P      tuned (default: our values, see BENCHMARKS.md) | paper (the paper's\n"
+      "                   values); the flags below override it\n"
+      "  --mode M         full (default) | motion (motion-only: no appearance) | baseline\n"
+      "                   | no-cross | no-reid | no-adaptive | no-spatial | rpt\n"
+      "  --features F     comma list of rgb, lbp, grad (default rgb,lbp)\n"
+      "  --hist           histogram representation instead of pixel templates\n"
+      "  --tau-f T        feature distance threshold tau_f of every group (default 30)\n"
+      "One flag per option (a flag given wins over --mode, --features, --hist, --tau-f):\n";
+  for (const core::OptionField& f : core::TrackerOptionFields()) {
+    if (*f.flag != '\0') help += FieldHelp(f);
+  }
+  return help;
 }
 
 absl::Status ApplyTrackerFlags(common::Args& args, core::TrackerOptions& o) {
@@ -116,75 +106,23 @@ absl::Status ApplyTrackerFlags(common::Args& args, core::TrackerOptions& o) {
   if (args.GetBool("hist")) {
     o.appearance.representation = core::AppearanceOptions::Representation::kHistogram;
   }
-  MOANA_ASSIGN_OR_RETURN(o.tau_p_m, args.GetDouble("tau-p", o.tau_p_m));
-  MOANA_ASSIGN_OR_RETURN(o.tau_s, args.GetDouble("tau-s", o.tau_s));
   if (args.Has("tau-f")) {
     MOANA_ASSIGN_OR_RETURN(double tau_f, args.GetDouble("tau-f", o.appearance.tau_color));
     o.appearance.tau_color = o.appearance.tau_lbp = o.appearance.tau_gradient = tau_f;
   }
-  MOANA_ASSIGN_OR_RETURN(o.appearance_seconds, args.GetDouble("n-seconds", o.appearance_seconds));
-  MOANA_ASSIGN_OR_RETURN(o.eta_d, args.GetDouble("eta-d", o.eta_d));
-  MOANA_ASSIGN_OR_RETURN(o.c_d, args.GetDouble("c-d", o.c_d));
-  MOANA_ASSIGN_OR_RETURN(o.min_score, args.GetDouble("min-score", o.min_score));
-  MOANA_ASSIGN_OR_RETURN(o.birth_min_score, args.GetDouble("birth-score", o.birth_min_score));
-  MOANA_ASSIGN_OR_RETURN(o.min_score_quantile, args.GetDouble("min-score-q", o.min_score_quantile));
-  MOANA_ASSIGN_OR_RETURN(o.birth_score_quantile,
-                         args.GetDouble("birth-score-q", o.birth_score_quantile));
-  MOANA_ASSIGN_OR_RETURN(int64_t window, args.GetInt("score-window", o.score_window));
-  if (window < 1 || window > 1000000) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("flag --score-window: ", window, " is not in [1, 1000000]"));
-  }
-  o.score_window = static_cast<int>(window);
-  MOANA_ASSIGN_OR_RETURN(int64_t confirm, args.GetInt("confirm", o.confirm_hits));
-  o.confirm_hits = static_cast<int>(confirm);
-  MOANA_ASSIGN_OR_RETURN(o.max_lost_s, args.GetDouble("max-lost", o.max_lost_s));
-  MOANA_ASSIGN_OR_RETURN(o.visibility_threshold, args.GetDouble("visibility", o.visibility_threshold));
-  MOANA_ASSIGN_OR_RETURN(o.reid_min_gap_s, args.GetDouble("reid-min-gap", o.reid_min_gap_s));
-  MOANA_ASSIGN_OR_RETURN(o.reid_max_gap_s, args.GetDouble("reid-max-gap", o.reid_max_gap_s));
-  MOANA_ASSIGN_OR_RETURN(o.nms_iou, args.GetDouble("nms", o.nms_iou));
-  MOANA_ASSIGN_OR_RETURN(o.position_sigma_m, args.GetDouble("pos-sigma", o.position_sigma_m));
-  MOANA_ASSIGN_OR_RETURN(o.pixel_noise_frac, args.GetDouble("pixel-noise", o.pixel_noise_frac));
-  // Two-valued choices as words, so that a flag can turn a profile's
-  // setting off as well as on.
-  struct Choice {
-    const char* flag;
-    const char* off;
-    const char* on;
-    bool* value;
-  };
-  for (const Choice& c : {Choice{"gate", "euclid", "camera", &o.anisotropic_gate},
-                          Choice{"filter-noise", "iso", "camera", &o.camera_noise_filter},
-                          Choice{"ground-out", "kf", "camera", &o.camera_noise_output},
-                          Choice{"camera-check", "off", "on", &o.check_camera},
-                          Choice{"stages", "one", "two", &o.two_stage_association},
-                          Choice{"camera-motion", "off", "on", &o.compensate_camera_motion},
-                          Choice{"gate-2d", "fixed", "box", &o.scale_gate_2d}}) {
-    if (!args.Has(c.flag)) continue;
-    const std::string v = args.GetString(c.flag, "");
-    if (v == c.off) {
-      *c.value = false;
-    } else if (v == c.on) {
-      *c.value = true;
-    } else {
-      return absl::InvalidArgumentError(absl::StrCat("flag --", c.flag, ": '", v, "' is not ",
-                                                     c.off, " or ", c.on));
+  // One flag per table field, checked against the field's bounds here so
+  // that the error names the flag.
+  for (const core::OptionField& f : core::TrackerOptionFields()) {
+    if (*f.flag == '\0' || !args.Has(f.flag)) continue;
+    const std::string text = args.GetString(f.flag, "");
+    absl::StatusOr<core::OptionValue> v = core::ParseOptionValue(f, text);
+    if (!v.ok()) {
+      return absl::InvalidArgumentError(absl::StrCat("flag --", f.flag, ": ", v.status().message()));
     }
+    absl::Status st = core::CheckOptionBounds(f, *v, "");
+    if (!st.ok()) return absl::InvalidArgumentError(absl::StrCat("flag --", f.flag, ": ", st.message()));
+    f.set(o, *v);
   }
-  MOANA_ASSIGN_OR_RETURN(o.kalman.acceleration_sigma,
-                         args.GetDouble("accel-sigma", o.kalman.acceleration_sigma));
-  MOANA_ASSIGN_OR_RETURN(o.coast_s, args.GetDouble("coast", o.coast_s));
-  const std::string occlusion = args.GetString("occlusion", "lose");
-  if (occlusion == "lose") {
-    o.occlusion_policy = core::TrackerOptions::OcclusionPolicy::kLose;
-  } else if (occlusion == "coast") {
-    o.occlusion_policy = core::TrackerOptions::OcclusionPolicy::kCoast;
-  } else {
-    return absl::InvalidArgumentError(
-        absl::StrCat("flag --occlusion: '", occlusion, "' is not lose or coast"));
-  }
-  MOANA_ASSIGN_OR_RETURN(int64_t seed, args.GetInt("seed", static_cast<int64_t>(o.seed)));
-  o.seed = static_cast<uint64_t>(seed);
   return absl::OkStatus();
 }
 

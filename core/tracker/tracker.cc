@@ -18,6 +18,7 @@
 #include "core/common/status_macros.h"
 #include "core/common/assignment.h"
 #include "core/tracker/score_gate.h"
+#include "core/tracker/tracker_options.h"
 
 namespace moana::core {
 
@@ -50,78 +51,22 @@ std::string QuietStreamWarning(const TrackerStats& s, int64_t min_detections) {
 }
 
 absl::Status TrackerOptions::Validate() const {
-  auto positive = [](const char* name, double v) -> absl::Status {
-    if (!(v > 0) || !std::isfinite(v)) {
-      return absl::InvalidArgumentError(absl::StrCat("tracker.", name, " must be > 0, got ", v));
-    }
-    return absl::OkStatus();
-  };
-  MOANA_RETURN_IF_ERROR(positive("frame_rate_hz", frame_rate_hz));
-  MOANA_RETURN_IF_ERROR(positive("tau_p_m", tau_p_m));
-  MOANA_RETURN_IF_ERROR(positive("appearance_seconds", appearance_seconds));
-  MOANA_RETURN_IF_ERROR(positive("max_lost_s", max_lost_s));
-  MOANA_RETURN_IF_ERROR(positive("position_sigma_m", position_sigma_m));
-  if (!(pixel_noise_frac >= 0) || !std::isfinite(pixel_noise_frac)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("tracker.pixel_noise_frac must be >= 0, got ", pixel_noise_frac));
-  }
+  // The bounds of every field come from the options table; what follows are
+  // the rules between fields.
+  MOANA_RETURN_IF_ERROR(ValidateOptionBounds(*this));
   if ((anisotropic_gate || camera_noise_filter || camera_noise_output) &&
       !(pixel_noise_frac > 0)) {
     return absl::InvalidArgumentError(
         "tracker.pixel_noise_frac must be > 0 when anisotropic_gate, camera_noise_filter or "
         "camera_noise_output is set");
   }
-  MOANA_RETURN_IF_ERROR(positive("assumed_person_height_m", assumed_person_height_m));
-  if (!(eta_d >= 0) || !std::isfinite(eta_d)) {
-    return absl::InvalidArgumentError(absl::StrCat("tracker.eta_d must be >= 0, got ", eta_d));
-  }
-  if (!(c_d > 0) || !std::isfinite(c_d)) {
-    return absl::InvalidArgumentError(absl::StrCat("tracker.c_d must be > 0, got ", c_d));
-  }
-  if (!(tau_s >= 0) || !std::isfinite(tau_s)) {
-    return absl::InvalidArgumentError(absl::StrCat("tracker.tau_s must be >= 0, got ", tau_s));
-  }
-  if (!(visibility_threshold >= 0 && visibility_threshold <= 1)) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "tracker.visibility_threshold must be in [0, 1], got ", visibility_threshold));
-  }
-  if (!(reid_min_gap_s >= 0) || !std::isfinite(reid_min_gap_s)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("tracker.reid_min_gap_s must be >= 0, got ", reid_min_gap_s));
-  }
   if (!(reid_max_gap_s >= reid_min_gap_s)) {
     return absl::InvalidArgumentError(absl::StrCat(
         "tracker.reid_max_gap_s must be >= reid_min_gap_s, got ", reid_max_gap_s));
   }
-  if (!(nms_iou > 0 && nms_iou <= 1)) {
-    return absl::InvalidArgumentError(absl::StrCat("tracker.nms_iou must be in (0, 1], got ", nms_iou));
-  }
-  if (!(coast_s >= 0) || !std::isfinite(coast_s)) {
-    return absl::InvalidArgumentError(absl::StrCat("tracker.coast_s must be >= 0, got ", coast_s));
-  }
-  if (confirm_hits < 1 || confirm_hits > 100) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("tracker.confirm_hits must be in [1, 100], got ", confirm_hits));
-  }
-  if (max_targets < 1) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("tracker.max_targets must be >= 1, got ", max_targets));
-  }
-  if (std::isnan(min_score)) return absl::InvalidArgumentError("tracker.min_score is NaN");
-  if (std::isnan(birth_min_score)) {
-    return absl::InvalidArgumentError("tracker.birth_min_score is NaN");
-  }
-  for (const auto& [name, q] : {std::pair<const char*, double>{"min_score_quantile",
-                                                                min_score_quantile},
-                                {"birth_score_quantile", birth_score_quantile}}) {
-    if (!(q >= 0 && q < 1)) {
-      return absl::InvalidArgumentError(absl::StrCat("tracker.", name, " must be in [0, 1), got ", q));
-    }
-  }
-  if (score_window < 1 || score_window > 1000000) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("tracker.score_window must be in [1, 1000000], got ", score_window));
-  }
+  // The components' own checks hold their cross-field rules (min < max
+  // heights, probe_features <= max_features, an odd LK window, at least one
+  // feature group).
   if (check_camera) MOANA_RETURN_IF_ERROR(camera_check.Validate());
   if (compensate_camera_motion) {
     absl::Status st = camera_motion.Validate();
@@ -129,7 +74,6 @@ absl::Status TrackerOptions::Validate() const {
       return absl::InvalidArgumentError(absl::StrCat("tracker.camera_motion: ", st.message()));
     }
   }
-  MOANA_RETURN_IF_ERROR(kalman.Validate());
   if (use_appearance) {
     AppearanceOptions a = appearance;
     a.samples = SamplesPerCell();
@@ -139,17 +83,9 @@ absl::Status TrackerOptions::Validate() const {
 }
 
 TrackerOptions TrackerOptions::Tuned() {
+  // The tuned values, and why, are in the options table.
   TrackerOptions o;
-  o.tau_p_m = 1.5;
-  o.tau_s = 0.10;
-  o.appearance.normalize_by_stored = true;
-  // Camera noise model, shaped gate and camera-noise ground output: measured
-  // over tau_P in {1.3, 1.5, 1.7} x tau_s in {0.08, 0.12} and pixel noise in
-  // {0.03, 0.05, 0.08} (BENCHMARKS.md); the association filter keeps the
-  // round noise (camera_noise_filter measured worse).
-  o.pixel_noise_frac = 0.05;
-  o.anisotropic_gate = true;
-  o.camera_noise_output = true;
+  for (const OptionField& f : TrackerOptionFields()) f.set(o, f.tuned);
   return o;
 }
 

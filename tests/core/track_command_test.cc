@@ -13,14 +13,18 @@
 #include <tuple>
 #include <vector>
 
+#include "absl/strings/str_cat.h"
+#include "core/common/args.h"
 #include "core/eval/mot_metrics.h"
 #include "core/synth/synth.h"
+#include "core/tracker/tracker_options.h"
 #include "tests/testing/status_matchers.h"
 
 namespace moana::cli {
 namespace {
 
 namespace fs = std::filesystem;
+using ::moana::testing::StatusIs;
 using ::testing::HasSubstr;
 
 struct Ci {
@@ -77,6 +81,87 @@ std::vector<std::tuple<int, int, double, double, double, double>> Tracks(const O
                      row.box.height);
   }
   return out;
+}
+
+// Parses `argv` (without the program) and applies the tracker flags to the
+// tuned options.
+absl::StatusOr<core::TrackerOptions> Flags(std::vector<const char*> argv) {
+  common::Args args;
+  absl::Status st = args.Parse(static_cast<int>(argv.size()), argv.data(), {"hist"});
+  if (!st.ok()) return st;
+  core::TrackerOptions o = core::TrackerOptions::Tuned();
+  st = ApplyTrackerFlags(args, o);
+  if (!st.ok()) return st;
+  st = args.CheckAllUsed();
+  if (!st.ok()) return st;
+  return o;
+}
+
+TEST(TrackerFlagsTest, EveryTableFieldIsSetByItsFlag) {
+  for (const core::OptionField& f : core::TrackerOptionFields()) {
+    if (*f.flag == '\0') continue;
+    const core::TrackerOptions tuned = core::TrackerOptions::Tuned();
+    // A value other than the tuned one, as the user would type it.
+    core::OptionValue v = f.get(tuned);
+    if (f.type == core::OptionType::kBool) {
+      v = !std::get<bool>(v);
+    } else if (f.type == core::OptionType::kEnum) {
+      v = (std::get<int64_t>(v) + 1) % static_cast<int64_t>(f.words.size());
+    } else if (f.type == core::OptionType::kDouble) {
+      const double x = std::get<double>(v);
+      v = std::isfinite(x) && f.bounds.Contains(x / 2) && x != 0 ? x / 2 : f.bounds.Contains(0.5) ? 0.5 : 1.0;
+    } else if (f.type == core::OptionType::kUint64) {
+      v = std::get<uint64_t>(v) + 1;
+    } else {
+      const int64_t x = std::get<int64_t>(v);
+      v = f.bounds.Contains(static_cast<double>(x + 1)) ? x + 1 : x - 1;
+    }
+    ASSERT_NE(v, f.get(tuned)) << f.name;
+    const std::string flag = absl::StrCat("--", f.flag);
+    const std::string text = core::FormatOptionValue(f, v);
+    ASSERT_OK_AND_ASSIGN(core::TrackerOptions o, Flags({flag.c_str(), text.c_str()}));
+    EXPECT_EQ(f.get(o), v) << flag << " " << text;
+  }
+}
+
+TEST(TrackerFlagsTest, OutOfBoundsFlagValuesAreRefusedNamingTheFlag) {
+  EXPECT_THAT(Flags({"--score-window", "0"}),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("flag --score-window")));
+  EXPECT_THAT(Flags({"--n-seconds", "1e9"}),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("flag --n-seconds")));
+  EXPECT_THAT(Flags({"--gate", "round"}),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("euclid or camera")));
+  EXPECT_THAT(Flags({"--occlusion", "hide"}),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("lose or coast")));
+}
+
+TEST(TrackerFlagsTest, CompositeFlagsSetTheirFieldsAndAFieldFlagWins) {
+  ASSERT_OK_AND_ASSIGN(core::TrackerOptions paper, Flags({"--profile", "paper"}));
+  EXPECT_EQ(paper.tau_p_m, 2.0);
+  ASSERT_OK_AND_ASSIGN(core::TrackerOptions o,
+                       Flags({"--tau-f", "20", "--tau-lbp", "25", "--mode", "no-reid"}));
+  EXPECT_EQ(o.appearance.tau_color, 20);
+  EXPECT_EQ(o.appearance.tau_gradient, 20);
+  EXPECT_EQ(o.appearance.tau_lbp, 25);
+  EXPECT_FALSE(o.reidentification);
+  ASSERT_OK_AND_ASSIGN(o, Flags({"--features", "grad", "--hist"}));
+  EXPECT_FALSE(o.appearance.use_rgb);
+  EXPECT_TRUE(o.appearance.use_gradient);
+  EXPECT_EQ(o.appearance.representation, core::AppearanceOptions::Representation::kHistogram);
+}
+
+TEST(TrackerFlagsTest, HelpShowsTheRealDefaultsAndBounds) {
+  const std::string help = TrackerFlagsHelp();
+  EXPECT_THAT(help, HasSubstr("--tau-p X"));
+  EXPECT_THAT(help, HasSubstr("paper 2, tuned 1.5; in (0, 100]"));
+  // It once said 6 s here, and "no limit" for the gap ceiling.
+  EXPECT_THAT(help, HasSubstr("seconds a lost target waits for re-identification (default 3;"));
+  EXPECT_THAT(help, HasSubstr("--reid-max-gap X"));
+  EXPECT_THAT(help, HasSubstr("(default 1e+09; in [0, 1e+09])"));
+  EXPECT_THAT(help, HasSubstr("--gate euclid|camera"));
+  for (const core::OptionField& f : core::TrackerOptionFields()) {
+    if (*f.flag != '\0') EXPECT_THAT(help, HasSubstr(absl::StrCat("--", f.flag, " "))) << f.name;
+  }
 }
 
 TEST(TrackCommandTest, ProbabilityScoresTrackExactlyAsTheirAcfLikeOriginals) {
