@@ -11,6 +11,7 @@
 #include "google/protobuf/util/json_util.h"
 #include "core/cli/track_command.h"
 #include "core/common/progress.h"
+#include "proto/tracker_options_proto.h"
 
 namespace moana::client {
 namespace {
@@ -33,72 +34,7 @@ absl::Status FromGrpcStatus(const grpc::Status& status) {
 }
 
 v1::TrackerOptions TrackerOptionsToProto(const core::TrackerOptions& o) {
-  v1::TrackerOptions p;
-  p.set_tau_p_m(o.tau_p_m);
-  p.set_eta_d(o.eta_d);
-  p.set_c_d(o.c_d);
-  p.set_tau_s(o.tau_s);
-  p.set_appearance_seconds(o.appearance_seconds);
-  p.set_use_appearance(o.use_appearance);
-  p.set_cross_matching(o.cross_matching);
-  p.set_reidentification(o.reidentification);
-  p.set_property_model(o.property_model);
-  p.set_interpolate_gaps(o.interpolate_gaps);
-  p.set_visibility_threshold(o.visibility_threshold);
-  p.set_max_lost_s(o.max_lost_s);
-  p.set_confirm_hits(o.confirm_hits);
-  p.set_min_score(o.min_score);
-  p.set_position_sigma_m(o.position_sigma_m);
-  p.set_reid_min_gap_s(o.reid_min_gap_s);
-  p.set_assumed_person_height_m(o.assumed_person_height_m);
-  p.set_max_targets(o.max_targets);
-  p.set_seed(o.seed);
-  p.set_birth_min_score(o.birth_min_score);
-  p.set_nms_iou(o.nms_iou);
-  p.set_reid_max_gap_s(o.reid_max_gap_s);
-  p.set_coast_s(o.coast_s);
-  p.set_pixel_noise_frac(o.pixel_noise_frac);
-  p.set_anisotropic_gate(o.anisotropic_gate);
-  p.set_camera_noise_filter(o.camera_noise_filter);
-  p.set_camera_noise_output(o.camera_noise_output);
-  p.set_min_score_quantile(o.min_score_quantile);
-  p.set_birth_score_quantile(o.birth_score_quantile);
-  p.set_score_window(o.score_window);
-  p.set_check_camera(o.check_camera);
-  p.set_two_stage_association(o.two_stage_association);
-  p.set_occlusion_policy(o.occlusion_policy == core::TrackerOptions::OcclusionPolicy::kCoast
-                             ? v1::TrackerOptions::OCCLUSION_POLICY_COAST
-                             : v1::TrackerOptions::OCCLUSION_POLICY_LOSE);
-  v1::AppearanceOptions* a = p.mutable_appearance();
-  a->set_template_width(o.appearance.template_width);
-  a->set_template_height(o.appearance.template_height);
-  a->set_use_rgb(o.appearance.use_rgb);
-  a->set_use_lbp(o.appearance.use_lbp);
-  a->set_use_gradient(o.appearance.use_gradient);
-  a->set_representation(o.appearance.representation ==
-                                core::AppearanceOptions::Representation::kHistogram
-                            ? v1::AppearanceOptions::REPRESENTATION_HISTOGRAM
-                            : v1::AppearanceOptions::REPRESENTATION_PIXEL_TEMPLATE);
-  a->set_tau_color(o.appearance.tau_color);
-  a->set_tau_lbp(o.appearance.tau_lbp);
-  a->set_tau_gradient(o.appearance.tau_gradient);
-  a->set_adaptive_update(o.appearance.adaptive_update);
-  a->set_spatial_weighting(o.appearance.spatial_weighting);
-  a->set_raw_pixel_template(o.appearance.raw_pixel_template);
-  a->set_learn_novel(o.appearance.learn_novel);
-  a->set_normalize_by_stored(o.appearance.normalize_by_stored);
-  v1::KalmanOptions* k = p.mutable_kalman();
-  k->set_acceleration_sigma(o.kalman.acceleration_sigma);
-  k->set_size_sigma(o.kalman.size_sigma);
-  k->set_width_sigma(o.kalman.width_sigma);
-  k->set_height_sigma(o.kalman.height_sigma);
-  k->set_initial_velocity_sigma(o.kalman.initial_velocity_sigma);
-  v1::PropertyModelOptions* m = p.mutable_properties();
-  m->set_min_samples(o.properties.min_samples);
-  m->set_sigmas(o.properties.sigmas);
-  m->set_min_size_sigma_m(o.properties.min_size_sigma_m);
-  m->set_min_speed_sigma_mps(o.properties.min_speed_sigma_mps);
-  return p;
+  return proto::TrackerOptionsToProto(o);
 }
 
 // ------------------------------------------------------------ TrackerClient

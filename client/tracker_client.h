@@ -45,8 +45,9 @@ struct ClientOptions {
 // The one place where grpc::Status becomes absl::Status (same code, same message).
 absl::Status FromGrpcStatus(const grpc::Status& status);
 
-// Every field of `options` set explicitly (the server then uses exactly
-// these, whatever its defaults). frame_rate_hz travels in OpenStream.
+// Every per-stream field of `options` set explicitly (the server then uses
+// exactly these, whatever its defaults): proto::TrackerOptionsToProto.
+// frame_rate_hz travels in OpenStream; export_galleries is the server's.
 v1::TrackerOptions TrackerOptionsToProto(const core::TrackerOptions& options);
 
 class TrackStream;

@@ -15,3 +15,12 @@ protobuf_generate(TARGET moana_proto LANGUAGE grpc
                   IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR}
                   PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
 add_library(moana::proto ALIAS moana_proto)
+
+# moana::proto_options: core::TrackerOptions <-> v1::TrackerOptions by the
+# options table's field names (reflection). Here, next to the generated code,
+# so that the client and the server share it without the client depending
+# on the server.
+add_library(moana_proto_options STATIC tracker_options_proto.cc)
+target_include_directories(moana_proto_options PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(moana_proto_options PUBLIC moana::proto moana::tracker)
+add_library(moana::proto_options ALIAS moana_proto_options)

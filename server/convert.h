@@ -11,9 +11,10 @@
 namespace moana::server {
 
 // Sets in `options` every field present in `proto`; absent fields keep
-// their value (the server's defaults). Only the enum needs checking here:
-// INVALID_ARGUMENT "open.options.appearance.representation: ..." for an
-// unknown value; ranges are checked by TrackerOptions::Validate().
+// their value (the server's defaults). INVALID_ARGUMENT naming the field,
+// "open.options.<dotted name>: ...", for a value out of the options table's
+// bounds or an unknown enum value (proto::ApplyTrackerOptionsProto); the
+// rules between fields are TrackerOptions::Validate()'s.
 absl::Status ApplyProtoTrackerOptions(const v1::TrackerOptions& proto,
                                       core::TrackerOptions* options);
 

@@ -2,11 +2,16 @@
 // III-A): running mean and variance of speed, width and height, learned from
 // observations tracked in Kalman mode. Once it has enough samples, an
 // observation whose width or height lies outside mean +/- k sigma is rejected
-// as a false positive (the three-sigma rule), and so is an association that
-// implies an implausible speed.
+// as a false positive (the three-sigma rule).
+//
+// The paper also names speed among the properties. The speed is learned (and
+// kept in tracker snapshots, whose format has it) but rejects nothing: the
+// tracker never applied a speed rule, and adding one would change every
+// result, so it would need measuring on PETS09-S2L1 and TUD-Stadtmitte first.
 #ifndef MOANA_CORE_TRACKER_PROPERTY_MODEL_H_
 #define MOANA_CORE_TRACKER_PROPERTY_MODEL_H_
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 
@@ -41,10 +46,9 @@ struct PropertyModelOptions {
   int64_t min_samples = 50;
   // Width of the acceptance band in standard deviations (paper: 3).
   double sigmas = 3.0;
-  // Floors on the standard deviations (m, m/s), so an early, narrow model
+  // Floor on the size standard deviation (m), so an early, narrow model
   // does not reject honest observations.
   double min_size_sigma_m = 0.08;
-  double min_speed_sigma_mps = 0.3;
 };
 
 class PropertyModel {
@@ -61,12 +65,6 @@ class PropertyModel {
   bool AcceptsSize(double width_m, double height_m) const {
     return Within(width_, width_m, options_.min_size_sigma_m) &&
            Within(height_, height_m, options_.min_size_sigma_m);
-  }
-  // False when the model is trained and the speed is above mean + k sigma.
-  bool AcceptsSpeed(double speed_mps) const {
-    if (speed_.count() < options_.min_samples) return true;
-    const double sd = std::max(speed_.stddev(), options_.min_speed_sigma_mps);
-    return speed_mps <= speed_.mean() + options_.sigmas * sd;
   }
 
   const RunningStat& speed() const { return speed_; }

@@ -194,7 +194,6 @@ class MoanaTracker final : public Tracker {
   double Distance(const Eigen::Vector2d& prediction, const Obs& o) const;
   const Observation* GetObservation(const FrameInput& frame, int j, std::vector<Obs>& obs);
   double Similarity(Target& t, const FrameInput& frame, int j, std::vector<Obs>& obs);
-  void Associate(const FrameInput& frame, std::vector<Obs>& obs, std::vector<int>& match_of_obs);
   void Observe(Target& t, const FrameInput& frame, int j, std::vector<Obs>& obs,
                bool kalman_mode, StepResult& result);
   TrackPoint MakePoint(const Target& t, const FrameInput& frame, const Detection& det) const;

@@ -243,10 +243,6 @@ std::vector<OptionField> BuildTable() {
       Num<P<&PO::min_size_sigma_m>>("properties.min_size_sigma_m", "property-min-size-sigma",
                                     "floor on the size standard deviation (m)", Closed(0, 10),
                                     0.08),
-      Num<P<&PO::min_speed_sigma_mps>>("properties.min_speed_sigma_mps",
-                                       "property-min-speed-sigma",
-                                       "floor on the speed standard deviation (m/s)",
-                                       Closed(0, 100), 0.3),
       // Our choices where the paper is silent (tracker.h says why).
       Num<Top<&O::visibility_threshold>>("visibility_threshold", "visibility",
                                          "serious-occlusion threshold on the visible fraction",

@@ -131,7 +131,6 @@ TEST(KalmanFilterTest, OptionsValidateNamesTheField) {
 TEST(PropertyModelTest, AcceptsEverythingUntilTrained) {
   PropertyModel m;
   EXPECT_TRUE(m.AcceptsSize(5.0, 0.1));
-  EXPECT_TRUE(m.AcceptsSpeed(50));
 }
 
 TEST(PropertyModelTest, RejectsThreeSigmaOutliersOnceTrained) {
@@ -147,8 +146,9 @@ TEST(PropertyModelTest, RejectsThreeSigmaOutliersOnceTrained) {
   EXPECT_TRUE(m.AcceptsSize(0.5, 1.8));
   EXPECT_FALSE(m.AcceptsSize(0.5, 3.0));   // a 3 m "person"
   EXPECT_FALSE(m.AcceptsSize(2.0, 1.75));  // 2 m wide
-  EXPECT_TRUE(m.AcceptsSpeed(1.1));
-  EXPECT_FALSE(m.AcceptsSpeed(5.0));
+  // Speed is learned, never a reason to reject (property_model.h).
+  EXPECT_NEAR(m.speed().mean(), 1.0, 0.02);
+  EXPECT_TRUE(m.AcceptsSize(0.5, 1.75));
 }
 
 TEST(RunningStatTest, MatchesClosedFormMeanAndVariance) {
