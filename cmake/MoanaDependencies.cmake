@@ -32,3 +32,10 @@ endif()
 if(MOANA_BUILD_BENCHMARKS)
   find_package(benchmark CONFIG REQUIRED)
 endif()
+
+# The web API (server/http/): cpp-httplib is a shared library in Debian 12
+# whose flags (OpenSSL, zlib, brotli defines) come from its pkg-config file;
+# the header must be compiled with exactly those defines.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(CPP_HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+find_package(nlohmann_json 3.10 CONFIG REQUIRED)

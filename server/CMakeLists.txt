@@ -3,9 +3,11 @@
 # query RPCs over moana::storage) and the moana-server tool.
 file(GLOB _sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
 list(FILTER _sources EXCLUDE REGEX "_main\\.cc$")
+add_subdirectory(http)
+
 add_library(moana_server STATIC ${_sources})
 target_include_directories(moana_server PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(moana_server PUBLIC moana::proto moana::core moana::cli moana::storage
+target_link_libraries(moana_server PUBLIC moana::proto moana::core moana::cli moana::storage moana::http
                       opencv::imgcodecs
                       gRPC::grpc++ gRPC::grpc++_reflection Threads::Threads)
 add_library(moana::server ALIAS moana_server)

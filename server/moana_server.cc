@@ -9,6 +9,7 @@
 #include "grpcpp/health_check_service_interface.h"
 #include "grpcpp/security/server_credentials.h"
 #include "grpcpp/server_builder.h"
+#include "server/update_publisher.h"
 #include "storage/sqlite_track_store.h"
 
 namespace moana::server {
@@ -83,6 +84,11 @@ absl::StatusOr<std::unique_ptr<MoanaServer>> MoanaServer::StartImpl(
     creds = grpc::SslServerCredentials(ssl);
   }
 
+  const bool null_sink = dynamic_cast<NullResultSink*>(s->sink_.get()) != nullptr;
+  if (options.HttpEnabled()) {
+    s->hub_ = std::make_unique<http::UpdateHub>(options.live_buffer_updates);
+    s->sink_ = std::make_shared<UpdatePublisher>(s->sink_, s->hub_.get());
+  }
   s->pool_ = std::make_unique<WorkerPool>(options.ResolvedWorkerThreads());
   if (s->store_ != nullptr) s->query_pool_ = std::make_unique<WorkerPool>(2);
   WorkerPool* pool = s->pool_.get();
@@ -131,6 +137,29 @@ absl::StatusOr<std::unique_ptr<MoanaServer>> MoanaServer::StartImpl(
     }
     s->http_ = *std::move(http);
   }
+  if (options.HttpEnabled()) {
+    http::HttpServerOptions web;
+    const size_t colon = options.http_listen_address.rfind(':');
+    web.host = options.http_listen_address.substr(0, colon);
+    web.port = std::stoi(options.http_listen_address.substr(colon + 1));  // Validate checked it
+    web.threads = options.http_threads;
+    web.web_root = options.web_root;
+    web.tokens = options.tokens;  // the gRPC tokens: one credential per site for both
+    web.cors_origins = options.http_cors_origins;
+    web.api.site = options.site;
+    web.api.max_streaming_clients = options.http_max_live_clients;
+    TrackerServiceImpl* service = s->service_.get();
+    absl::StatusOr<std::unique_ptr<http::HttpServer>> started = http::HttpServer::Start(
+        web, s->store_.get(), s->hub_.get(), [service] { return service->RenderMetrics(); });
+    if (!started.ok()) {
+      s->server_->Shutdown(std::chrono::system_clock::now());
+      s->pool_->Stop();
+      if (s->query_pool_) s->query_pool_->Stop();
+      if (s->http_) s->http_->Stop();
+      return started.status();
+    }
+    s->web_ = *std::move(started);
+  }
   s->reaper_ = std::thread([raw = s.get()] { raw->ReapLoop(); });
   s->started_ = true;
   MOANA_LOG(INFO) << "moana-server: site " << options.site << " listening on "
@@ -138,8 +167,12 @@ absl::StatusOr<std::unique_ptr<MoanaServer>> MoanaServer::StartImpl(
                   << s->pool_->threads() << " worker threads"
                   << (options.tls_cert_file.empty() ? "" : ", TLS")
                   << (options.tokens.empty() ? "" : ", token auth");
+  if (s->web_) {
+    MOANA_LOG(INFO) << "moana-server: web API and viewer on http://"
+                    << options.http_listen_address.substr(0, options.http_listen_address.rfind(':'))
+                    << ":" << s->web_->port() << "/ (" << options.http_threads << " threads)";
+  }
   if (s->store_ == nullptr) {
-    const bool null_sink = dynamic_cast<NullResultSink*>(s->sink_.get()) != nullptr;
     MOANA_LOG(INFO) << "moana-server: no trajectory database (--db / db_path): "
                     << (null_sink ? "results are not kept (NullResultSink) and " : "")
                     << "the query RPCs answer FAILED_PRECONDITION";
@@ -215,6 +248,11 @@ void MoanaServer::Shutdown() {
   }
   absl::Status st = sink_->Flush();
   if (!st.ok()) MOANA_LOG(ERROR) << "moana-server: flushing the result sink: " << st.message();
+  // The web API reads the store, so it stops before the store closes; the
+  // hub first, so that open SSE responses end now instead of at their next
+  // heartbeat (each holds an HTTP worker that stop() joins).
+  if (hub_) hub_->Close();
+  if (web_) web_->Stop();
   if (owns_store_) {
     st = store_->Close(absl::Now() + absl::Seconds(std::max(1.0, options_.shutdown_deadline_s)));
     if (!st.ok()) {

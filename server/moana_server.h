@@ -20,6 +20,13 @@
 // same id and open message, continues from it (see stream_session.h); a
 // graceful shutdown stores a final snapshot at each stream's last frame, so
 // after a routine restart streams continue exactly where they stopped.
+//
+// With options.http_listen_address set, the same process serves the web
+// API (/api/v1, read-only, over the same store), /metrics and the viewer
+// on its own thread pool (server/http/); every tracked frame is published
+// into an in-memory UpdateHub for the live endpoints. Shutdown ends the
+// live responses and stops it after the sessions are settled, before the
+// store is closed.
 #ifndef MOANA_SERVER_MOANA_SERVER_H_
 #define MOANA_SERVER_MOANA_SERVER_H_
 
@@ -31,6 +38,8 @@
 
 #include "absl/status/statusor.h"
 #include "grpcpp/server.h"
+#include "server/http/http_server.h"
+#include "server/http/update_hub.h"
 #include "server/metrics.h"
 #include "server/result_sink.h"
 #include "server/server_options.h"
@@ -68,6 +77,10 @@ class MoanaServer {
   // The bound gRPC port, and the metrics HTTP port (-1 when off).
   int port() const { return port_; }
   int metrics_port() const;
+  // The web API's port (-1 when off).
+  int http_port() const { return web_ ? web_->port() : -1; }
+  // The live update hub (null when the web API is off).
+  http::UpdateHub* update_hub() { return hub_.get(); }
 
   // Graceful shutdown: health goes NOT_SERVING, new calls and streams are
   // refused (UNAVAILABLE), every open Track call finishes (UNAVAILABLE) once
@@ -106,7 +119,9 @@ class MoanaServer {
   std::unique_ptr<SessionRegistry> registry_;
   std::unique_ptr<TrackerServiceImpl> service_;
   std::unique_ptr<grpc::Server> server_;
-  std::unique_ptr<MetricsHttpServer> http_;
+  std::unique_ptr<MetricsHttpServer> http_;       // --metrics-port (kept for compatibility)
+  std::unique_ptr<http::UpdateHub> hub_;          // with the web API: live updates
+  std::unique_ptr<http::HttpServer> web_;         // the web API, /metrics and the viewer
   int port_ = 0;
   bool started_ = false;
 

@@ -7,6 +7,8 @@
 //                [--shutdown-deadline S] [--stream-window-bytes N]
 //                [--metrics-port P] [--metrics-address A]
 //                [--db PATH] [--snapshot-every N] [--close-streams-on-shutdown]
+//                [--http-listen HOST:PORT|off] [--web-root DIR] [--http-threads N]
+//                [--cors-origin ORIGIN[,ORIGIN...]]
 //                [tracker flags: defaults for the streams' absent options]
 // Flags override the config file. SIGINT / SIGTERM shut down gracefully: with
 // --db the open streams are kept (final snapshot) and resume after the
@@ -19,6 +21,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
 #include "core/cli/track_command.h"
 #include "core/common/args.h"
 #include "core/common/status_macros.h"
@@ -45,11 +48,16 @@ void Usage() {
                "  --close-streams-on-shutdown  SIGTERM closes the open streams; without it (and\n"
                "                         with --db) they are kept at their last frame and resume\n"
                "                         when their clients reconnect after the restart\n"
+               "  --http-listen HOST:PORT  web API (/api/v1), /metrics and the viewer\n"
+               "                         (127.0.0.1:8080; off: none)\n"
+               "  --web-root DIR         serve the viewer from DIR instead of the binary's copy\n"
+               "  --http-threads N (16)  --cors-origin O[,O...]  origins allowed to call the API\n"
                "tracker flags (defaults of every stream):\n%s",
                moana::cli::TrackerFlagsHelp().c_str());
 }
 
 absl::Status ApplyFlags(moana::common::Args& args, ServerOptions* o) {
+  o->http_listen_address = "127.0.0.1:8080";  // the binary's default; a library user opts in
   if (args.Has("config")) {
     MOANA_RETURN_IF_ERROR(moana::server::ApplyConfigFile(args.GetString("config", ""), o));
   }
@@ -91,6 +99,15 @@ absl::Status ApplyFlags(moana::common::Args& args, ServerOptions* o) {
   MOANA_ASSIGN_OR_RETURN(v, args.GetInt("snapshot-every", o->snapshot_interval_frames));
   o->snapshot_interval_frames = static_cast<int>(v);
   if (args.GetBool("close-streams-on-shutdown")) o->close_streams_on_shutdown = true;
+  o->http_listen_address = args.GetString("http-listen", o->http_listen_address);
+  o->web_root = args.GetString("web-root", o->web_root);
+  MOANA_ASSIGN_OR_RETURN(v, args.GetInt("http-threads", o->http_threads));
+  o->http_threads = static_cast<int>(v);
+  if (args.Has("cors-origin")) {
+    for (absl::string_view origin : absl::StrSplit(args.GetString("cors-origin", ""), ',')) {
+      if (!origin.empty()) o->http_cors_origins.emplace_back(origin);
+    }
+  }
   MOANA_RETURN_IF_ERROR(moana::cli::ApplyTrackerFlags(args, o->tracker_defaults));
   MOANA_RETURN_IF_ERROR(args.CheckAllUsed());
   if (!args.positionals().empty()) {
@@ -131,9 +148,12 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "moana-server: %s\n", std::string(server.status().message()).c_str());
     return 1;
   }
-  std::fprintf(stderr, "moana-server: listening on port %d%s; %s\n", (*server)->port(),
+  std::fprintf(stderr, "moana-server: listening on port %d%s%s; %s\n", (*server)->port(),
                (*server)->metrics_port() >= 0
                    ? absl::StrCat(", metrics on http port ", (*server)->metrics_port()).c_str()
+                   : "",
+               (*server)->http_port() >= 0
+                   ? absl::StrCat(", web API and viewer on http port ", (*server)->http_port()).c_str()
                    : "",
                options.db_path.empty()
                    ? "no database (--db): results are not kept, queries are refused"

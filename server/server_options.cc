@@ -67,6 +67,26 @@ absl::Status ServerOptions::Validate() const {
   if (metrics_port < -1 || metrics_port > 65535) {
     return FieldError("metrics_port", absl::StrCat(metrics_port, ": must be -1 (off) or 0..65535"));
   }
+  if (HttpEnabled()) {
+    const size_t colon = http_listen_address.rfind(':');
+    int port = -1;
+    if (colon == std::string::npos || colon == 0 ||
+        !absl::SimpleAtoi(http_listen_address.substr(colon + 1), &port) || port < 0 ||
+        port > 65535) {
+      return FieldError("http_listen_address",
+                        absl::StrCat("'", http_listen_address, "' is not host:port or off"));
+    }
+    if (http_threads < 2 || http_threads > 1024) {
+      return FieldError("http_threads", absl::StrCat(http_threads, ": must be in [2, 1024]"));
+    }
+    if (http_max_live_clients < 0 || http_max_live_clients >= http_threads) {
+      return FieldError("http_max_live_clients",
+                        absl::StrCat(http_max_live_clients, ": must be in [0, http_threads - 1]"));
+    }
+    if (live_buffer_updates < 1) {
+      return FieldError("live_buffer_updates", absl::StrCat(live_buffer_updates, ": must be >= 1"));
+    }
+  }
   core::TrackerOptions t = tracker_defaults;
   if (t.frame_rate_hz <= 0) t.frame_rate_hz = 25;  // the stream gives its own rate
   absl::Status st = t.Validate();
@@ -162,6 +182,21 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& source_
       o->snapshot_interval_frames = static_cast<int>(i);
     } else if (key == "close_streams_on_shutdown") {
       if (!get_bool(&o->close_streams_on_shutdown)) return bad("a boolean");
+    } else if (key == "http_listen") {
+      o->http_listen_address = value;
+    } else if (key == "http_threads") {
+      if (!get_int(&i)) return bad("an integer");
+      o->http_threads = static_cast<int>(i);
+    } else if (key == "http_max_live_clients") {
+      if (!get_int(&i)) return bad("an integer");
+      o->http_max_live_clients = static_cast<int>(i);
+    } else if (key == "live_buffer_updates") {
+      if (!get_int(&i)) return bad("an integer");
+      o->live_buffer_updates = static_cast<int>(i);
+    } else if (key == "web_root") {
+      o->web_root = value;
+    } else if (key == "http_cors_origin") {
+      o->http_cors_origins.push_back(value);
     } else if (absl::StartsWith(key, "tracker.")) {
       tracker_argv.push_back(absl::StrCat("--", key.substr(8)));
       if (!value.empty() && value != "true") tracker_argv.push_back(value);

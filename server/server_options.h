@@ -14,6 +14,10 @@
 //   db_path = /var/lib/moana/lobby.db   (trajectory database; absent: none)
 //   snapshot_interval_frames = 50  (tracker snapshot every N steps; 0: off)
 //   close_streams_on_shutdown = false  (true: a graceful stop closes the streams)
+//   http_listen = 127.0.0.1:8080  (web API and viewer; off: none)
+//   http_threads = 16   http_max_live_clients = 8   live_buffer_updates = 4096
+//   web_root = /srv/moana-web     (serve the viewer from disk, not the binary)
+//   http_cors_origin = https://ops.example   (repeatable; none: no CORS)
 //   tracker.<flag> = value       (a `moana track` flag, e.g. tracker.tau-s = 0.3:
 //                                 the default of every stream's absent option)
 //
@@ -92,6 +96,25 @@ struct ServerOptions {
   // either way. A stream the client closed (CloseStream) is never resumed.
   bool close_streams_on_shutdown = false;
 
+  // The web API, /metrics and the viewer (server/http/): host:port, or
+  // empty / "off" for none. Empty here so that an embedding program (and a
+  // test) opens no port it did not ask for; moana-server's own default is
+  // 127.0.0.1:8080 (server_main.cc). Port 0 picks a free port.
+  std::string http_listen_address;
+  // HTTP worker threads. Every open connection and every SSE response holds
+  // one, so this bounds concurrent clients.
+  int http_threads = 16;
+  // SSE and long-poll clients at once (< http_threads, so that queries still
+  // get workers); beyond it they get 503 with Retry-After.
+  int http_max_live_clients = 8;
+  // Per-frame updates kept in memory for the live endpoints; a client that
+  // falls further behind gets 410 and re-reads from the store.
+  int live_buffer_updates = 4096;
+  // Serve the viewer from this folder instead of the embedded copy.
+  std::string web_root;
+  // Origins allowed to call the API from their pages (CORS); empty: none.
+  std::vector<std::string> http_cors_origins;
+
   // Defaults for the tracker options a stream's open message leaves absent.
   core::TrackerOptions tracker_defaults = core::TrackerOptions::Tuned();
 
@@ -100,6 +123,8 @@ struct ServerOptions {
   absl::Status Validate() const;
   // Worker threads after resolving 0.
   int ResolvedWorkerThreads() const;
+  // Whether http_listen_address asks for the web server.
+  bool HttpEnabled() const { return !http_listen_address.empty() && http_listen_address != "off"; }
 };
 
 // Applies `key = value` lines to `options`. INVALID_ARGUMENT naming

@@ -42,6 +42,11 @@ file(GLOB _server_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/server/*_t
 foreach(_file ${_server_tests})
   moana_add_test(${_file} moana::server moana::client moana::cli moana::synth moana::core)
   get_filename_component(_name ${_file} NAME_WE)
+  if(_name MATCHES "^http_")
+    # The web API's tests talk HTTP with cpp-httplib's client and read JSON.
+    target_link_libraries(${_name} PRIVATE moana::http PkgConfig::CPP_HTTPLIB
+                          nlohmann_json::nlohmann_json)
+  endif()
   if(TARGET moana-server)
     add_dependencies(${_name} moana-server moana-client)  # some tests run the real binaries
   endif()

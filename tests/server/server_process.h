@@ -79,7 +79,9 @@ class ServerProcess {
   int Start(const std::string& log_name, int port, const std::vector<std::string>& args) {
     log_ = absl::StrCat(dir_, "/", log_name);
     std::filesystem::remove(log_);
-    std::vector<std::string> argv_s = {binary_, "--listen", absl::StrCat("127.0.0.1:", port)};
+    // No web port: parallel test runs would fight over the default 8080.
+    std::vector<std::string> argv_s = {binary_, "--listen", absl::StrCat("127.0.0.1:", port),
+                                       "--http-listen", "off"};
     argv_s.insert(argv_s.end(), args.begin(), args.end());
     const pid_t pid = fork();
     if (pid < 0) {
