@@ -61,6 +61,35 @@ TEST(ServerOptionsTest, ConfigTextSetsEveryKey) {
   EXPECT_OK(o.Validate());
 }
 
+TEST(ServerOptionsTest, WebApiKeysAreReadAndChecked) {
+  ServerOptions o;
+  EXPECT_FALSE(o.HttpEnabled()) << "a library user opens no web port by default";
+  ASSERT_OK(ApplyConfigText("http_listen = 0.0.0.0:8081\nhttp_threads = 8\n"
+                            "http_max_live_clients = 3\nlive_buffer_updates = 100\n"
+                            "web_root = /srv/web\nhttp_cors_origin = https://a.example\n"
+                            "http_cors_origin = https://b.example\n",
+                            "site.conf", &o));
+  EXPECT_TRUE(o.HttpEnabled());
+  EXPECT_EQ(o.http_listen_address, "0.0.0.0:8081");
+  EXPECT_EQ(o.http_threads, 8);
+  EXPECT_EQ(o.http_max_live_clients, 3);
+  EXPECT_EQ(o.live_buffer_updates, 100);
+  EXPECT_EQ(o.web_root, "/srv/web");
+  EXPECT_THAT(o.http_cors_origins, ::testing::ElementsAre("https://a.example", "https://b.example"));
+  EXPECT_OK(o.Validate());
+  o.http_max_live_clients = 8;
+  EXPECT_THAT(o.Validate(), StatusIs(absl::StatusCode::kInvalidArgument,
+                                     HasSubstr("http_max_live_clients")))
+      << "live clients must leave workers for queries";
+  o = ServerOptions();
+  o.http_listen_address = "8080";
+  EXPECT_THAT(o.Validate(), StatusIs(absl::StatusCode::kInvalidArgument,
+                                     HasSubstr("http_listen_address")));
+  o.http_listen_address = "off";
+  EXPECT_FALSE(o.HttpEnabled());
+  EXPECT_OK(o.Validate());
+}
+
 TEST(ServerOptionsTest, ConfigErrorsNameFileLineAndKey) {
   ServerOptions o;
   EXPECT_THAT(ApplyConfigText("site = a\nbogus = 1\n", "x.conf", &o),
