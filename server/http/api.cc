@@ -385,7 +385,8 @@ struct TrackRun {
 class StoreReader {
  public:
   StoreReader(storage::TrackStore* store, const ApiRequest& r, const ApiOptions& options)
-      : store_(store), request_(r), options_(options) {}
+      : store_(store), request_(r), options_(options),
+        deadline_(absl::Now() + options.query_time_limit) {}
 
   // The streams the request may see: the one of ?stream= (404 when unknown
   // or of another site), else every stream of the scope.
@@ -436,6 +437,12 @@ class StoreReader {
               "start/end: the window holds more than ", options_.max_scan_points,
               " points; give a narrower start and end (or stream=)"));
         }
+        if (absl::Now() > deadline_) {
+          return absl::DeadlineExceededError(absl::StrCat(
+              "start/end: reading the window took longer than ",
+              absl::FormatDuration(options_.query_time_limit),
+              "; give a narrower start and end (or stream=)"));
+        }
         for (storage::StoredPoint& sp : page->points) {
           ToViewSpace(ground, &sp.point);
           if (!ground && rect.has_value() &&
@@ -476,6 +483,7 @@ class StoreReader {
   storage::TrackStore* store_;
   const ApiRequest& request_;
   const ApiOptions& options_;
+  const absl::Time deadline_;
   int64_t scanned_ = 0;
 };
 

@@ -71,6 +71,11 @@ struct ApiOptions {
   // Points one request may read from the store before it is refused (400
   // naming start/end): bounds the memory and time of an unbounded window.
   int64_t max_scan_points = 5'000'000;
+  // A request's reads from the store stop after this long (504 naming
+  // start/end), checked between pages of at most 50,000 points: the store's
+  // query API takes no deadline, so one page may run past it. Exports are
+  // streamed at the client's pace and not limited.
+  absl::Duration query_time_limit = absl::Seconds(10);
   // Interpolation of snapshot?t= does not bridge gaps longer than this.
   double snapshot_max_gap_s = 2;
 };

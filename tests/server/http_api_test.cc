@@ -409,6 +409,26 @@ TEST_F(HttpApiTest, ErrorsNameTheParameter) {
               HasSubstr("_next"));
 }
 
+TEST_F(HttpApiTest, ReadsPastTheTimeOrPointLimitAreRefused) {
+  http::ApiOptions options;
+  options.query_time_limit = absl::ZeroDuration();
+  const http::Api slow(options, server_->store(), nullptr, nullptr);
+  http::ApiRequest request;
+  request.path = "/api/v1/tracks";
+  http::ApiResponse r = slow.Handle(request);
+  EXPECT_EQ(r.status, 504);
+  EXPECT_THAT(r.body, HasSubstr("start/end"));
+  options = http::ApiOptions();
+  options.max_scan_points = 10;
+  const http::Api small(options, server_->store(), nullptr, nullptr);
+  r = small.Handle(request);
+  EXPECT_EQ(r.status, 400);
+  EXPECT_THAT(r.body, HasSubstr("start/end"));
+  // Within the limits the same request is answered.
+  const http::Api fine(http::ApiOptions{}, server_->store(), nullptr, nullptr);
+  EXPECT_EQ(fine.Handle(request).status, 200);
+}
+
 TEST_F(HttpApiTest, WritesAreRefused) {
   httplib::Client c = Client();
   for (const char* path : {"/api/v1/tracks", "/api/v1/streams/ci-web"}) {
