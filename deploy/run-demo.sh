@@ -23,8 +23,11 @@ fi
 port=${MOANA_DEMO_PORT:-50151}
 addr=127.0.0.1:$port
 db=$out/demo.db
+http_addr=127.0.0.1:$((port + 1))
 server_args=(--listen "$addr" --site demo)
-if "$server" --help 2>&1 | grep -q -- "--db"; then server_args+=(--db "$db"); fi
+server_help=$("$server" --help 2>&1 || true)
+if [[ $server_help == *--http-listen* ]]; then server_args+=(--http-listen "$http_addr"); fi
+if [[ $server_help == *--db* ]]; then server_args+=(--db "$db"); fi
 echo "== Starting moana-server on $addr =="
 "$server" "${server_args[@]}" > "$out/server.log" 2>&1 &
 server_pid=$!
@@ -40,12 +43,19 @@ echo "== Streaming $seq through the server =="
 echo
 echo "== Streams the server knows =="
 "$client" streams --server "$addr"
-if [[ " ${server_args[*]} " == *" --db "* ]] && "$client" --help 2>&1 | grep -q "query"; then
+client_help=$("$client" --help 2>&1 || true)
+if [[ " ${server_args[*]} " == *" --db "* && $client_help == *query* ]]; then
   echo
   echo "== The first stored trajectory points (SQLite: $db) =="
   "$client" query --server "$addr" --stream demo-pets --format table > "$out/query.txt"
   head -n 12 "$out/query.txt"
   echo "... $(($(wc -l < "$out/query.txt") - 1)) points in all (full table: $out/query.txt)"
+fi
+if [[ " ${server_args[*]} " == *" --http-listen "* ]] && command -v curl > /dev/null; then
+  echo
+  echo "== The web-facing store (http://$http_addr/ : viewer; /api/v1/...: JSON) =="
+  curl -fsS "http://$http_addr/api/v1/tracks?stream=demo-pets&_size=3" | head -c 600
+  echo
 fi
 echo
 echo "== Accuracy of the returned track IDs (2D, IoU 0.5) =="
@@ -61,3 +71,5 @@ else
 fi
 echo
 echo "Result file: $out/synth-pets.txt (MOTChallenge: frame,id,left,top,w,h,conf,x,y,z)"
+echo "To browse the stored trajectories: $server --site demo --db $db --http-listen $http_addr"
+echo "and open http://$http_addr/ in a browser."
