@@ -65,16 +65,39 @@ constexpr PresetEntry kPresets[] = {
     {"large", "1280x720 @ 25 fps, 100 frames, ~4 people 250+ px tall, close low camera"},
 };
 
-constexpr struct {
-  ScoreModel model;
+// The words of an enum's values, for flags and messages.
+template <typename E>
+struct Named {
+  E value;
   const char* name;
-} kScoreModels[] = {
-    {ScoreModel::kAcf, "acf"}, {ScoreModel::kProbability, "probability"}, {ScoreModel::kMargin, "margin"}};
+};
 
-constexpr struct {
-  JitterStyle style;
-  const char* name;
-} kJitterStyles[] = {{JitterStyle::kGaussian, "gaussian"}, {JitterStyle::kGrid, "grid"}};
+constexpr Named<ScoreModel> kScoreModels[] = {{ScoreModel::kAcf, "acf"},
+                                              {ScoreModel::kProbability, "probability"},
+                                              {ScoreModel::kMargin, "margin"}};
+constexpr Named<JitterStyle> kJitterStyles[] = {{JitterStyle::kGaussian, "gaussian"},
+                                                {JitterStyle::kGrid, "grid"}};
+
+// The value named `name` in `table`; INVALID_ARGUMENT listing the names.
+template <typename E, size_t N>
+absl::StatusOr<E> ParseNamed(const Named<E> (&table)[N], absl::string_view name,
+                             absl::string_view what) {
+  std::vector<std::string> names;
+  for (const Named<E>& n : table) {
+    if (name == n.name) return n.value;
+    names.emplace_back(n.name);
+  }
+  return absl::InvalidArgumentError(absl::StrCat("unknown ", what, " '", name, "': valid ", what,
+                                                 "s are ", absl::StrJoin(names, ", ")));
+}
+
+template <typename E, size_t N>
+const char* NameOf(const Named<E> (&table)[N], E value) {
+  for (const Named<E>& n : table) {
+    if (n.value == value) return n.name;
+  }
+  return "?";
+}
 
 // ----------------------------------------------------------------- simulator
 
@@ -860,38 +883,16 @@ absl::Status SynthOptions::Validate() const {
 }
 
 absl::StatusOr<ScoreModel> ParseScoreModel(absl::string_view name) {
-  std::vector<std::string> names;
-  for (const auto& m : kScoreModels) {
-    if (name == m.name) return m.model;
-    names.emplace_back(m.name);
-  }
-  return absl::InvalidArgumentError(
-      absl::StrCat("unknown score model '", name, "': valid models are ", absl::StrJoin(names, ", ")));
+  return ParseNamed(kScoreModels, name, "score model");
 }
 
-const char* ScoreModelName(ScoreModel model) {
-  for (const auto& m : kScoreModels) {
-    if (m.model == model) return m.name;
-  }
-  return "?";
-}
+const char* ScoreModelName(ScoreModel model) { return NameOf(kScoreModels, model); }
 
 absl::StatusOr<JitterStyle> ParseJitterStyle(absl::string_view name) {
-  std::vector<std::string> names;
-  for (const auto& j : kJitterStyles) {
-    if (name == j.name) return j.style;
-    names.emplace_back(j.name);
-  }
-  return absl::InvalidArgumentError(
-      absl::StrCat("unknown jitter style '", name, "': valid styles are ", absl::StrJoin(names, ", ")));
+  return ParseNamed(kJitterStyles, name, "jitter style");
 }
 
-const char* JitterStyleName(JitterStyle style) {
-  for (const auto& j : kJitterStyles) {
-    if (j.style == style) return j.name;
-  }
-  return "?";
-}
+const char* JitterStyleName(JitterStyle style) { return NameOf(kJitterStyles, style); }
 
 std::vector<std::string> SynthPresetNames() {
   std::vector<std::string> names;
