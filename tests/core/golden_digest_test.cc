@@ -20,6 +20,7 @@
 #include "core/appearance/appearance_kernels.h"
 #include "core/cli/track_command.h"
 #include "core/synth/synth.h"
+#include "tests/testing/render_once.h"
 #include "tests/testing/status_matchers.h"
 
 namespace moana {
@@ -52,20 +53,11 @@ uint64_t Fnv1a64(const std::string& bytes) {
 std::string SynthDir(int seed) {
   const std::string dir =
       std::string(MOANA_TEST_TMPDIR) + "/golden_digest/ci-" + std::to_string(seed);
-  if (!fs::exists(dir + "/seqinfo.ini")) {
-    // Rendered aside and renamed into place: ctest may run this binary's
-    // tests at once.
-    const std::string tmp = dir + ".tmp-" + std::to_string(::getpid());
-    auto options = core::SynthPreset("ci");
-    EXPECT_TRUE(options.ok());
-    options->seed = static_cast<uint64_t>(seed);
-    options->overwrite = true;
-    const absl::Status st = core::GenerateSequence(*options, tmp);
-    EXPECT_TRUE(st.ok()) << st;
-    std::error_code ec;
-    fs::rename(tmp, dir, ec);
-    if (ec) fs::remove_all(tmp, ec);  // another test got there first
-  }
+  auto options = core::SynthPreset("ci");
+  EXPECT_TRUE(options.ok());
+  options->seed = static_cast<uint64_t>(seed);
+  const absl::Status st = testing::RenderOnce(*options, dir);
+  EXPECT_TRUE(st.ok()) << st;
   return dir;
 }
 

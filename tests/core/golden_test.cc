@@ -17,6 +17,7 @@
 #include "core/eval/mot_metrics.h"
 #include "core/synth/synth.h"
 #include "opencv2/imgcodecs.hpp"
+#include "tests/testing/render_once.h"
 #include "tests/testing/status_matchers.h"
 
 namespace moana {
@@ -67,14 +68,11 @@ Loaded Load(const std::string& dir) {
 // Renders the ci preset with `seed` once per test binary run.
 std::string SynthDir(int seed) {
   const std::string dir = std::string(MOANA_TEST_TMPDIR) + "/golden/ci-" + std::to_string(seed);
-  if (!fs::exists(dir + "/seqinfo.ini")) {
-    auto options = core::SynthPreset("ci");
-    EXPECT_TRUE(options.ok());
-    options->seed = static_cast<uint64_t>(seed);
-    options->overwrite = true;
-    const absl::Status st = core::GenerateSequence(*options, dir);
-    EXPECT_TRUE(st.ok()) << st;
-  }
+  auto options = core::SynthPreset("ci");
+  EXPECT_TRUE(options.ok());
+  options->seed = static_cast<uint64_t>(seed);
+  const absl::Status st = testing::RenderOnce(*options, dir);
+  EXPECT_TRUE(st.ok()) << st;
   return dir;
 }
 

@@ -18,6 +18,7 @@
 #include "core/synth/synth.h"
 #include "core/tracker/tracker_options.h"
 #include "tests/testing/cameras.h"
+#include "tests/testing/render_once.h"
 #include "tests/testing/status_matchers.h"
 
 namespace moana::cli {
@@ -36,13 +37,10 @@ struct Ci {
 Ci RenderCi(int seed) {
   const std::string dir =
       std::string(MOANA_TEST_TMPDIR) + "/track_command/ci-" + std::to_string(seed);
-  if (!fs::exists(dir + "/seqinfo.ini")) {
-    auto options = core::SynthPreset("ci");
-    EXPECT_TRUE(options.ok());
-    options->seed = static_cast<uint64_t>(seed);
-    options->overwrite = true;
-    EXPECT_OK(core::GenerateSequence(*options, dir));
-  }
+  auto options = core::SynthPreset("ci");
+  EXPECT_TRUE(options.ok());
+  options->seed = static_cast<uint64_t>(seed);
+  EXPECT_OK(testing::RenderOnce(*options, dir));
   Ci ci;
   auto seq = core::LoadSequence(dir);
   EXPECT_OK(seq.status());
@@ -220,14 +218,13 @@ TEST(TrackCommandTest, ZeroTracksFromManyDetectionsIsReported) {
 TEST(TrackCommandTest, APanningCameraIsDetectedAndCompensated) {
   // The pan preset, sweeping faster: about 15 px of image motion a frame.
   const std::string dir = std::string(MOANA_TEST_TMPDIR) + "/track_command/fast-pan";
-  if (!fs::exists(dir + "/seqinfo.ini")) {
+  {
     auto options = core::SynthPreset("pan");
     ASSERT_OK(options.status());
     options->frames = 120;
     options->pan_sweep_deg = 30;
     options->pan_sweep_period_s = 4;
-    options->overwrite = true;
-    ASSERT_OK(core::GenerateSequence(*options, dir));
+    ASSERT_OK(testing::RenderOnce(*options, dir));
   }
   Ci pan;
   auto seq = core::LoadSequence(dir);

@@ -15,6 +15,7 @@
 #include "core/mot/mot_io.h"
 #include "core/synth/synth.h"
 #include "server/moana_server.h"
+#include "tests/testing/render_once.h"
 
 namespace moana::testing {
 
@@ -34,13 +35,10 @@ inline std::string ReadAll(const std::string& path) {
 // The "ci" synthetic sequence (320x240, 10 fps, 60 frames), generated once.
 inline absl::StatusOr<std::string> CiSequenceDir() {
   static const std::string dir = TestDir("SYNTH-CI");
-  if (!std::filesystem::exists(dir + "/seqinfo.ini")) {
-    absl::StatusOr<core::SynthOptions> options = core::SynthPreset("ci");
-    if (!options.ok()) return options.status();
-    options->overwrite = true;
-    absl::Status st = core::GenerateSequence(*options, dir);
-    if (!st.ok()) return st;
-  }
+  absl::StatusOr<core::SynthOptions> options = core::SynthPreset("ci");
+  if (!options.ok()) return options.status();
+  absl::Status st = RenderOnce(*options, dir);
+  if (!st.ok()) return st;
   return dir;
 }
 
