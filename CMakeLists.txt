@@ -20,6 +20,13 @@ list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(MoanaDependencies)
 include(MoanaModule)
 
+# moana::version: the generated header <moana/version.h> (MOANA_VERSION, from
+# project(VERSION) above), what every tool prints for --version.
+configure_file(cmake/version.h.in ${PROJECT_BINARY_DIR}/generated/moana/version.h @ONLY)
+add_library(moana_version INTERFACE)
+target_include_directories(moana_version INTERFACE ${PROJECT_BINARY_DIR}/generated)
+add_library(moana::version ALIAS moana_version)
+
 add_compile_options(-Wall -Wextra -Wpedantic -Wno-unused-parameter)
 if(MOANA_WERROR)
   add_compile_options(-Werror)

@@ -8,4 +8,4 @@ target_link_libraries(moana_client PUBLIC moana::proto moana::proto_options moan
 add_library(moana::client ALIAS moana_client)
 
 add_executable(moana-client client_main.cc)
-target_link_libraries(moana-client PRIVATE moana::client)
+target_link_libraries(moana-client PRIVATE moana::client moana::version)

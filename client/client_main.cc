@@ -25,6 +25,7 @@
 #include "core/cli/track_command.h"
 #include "core/common/args.h"
 #include "core/common/status_macros.h"
+#include "moana/version.h"
 
 namespace {
 
@@ -47,6 +48,7 @@ void Usage() {
                "         no --stream: all streams of the token's site; window [from, to) in us\n"
                "       moana-client track --server ADDR --stream ID --track N [--format F] [-o FILE]\n"
                "       moana-client active --server ADDR --stream ID --at-us N\n"
+               "       moana-client --version\n"
                "connection: --token T --tls-ca FILE [--tls-cert F --tls-key F] "
                "[--tls-server-name N]\n"
                "tracker flags:\n%s",
@@ -256,7 +258,11 @@ absl::Status Run(const std::string& command, common::Args& args) {
 int main(int argc, char** argv) {
   moana::common::Args args;
   absl::Status st = args.Parse(argc - 1, argv + 1,
-                               {"realtime", "no-images", "keep-open", "quiet", "hist", "help"});
+                               {"realtime", "no-images", "keep-open", "quiet", "hist", "help", "version"});
+  if (args.GetBool("version")) {
+    std::printf("moana-client %s\n", MOANA_VERSION);
+    return 0;
+  }
   if (args.GetBool("help") || (st.ok() && args.positionals().empty())) {
     Usage();
     return args.GetBool("help") ? 0 : 2;

@@ -14,7 +14,7 @@ target_link_libraries(moana_server PUBLIC moana::proto moana::proto_options moan
 add_library(moana::server ALIAS moana_server)
 
 add_executable(moana-server server_main.cc)
-target_link_libraries(moana-server PRIVATE moana::server)
+target_link_libraries(moana-server PRIVATE moana::server moana::version)
 
 # The load benchmark (tests/bench/load/): N concurrent replays against an
 # in-process server. Built here because it needs the server and the client.

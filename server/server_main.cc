@@ -25,6 +25,7 @@
 #include "core/cli/track_command.h"
 #include "core/common/args.h"
 #include "core/common/status_macros.h"
+#include "moana/version.h"
 #include "server/moana_server.h"
 
 namespace {
@@ -34,6 +35,7 @@ using moana::server::ServerOptions;
 void Usage() {
   std::fprintf(stderr,
                "usage: moana-server [--config FILE] [--listen HOST:PORT] [--site NAME]\n"
+               "  --version              print the version and exit\n"
                "  --token [SITE:]TOKEN   access token (repeat with commas: a:t1,b:t2)\n"
                "  --tls-cert F --tls-key F [--tls-client-ca F] [--require-client-cert]\n"
                "  --max-streams N (64) --max-frame-bytes N (8 MiB) --max-detections N (1000)\n"
@@ -125,7 +127,11 @@ absl::Status ApplyFlags(moana::common::Args& args, ServerOptions* o) {
 int main(int argc, char** argv) {
   moana::common::Args args;
   absl::Status st = args.Parse(
-      argc - 1, argv + 1, {"require-client-cert", "close-streams-on-shutdown", "hist", "help"});
+      argc - 1, argv + 1, {"require-client-cert", "close-streams-on-shutdown", "hist", "help", "version"});
+  if (args.GetBool("version")) {
+    std::printf("moana-server %s\n", MOANA_VERSION);
+    return 0;
+  }
   if (args.GetBool("help")) {
     Usage();
     return 0;

@@ -6,12 +6,13 @@
 #include "core/cli/track_command.h"
 #include "core/eval/eval_command.h"
 #include "core/synth/synth_command.h"
+#include "moana/version.h"
 
 namespace {
 
 void Usage() {
   std::fprintf(stderr,
-               "usage: moana <command> [args]\n"
+               "usage: moana <command> [args]   (moana --version: the version)\n"
                "  track SEQ_DIR -o RESULT.txt [options]   track a MOTChallenge sequence offline\n"
                "  eval GT_DIR RESULT [--ground] [--json]  score a result (CLEAR MOT, IDF1, HOTA)\n"
                "  synth OUT_DIR --preset NAME             render a synthetic sequence\n"
@@ -21,6 +22,10 @@ void Usage() {
 }  // namespace
 
 int main(int argc, char** argv) {
+  if (argc == 2 && std::strcmp(argv[1], "--version") == 0) {
+    std::printf("moana %s\n", MOANA_VERSION);
+    return 0;
+  }
   if (argc < 2 || std::strcmp(argv[1], "--help") == 0 || std::strcmp(argv[1], "help") == 0) {
     Usage();
     return argc < 2 ? 2 : 0;
