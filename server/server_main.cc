@@ -14,6 +14,7 @@
 // --db the open streams are kept (final snapshot) and resume after the
 // restart; --close-streams-on-shutdown closes them instead. Exit status 0.
 #include <signal.h>
+#include <time.h>
 
 #include <algorithm>
 #include <cstdio>
@@ -22,11 +23,14 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
+#include "absl/time/time.h"
 #include "core/cli/track_command.h"
 #include "core/common/args.h"
 #include "core/common/status_macros.h"
 #include "moana/version.h"
 #include "server/moana_server.h"
+#include "server/sd_notify.h"
+#include "storage/track_store.h"
 
 namespace {
 
@@ -122,6 +126,40 @@ absl::Status ApplyFlags(moana::common::Args& args, ServerOptions* o) {
   return o->Validate();
 }
 
+void LogNotifyError(const absl::Status& st) {
+  if (!st.ok()) std::fprintf(stderr, "moana-server: sd_notify: %s\n", std::string(st.message()).c_str());
+}
+
+// Blocks until SIGINT or SIGTERM (blocked in `signals`) arrives and returns
+// it. With the systemd watchdog on, wakes every half period to send
+// WATCHDOG=1, and stops sending once the store's writer has failed for good.
+int WaitForSignal(const sigset_t& signals, moana::server::MoanaServer& server) {
+  const absl::Duration every = moana::server::SdWatchdogInterval();
+  if (every <= absl::ZeroDuration()) {
+    int sig = 0;
+    sigwait(&signals, &sig);
+    return sig;
+  }
+  const timespec timeout = absl::ToTimespec(every);
+  bool reported = false;
+  while (true) {
+    const int sig = sigtimedwait(&signals, nullptr, &timeout);
+    if (sig > 0) return sig;
+    moana::storage::TrackStore* store = server.store();
+    const absl::Status writer =
+        store == nullptr ? absl::OkStatus() : store->health().writer_status;
+    if (writer.ok()) {
+      LogNotifyError(moana::server::SdNotify("WATCHDOG=1"));
+    } else if (!reported) {
+      reported = true;
+      std::fprintf(stderr, "moana-server: store writer failed (%s): watchdog pings stop\n",
+                   std::string(writer.message()).c_str());
+      LogNotifyError(moana::server::SdNotify(
+          absl::StrCat("STATUS=store writer failed: ", writer.message())));
+    }
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -167,9 +205,14 @@ int main(int argc, char** argv) {
                options.db_path.empty()
                    ? "no database (--db): results are not kept, queries are refused"
                    : absl::StrCat("trajectory database ", options.db_path).c_str());
-  int sig = 0;
-  sigwait(&signals, &sig);
+  // Under systemd (Type=notify) say we are ready; with WatchdogSec= keep
+  // pinging while the store's writer can still write, so that a hung process
+  // or a dead database gets the unit restarted. No-ops elsewhere.
+  LogNotifyError(moana::server::SdNotify(
+      absl::StrCat("READY=1\nSTATUS=serving on port ", (*server)->port())));
+  const int sig = WaitForSignal(signals, **server);
   std::fprintf(stderr, "moana-server: signal %d: shutting down\n", sig);
+  LogNotifyError(moana::server::SdNotify("STOPPING=1\nSTATUS=draining streams"));
   (*server)->Shutdown();
   return 0;
 }
