@@ -42,3 +42,5 @@ if(MOANA_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
 endif()
+
+include(MoanaInstall)

@@ -1,0 +1,73 @@
+# Install rules and the Debian package (CPack DEB) of the service.
+#   cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DCMAKE_INSTALL_PREFIX=/usr
+#   cmake --build build && (cd build && cpack -G DEB)
+#     -> build/moana-server_<version>_amd64.deb
+# Paths follow GNUInstallDirs: with the prefix /usr the config goes to
+# /etc/moana (the package's one conffile) and the units to
+# /usr/lib/systemd/system; with another prefix (default /usr/local) they sit
+# under it, and the units' ExecStart and --config point there.
+include(GNUInstallDirs)
+
+set(MOANA_BINDIR ${CMAKE_INSTALL_FULL_BINDIR})
+set(MOANA_SYSCONFDIR ${CMAKE_INSTALL_FULL_SYSCONFDIR})
+set(MOANA_DOCDIR ${CMAKE_INSTALL_FULL_DATAROOTDIR}/doc/moana-server)
+set(MOANA_SYSTEMD_UNITDIR "${CMAKE_INSTALL_PREFIX}/lib/systemd/system" CACHE PATH
+    "Where the systemd units are installed")
+
+set(_gen ${PROJECT_BINARY_DIR}/deploy)
+foreach(_unit moana-server.service moana-server@.service)
+  configure_file(${PROJECT_SOURCE_DIR}/deploy/systemd/${_unit}.in ${_gen}/systemd/${_unit} @ONLY)
+endforeach()
+foreach(_script postinst prerm postrm)
+  configure_file(${PROJECT_SOURCE_DIR}/deploy/debian/${_script}.in ${_gen}/debian/${_script}
+                 @ONLY FILE_PERMISSIONS OWNER_READ OWNER_WRITE OWNER_EXECUTE
+                 GROUP_READ GROUP_EXECUTE WORLD_READ WORLD_EXECUTE)
+endforeach()
+file(WRITE ${_gen}/debian/conffiles "${MOANA_SYSCONFDIR}/moana/site.conf\n")
+
+install(TARGETS moana-server moana-client moana RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(PROGRAMS ${PROJECT_SOURCE_DIR}/deploy/moana-backup.sh
+        DESTINATION ${CMAKE_INSTALL_BINDIR} RENAME moana-backup)
+install(FILES ${_gen}/systemd/moana-server.service ${_gen}/systemd/moana-server@.service
+        DESTINATION ${MOANA_SYSTEMD_UNITDIR})
+# The site config: 0640, as it holds tokens (postinst gives it group moana).
+install(FILES ${PROJECT_SOURCE_DIR}/deploy/site.example.conf
+        DESTINATION ${MOANA_SYSCONFDIR}/moana RENAME site.conf
+        PERMISSIONS OWNER_READ OWNER_WRITE GROUP_READ)
+install(FILES ${PROJECT_SOURCE_DIR}/README.md ${PROJECT_SOURCE_DIR}/BENCHMARKS.md
+        DESTINATION ${MOANA_DOCDIR})
+install(FILES ${PROJECT_SOURCE_DIR}/deploy/site.example.conf
+        DESTINATION ${MOANA_DOCDIR}/examples)
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/deploy/k8s DESTINATION ${MOANA_DOCDIR}/examples
+        OPTIONAL)
+
+# --- CPack: one Debian package, moana-server_<version>_amd64.deb.
+set(CPACK_GENERATOR DEB)
+set(CPACK_PACKAGE_NAME moana-server)
+set(CPACK_PACKAGE_VERSION ${PROJECT_VERSION})
+set(CPACK_PACKAGE_VENDOR "MOANA")
+set(CPACK_PACKAGE_CONTACT "MOANA maintainers <moana-maintainers@example.invalid>")
+set(CPACK_PACKAGE_DESCRIPTION_SUMMARY
+    "MOANA online multi-object tracking server (gRPC, SQLite store, web API)")
+set(CPACK_PACKAGE_DESCRIPTION
+    "One moana-server per site tracks people in the frames of static cameras, \
+stores trajectories in SQLite and serves a read-only web API; with moana-client \
+and the offline tool moana.")
+# The deb's files land where the units and the config above say.
+set(CPACK_PACKAGING_INSTALL_PREFIX ${CMAKE_INSTALL_PREFIX})
+set(CPACK_STRIP_FILES ON)
+set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
+set(CPACK_DEBIAN_PACKAGE_SECTION net)
+set(CPACK_DEBIAN_PACKAGE_PRIORITY optional)
+set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
+# Beyond the shared libraries: the postinst's adduser, the backup's sqlite3.
+set(CPACK_DEBIAN_PACKAGE_DEPENDS "adduser, sqlite3")
+set(CPACK_DEBIAN_PACKAGE_CONTROL_EXTRA
+    ${_gen}/debian/conffiles ${_gen}/debian/postinst ${_gen}/debian/prerm
+    ${_gen}/debian/postrm)
+set(CPACK_DEBIAN_PACKAGE_CONTROL_STRICT_PERMISSION ON)
+if(NOT CMAKE_INSTALL_PREFIX STREQUAL "/usr")
+  message(STATUS "moana: packaging with CMAKE_INSTALL_PREFIX=${CMAKE_INSTALL_PREFIX}; "
+                 "a Debian package wants -DCMAKE_INSTALL_PREFIX=/usr")
+endif()
+include(CPack)
