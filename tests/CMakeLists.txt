@@ -52,6 +52,17 @@ foreach(_file ${_server_tests})
   endif()
 endforeach()
 
+# Operating a site (tests/deploy/*_test.sh, each given the build and source
+# dirs): the online backup of a database while the real server writes to it.
+if(TARGET moana-server)
+  file(GLOB _deploy_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/deploy/*_test.sh)
+  foreach(_file ${_deploy_tests})
+    get_filename_component(_name ${_file} NAME_WE)
+    add_test(NAME ${_name} COMMAND bash ${_file} ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
+    set_tests_properties(${_name} PROPERTIES TIMEOUT 300)
+  endforeach()
+endif()
+
 # core/ must not see gRPC, protobuf or SQLite.
 add_test(NAME CoreDependsOnNoServiceLibraries
          COMMAND ${CMAKE_COMMAND} -DCORE_DIR=${PROJECT_SOURCE_DIR}/core
