@@ -59,6 +59,10 @@ spec:
         - name: moana-server
           image: moana-server
           args: ["--config", "/run/moana/site.conf"]
+          env:
+            # The root filesystem is read-only: SQLite's temporary files
+            # (large sorts, VACUUM INTO of moana-backup) go to the /tmp volume.
+            - {name: SQLITE_TMPDIR, value: /tmp}
           ports:
             - {name: grpc, containerPort: 50051, protocol: TCP}
             - {name: http, containerPort: 8080, protocol: TCP}
@@ -106,6 +110,7 @@ spec:
             - {name: data, mountPath: /var/lib/moana}
             - {name: run, mountPath: /run/moana, readOnly: true}
             - {name: tls, mountPath: /etc/moana/tls, readOnly: true}
+            - {name: tmp, mountPath: /tmp}
       volumes:
         - name: site-config
           configMap:
@@ -126,6 +131,9 @@ spec:
           emptyDir:
             medium: Memory
             sizeLimit: 1Mi
+        - name: tmp
+          emptyDir:
+            sizeLimit: 2Gi
   # The SQLite database and its -wal/-shm files. BENCHMARKS.md section 6:
   # about 80 bytes per stored point; size it for points/s x retention.
   volumeClaimTemplates:
