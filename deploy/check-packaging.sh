@@ -1,0 +1,139 @@
+#!/usr/bin/env bash
+# Checks the packaging of the service, offline: builds the Debian package
+# (CPack DEB), inspects it (control fields, dpkg-shlibdeps Depends, conffiles,
+# maintainer scripts, file list), runs the packaged tools' --version, verifies
+# the systemd units (systemd-analyze verify against a scratch root), installs
+# and upgrades the package for real in a throw-away overlay of / when run as
+# root with mount namespaces, and renders and checks every kustomize overlay
+# when kubectl is there.
+# Usage: deploy/check-packaging.sh [BUILD_DIR]   (default: build-packaging)
+# A fresh BUILD_DIR builds only the three tools (no tests, no benchmarks).
+set -euo pipefail
+root=$(cd "$(dirname "$0")/.." && pwd)
+build=$(realpath -m "${1:-$root/build-packaging}")
+jobs=${JOBS:-$(nproc 2>/dev/null || echo 2)}
+work=$build/check-packaging
+say() { echo "== check-packaging: $*"; }
+fail() { echo "check-packaging: FAIL: $*" >&2; exit 1; }
+
+extra=()
+if [[ ! -f $build/CMakeCache.txt ]]; then
+  extra=(-DMOANA_BUILD_TESTS=OFF -DMOANA_BUILD_BENCHMARKS=OFF)
+fi
+cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=Release -DCMAKE_INSTALL_PREFIX=/usr \
+  "${extra[@]}" > /dev/null
+cmake --build "$build" -j"$jobs" --target moana-server moana-client moana
+version=$(sed -n 's/^#define MOANA_VERSION "\(.*\)"/\1/p' "$build/generated/moana/version.h")
+[[ -n $version ]] || fail "no MOANA_VERSION in the generated version header"
+
+say "cpack -G DEB (version $version)"
+rm -f "$build"/moana-server_*.deb
+(cd "$build" && cpack -G DEB > "$build/cpack.log") || { cat "$build/cpack.log"; fail "cpack"; }
+deb=$build/moana-server_${version}_amd64.deb
+[[ -f $deb ]] || fail "cpack made no $deb: $(ls "$build"/*.deb 2>/dev/null)"
+
+say "dpkg-deb -I $(basename "$deb")"
+info=$(dpkg-deb -I "$deb")
+echo "$info" | grep -E '^ (Package|Version|Architecture|Depends|Installed-Size):'
+field() { dpkg-deb -f "$deb" "$1"; }
+[[ $(field Package) == moana-server && $(field Version) == "$version" ]] || fail "Package/Version"
+depends=$(field Depends)
+for lib in libgrpc++ libprotobuf libsqlite3 libopencv-imgcodecs libabsl adduser sqlite3; do
+  [[ $depends == *"$lib"* ]] || fail "Depends lacks $lib (dpkg-shlibdeps?): $depends"
+done
+control=$work/control
+rm -rf "$work" && mkdir -p "$control"
+dpkg-deb -e "$deb" "$control"
+[[ $(cat "$control/conffiles") == /etc/moana/site.conf ]] || fail "conffiles: $(cat "$control/conffiles")"
+for s in postinst prerm postrm; do
+  [[ -x $control/$s ]] || fail "no executable $s"
+  sh -n "$control/$s" || fail "$s: syntax"
+done
+
+say "dpkg-deb -c"
+dpkg-deb -c "$deb" | awk '{print $1, $2, $6}' | tee "$work/contents.txt" | grep -v '/$' || true
+for f in ./usr/bin/moana-server ./usr/bin/moana-client ./usr/bin/moana ./usr/bin/moana-backup \
+    ./usr/lib/systemd/system/moana-server.service ./usr/lib/systemd/system/moana-server@.service \
+    ./etc/moana/site.conf ./usr/share/doc/moana-server/README.md \
+    ./usr/share/doc/moana-server/BENCHMARKS.md \
+    ./usr/share/doc/moana-server/examples/site.example.conf; do
+  grep -q " $f\$" "$work/contents.txt" || fail "the package lacks $f"
+done
+grep -qx -- '-rw-r----- root/root ./etc/moana/site.conf' "$work/contents.txt" ||
+  fail "site.conf is not 0640 root:root in the package"
+
+say "the packaged tools' --version"
+tree=$work/root
+dpkg-deb -x "$deb" "$tree"
+for tool in moana-server moana-client moana; do
+  out=$("$tree/usr/bin/$tool" --version)
+  echo "$out"
+  [[ $out == "$tool $version" ]] || fail "$tool --version printed '$out'"
+done
+
+say "systemd-analyze verify (scratch root: the package's files and the host's units)"
+if command -v systemd-analyze > /dev/null; then
+  mkdir -p "$tree/etc/moana"
+  cp -an /usr/lib/systemd/system/. "$tree/usr/lib/systemd/system/"
+  cp "$tree/etc/moana/site.conf" "$tree/etc/moana/lobby.conf"
+  verify=$(systemd-analyze verify --root="$tree" moana-server.service moana-server@lobby.service 2>&1) ||
+    fail "systemd-analyze verify: $verify"
+  [[ -z $verify ]] || fail "systemd-analyze verify printed: $verify"
+  echo "systemd-analyze verify: moana-server.service moana-server@lobby.service: clean"
+else
+  echo "skipped: no systemd-analyze"
+fi
+
+say "install, edit, upgrade, remove in an overlay of / (nothing on this host changes)"
+if [[ $(id -u) -eq 0 ]] && unshare -m true 2> /dev/null; then
+  # The upgrade: the same package as version+1 (control edited, files kept).
+  repack=$work/repack
+  dpkg-deb -R "$deb" "$repack"
+  sed -i "s/^Version: .*/Version: ${version}+check1/" "$repack/DEBIAN/control"
+  dpkg-deb -b "$repack" "$work/upgrade.deb" > /dev/null
+  cp "$deb" "$work/first.deb"
+  unshare -m --fork bash -euo pipefail -c '
+    work=$1
+    mkdir -p "$work/ovl/upper" "$work/ovl/work" "$work/ovl/root"
+    mount -t overlay overlay -o "lowerdir=/,upperdir=$work/ovl/upper,workdir=$work/ovl/work" "$work/ovl/root"
+    r=$work/ovl/root
+    mount --rbind /dev "$r/dev"; mount -t proc proc "$r/proc"
+    mkdir -p "$r/debs"; mount --bind "$work" "$r/debs"
+    inroot() { chroot "$r" "$@"; }
+    inroot dpkg -i /debs/first.deb > /dev/null
+    inroot getent passwd moana > /dev/null
+    inroot stat -c "%U:%G %a %n" /etc/moana/site.conf /var/lib/moana
+    [[ $(inroot stat -c %G:%a /etc/moana/site.conf) == moana:640 ]]
+    [[ $(inroot stat -c %U:%a /var/lib/moana) == moana:750 ]]
+    # What a site has made by the time of the upgrade: an edited config, a database.
+    echo "site = edited" >> "$r/etc/moana/site.conf"
+    inroot sqlite3 /var/lib/moana/lobby.db "CREATE TABLE t(x); INSERT INTO t VALUES (42)"
+    inroot dpkg -i --force-confold /debs/upgrade.deb > /dev/null
+    [[ $(inroot dpkg-query -W -f="\${Version}" moana-server) == *+check1 ]]
+    grep -q "^site = edited" "$r/etc/moana/site.conf"
+    [[ $(inroot sqlite3 /var/lib/moana/lobby.db "SELECT x FROM t") == 42 ]]
+    echo "upgrade kept the edited /etc/moana/site.conf and /var/lib/moana/lobby.db"
+    inroot dpkg --purge moana-server > /dev/null 2>&1
+    [[ -f $r/var/lib/moana/lobby.db && ! -e $r/usr/bin/moana-server ]]
+    echo "purge removed the binaries and kept /var/lib/moana"
+  ' _ "$work" || fail "install/upgrade in the overlay"
+  rm -rf "$work/ovl"
+else
+  echo "skipped: needs root and mount namespaces (unshare -m)"
+fi
+
+say "kustomize overlays"
+if command -v kubectl > /dev/null; then
+  for overlay in "$root"/deploy/k8s/overlays/*/; do
+    site=$(basename "$overlay")
+    kubectl kustomize "$overlay" > "$work/k8s-$site.yaml" || fail "kubectl kustomize $site"
+    if python3 -c 'import yaml' 2> /dev/null; then
+      python3 "$root/deploy/k8s/check_manifests.py" < "$work/k8s-$site.yaml" || fail "manifests of $site"
+    else
+      echo "$site: rendered ($(grep -c '^kind:' "$work/k8s-$site.yaml") objects); no python3-yaml: not checked"
+    fi
+  done
+else
+  echo "skipped: no kubectl (not a Debian 12 package)"
+fi
+say "ok: $deb"
