@@ -19,17 +19,6 @@ constexpr int32_t kDefaultPageSize = 1000;
 // A page of TrackPoint messages stays near 1 MB, under gRPC's default 4 MB.
 constexpr int32_t kMaxPageSize = 10000;
 
-absl::Status CheckStreamId(const std::string& id, const char* field) {
-  bool ok = !id.empty() && id.size() <= 128;
-  for (char c : id) {
-    ok = ok && ((c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
-                c == '.' || c == '_' || c == ':' || c == '-');
-  }
-  if (ok) return absl::OkStatus();
-  return absl::InvalidArgumentError(
-      absl::StrCat(field, " '", id, "': must be 1 to 128 of [A-Za-z0-9._:-]"));
-}
-
 absl::Status CheckTrackId(int64_t track_id) {
   if (track_id > 0) return absl::OkStatus();
   return absl::InvalidArgumentError(absl::StrCat("track_id is ", track_id, ": must be > 0"));
@@ -72,6 +61,21 @@ void PointToProto(const std::string& stream_id, const storage::PointRecord& p, b
   }
   q->set_confidence(p.confidence);
   q->set_interpolated(p.interpolated);
+}
+
+// NOT_FOUND naming the track when none of `stream_ids` has `track_id` stored.
+absl::Status CheckTrackKnown(storage::TrackStore& store, const std::vector<std::string>& stream_ids,
+                             int64_t track_id) {
+  for (const std::string& id : stream_ids) {
+    absl::StatusOr<storage::TrackInfo> t = store.GetTrack(id, track_id);
+    if (t.ok()) return absl::OkStatus();
+    if (!absl::IsNotFound(t.status())) return t.status();
+  }
+  return absl::NotFoundError(absl::StrCat(
+      "track_id ", track_id, ": unknown track (no stored data ",
+      stream_ids.size() == 1 ? absl::StrCat("in stream_id '", stream_ids[0], "'")
+                             : std::string("in any stream of the caller's site"),
+      ")"));
 }
 
 // A stream has ground coordinates when it was opened with a calibration.
@@ -256,7 +260,13 @@ absl::Status TrackerServiceImpl::DoQueryTrajectories(const v1::QueryTrajectories
       ground[s.stream_id] = HasGround(s);
       q.stream_ids.push_back(s.stream_id);
     }
-    if (q.stream_ids.empty()) return absl::OkStatus();  // nothing stored for this site
+    if (q.stream_ids.empty() && !q.track_id.has_value()) {
+      return absl::OkStatus();  // nothing stored for this site
+    }
+  }
+  if (q.track_id.has_value()) {
+    absl::Status known = CheckTrackKnown(*store_, q.stream_ids, *q.track_id);
+    if (!known.ok()) return known;
   }
   absl::StatusOr<storage::PointPage> page = store_->QueryPoints(q);
   if (!page.ok()) return page.status();
@@ -310,6 +320,8 @@ absl::Status TrackerServiceImpl::DoGetGallery(const v1::GetGalleryRequest& r,
   if (!st.ok()) return st;
   absl::StatusOr<storage::StreamInfo> s = StoredStream(r.stream_id(), caller_site);
   if (!s.ok()) return s.status();
+  absl::Status known = CheckTrackKnown(*store_, {r.stream_id()}, r.track_id());
+  if (!known.ok()) return known;
   absl::StatusOr<std::vector<storage::GalleryEntry>> entries =
       store_->GetGallery(r.stream_id(), r.track_id());
   if (!entries.ok()) return entries.status();

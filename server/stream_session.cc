@@ -22,16 +22,6 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-bool ValidStreamId(const std::string& id) {
-  if (id.empty() || id.size() > 128) return false;
-  for (char c : id) {
-    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
-                    c == '.' || c == '_' || c == ':' || c == '-';
-    if (!ok) return false;
-  }
-  return true;
-}
-
 absl::Status CheckBoxField(int i, const char* field, double v, bool positive) {
   if (!std::isfinite(v) || (positive && !(v > 0))) {
     return absl::InvalidArgumentError(absl::StrCat("frame.detections[", i, "].box.", field, " is ",
@@ -49,6 +39,17 @@ absl::Status AccessCheck(const StreamSession& s, const std::string& caller_site)
 }
 
 }  // namespace
+
+absl::Status CheckStreamId(const std::string& id, absl::string_view field) {
+  bool ok = !id.empty() && id.size() <= 128;
+  for (char c : id) {
+    ok = ok && ((c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
+                c == '.' || c == '_' || c == ':' || c == '-');
+  }
+  if (ok) return absl::OkStatus();
+  return absl::InvalidArgumentError(
+      absl::StrCat(field, " '", id, "': must be 1 to 128 of [A-Za-z0-9._:-]"));
+}
 
 int64_t NowUnixMicros() {
   return std::chrono::duration_cast<std::chrono::microseconds>(
@@ -380,10 +381,8 @@ absl::StatusOr<std::unique_ptr<core::Tracker>> SessionRegistry::RestoreFromStore
 
 absl::StatusOr<SessionRegistry::Attached> SessionRegistry::OpenAndAttach(
     const v1::OpenStream& open, const std::string& caller_site) {
-  if (!ValidStreamId(open.stream_id())) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "open.stream_id '", open.stream_id(), "': must be 1 to 128 of [A-Za-z0-9._:-]"));
-  }
+  absl::Status id_status = CheckStreamId(open.stream_id(), "open.stream_id");
+  if (!id_status.ok()) return id_status;
   if (!caller_site.empty() && !open.site().empty() && open.site() != caller_site) {
     return absl::PermissionDeniedError(absl::StrCat(
         "open.site '", open.site(), "': the caller's token is for another site"));
@@ -513,6 +512,8 @@ bool SessionRegistry::CloseRequested(const StreamSession& session) const {
 
 absl::StatusOr<v1::StreamInfo> SessionRegistry::Describe(const std::string& stream_id,
                                                          const std::string& caller_site) const {
+  absl::Status id_status = CheckStreamId(stream_id, "stream_id");
+  if (!id_status.ok()) return id_status;
   std::shared_ptr<StreamSession> s;
   bool attached;
   Clock::time_point detached_at;
@@ -542,7 +543,7 @@ absl::StatusOr<v1::StreamInfo> SessionRegistry::CloseStored(const std::string& s
   auto unknown = [&stream_id] {
     return absl::NotFoundError(absl::StrCat("stream_id '", stream_id, "': unknown stream"));
   };
-  if (store_ == nullptr || !ValidStreamId(stream_id)) return unknown();
+  if (store_ == nullptr) return unknown();
   {
     std::lock_guard<std::mutex> lock(mu_);
     if (closed_in_store_.count(stream_id) > 0) return unknown();  // closed a moment ago

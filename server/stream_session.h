@@ -46,6 +46,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
 #include "core/tracker/tracker.h"
 #include "moana/v1/tracker.pb.h"
 #include "server/metrics.h"
@@ -162,7 +163,8 @@ class SessionRegistry {
   // True when CloseStream has asked to close this attached session.
   bool CloseRequested(const StreamSession& session) const;
 
-  // NOT_FOUND for an unknown id, PERMISSION_DENIED for another site's.
+  // INVALID_ARGUMENT for a malformed id, NOT_FOUND for an unknown one,
+  // PERMISSION_DENIED for another site's.
   absl::StatusOr<v1::StreamInfo> Describe(const std::string& stream_id,
                                           const std::string& caller_site) const;
   // Closes the stream now (detached) or when its call's current frame is done
@@ -227,6 +229,10 @@ class SessionRegistry {
   std::set<std::string> closed_in_store_;
   bool shutting_down_ = false;
 };
+
+// OK when `id` is a stream id, [A-Za-z0-9._:-]{1,128}; else INVALID_ARGUMENT
+// naming `field` and quoting the id.
+absl::Status CheckStreamId(const std::string& id, absl::string_view field);
 
 // Parses a calibration's text ("moana-camera v1", PETS Tsai XML or
 // TownCentre). INVALID_ARGUMENT "open.calibration: ..." when it cannot.

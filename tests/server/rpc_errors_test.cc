@@ -1,0 +1,298 @@
+// Every RPC of moana.v1.TrackerService called with the bad inputs its proto
+// comment documents, in process on 127.0.0.1:0 with a database and two
+// sites: each answer has the documented canonical code and a message naming
+// the field (or the value) at fault.
+#include <cmath>
+#include <filesystem>
+#include <functional>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "tests/server/server_test_util.h"
+#include "tests/testing/status_matchers.h"
+
+namespace moana::testing {
+namespace {
+
+using ::testing::HasSubstr;
+
+class RpcErrorsTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    absl::StatusOr<core::Sequence> seq = LoadCiSequence();
+    ASSERT_TRUE(seq.ok()) << seq.status();
+    seq_ = *std::move(seq);
+    db_path_ = absl::StrCat(TestDir("rpc_errors"), "/",
+                            ::testing::UnitTest::GetInstance()->current_test_info()->name(), ".db");
+    for (const char* suffix : {"", "-wal", "-shm"}) {
+      std::filesystem::remove(absl::StrCat(db_path_, suffix));
+    }
+  }
+
+  absl::StatusOr<std::unique_ptr<server::MoanaServer>> StartWithDb(
+      server::ServerOptions options = TestOptions()) {
+    options.db_path = db_path_;
+    return server::MoanaServer::Start(options);
+  }
+
+  static absl::StatusOr<std::unique_ptr<client::TrackerClient>> Connect(
+      const server::MoanaServer& s, const std::string& token) {
+    client::ClientOptions options;
+    options.address = absl::StrCat("127.0.0.1:", s.port());
+    options.token = token;
+    return client::TrackerClient::Connect(options);
+  }
+
+  // The last write of a replayed stream is its close: once that is committed
+  // all of it is.
+  static void WaitUntilClosedInStore(server::MoanaServer& s, const std::string& stream_id) {
+    for (int i = 0; i < 1000; ++i) {
+      ASSERT_OK(s.store()->Flush(absl::Now() + absl::Seconds(10)));
+      absl::StatusOr<storage::StreamInfo> info = s.store()->GetStream(stream_id);
+      if (info.ok() && info->closed_at_us.has_value()) return;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    FAIL() << "stream " << stream_id << " was never closed in the store";
+  }
+
+  v1::OpenStream MakeOpen(const std::string& id) const {
+    v1::OpenStream open;
+    open.set_stream_id(id);
+    open.set_frame_rate_hz(seq_.info.frame_rate);
+    return open;
+  }
+
+  core::Sequence seq_;
+  std::string db_path_;
+};
+
+v1::QueryTrajectoriesRequest Query(const std::string& stream_id) {
+  v1::QueryTrajectoriesRequest q;
+  q.set_stream_id(stream_id);
+  return q;
+}
+
+// One bad call and what the proto says it gets.
+struct BadCall {
+  std::string what;
+  std::function<absl::Status()> call;
+  absl::StatusCode code;
+  std::string names;  // a substring the message must contain: the field or value
+};
+
+template <typename T>
+absl::Status StatusOf(const absl::StatusOr<T>& r) {
+  return r.status();
+}
+
+TEST_F(RpcErrorsTest, EveryRpcAnswersItsDocumentedBadInputsWithItsCodeNamingTheField) {
+  server::ServerOptions options = TestOptions();
+  options.tokens = {{"token-a", "site-a"}, {"token-b", "site-b"}};
+  ASSERT_OK_AND_ASSIGN(std::unique_ptr<server::MoanaServer> s, StartWithDb(options));
+  ASSERT_OK_AND_ASSIGN(auto a, Connect(*s, "token-a"));
+  ASSERT_OK_AND_ASSIGN(auto b, Connect(*s, "token-b"));
+  ASSERT_OK_AND_ASSIGN(auto anonymous, Connect(*s, ""));
+  // A stored stream of site a with tracks, and a live one.
+  client::ReplayOptions replay;
+  replay.stream_id = "stored-a";
+  replay.send_images = false;
+  ASSERT_OK_AND_ASSIGN(client::ReplayResult r, client::ReplaySequence(*a, seq_, replay));
+  ASSERT_FALSE(r.points.empty());
+  const int64_t track = r.points[0].track_id();
+  WaitUntilClosedInStore(*s, "stored-a");
+  ASSERT_OK_AND_ASSIGN(std::unique_ptr<client::TrackStream> live, a->OpenStream(MakeOpen("live-a")));
+
+  const std::string malformed = "a/b";
+  std::vector<BadCall> table;
+  auto add = [&table](std::string what, std::function<absl::Status()> call, absl::StatusCode code,
+                      std::string names) {
+    table.push_back({std::move(what), std::move(call), code, std::move(names)});
+  };
+  using Code = absl::StatusCode;
+
+  // Track: a bad first message finishes the call.
+  add("Track: first message is a frame", [&] {
+        grpc::ClientContext ctx;
+        ctx.AddMetadata("authorization", "Bearer token-a");
+        auto call = a->stub().Track(&ctx);
+        v1::TrackRequest req;
+        req.mutable_frame()->set_frame_index(1);
+        call->Write(req);
+        v1::TrackResponse resp;
+        while (call->Read(&resp)) {
+        }
+        return client::FromGrpcStatus(call->Finish());
+      }, Code::kInvalidArgument, "'open'");
+  auto open_with = [&](std::function<void(v1::OpenStream*)> change) {
+    return [&a, this, change] {
+      v1::OpenStream open = MakeOpen("new-a");
+      change(&open);
+      return StatusOf(a->OpenStream(open));
+    };
+  };
+  add("Track: malformed open.stream_id",
+      open_with([&](v1::OpenStream* o) { o->set_stream_id(malformed); }), Code::kInvalidArgument,
+      "open.stream_id");
+  add("Track: empty open.stream_id", open_with([](v1::OpenStream* o) { o->clear_stream_id(); }),
+      Code::kInvalidArgument, "open.stream_id");
+  add("Track: open.frame_rate_hz 0", open_with([](v1::OpenStream* o) { o->set_frame_rate_hz(0); }),
+      Code::kInvalidArgument, "open.frame_rate_hz");
+  add("Track: open.image_width without height",
+      open_with([](v1::OpenStream* o) { o->set_image_width(320); }), Code::kInvalidArgument,
+      "open.image_width");
+  add("Track: unparsable open.calibration",
+      open_with([](v1::OpenStream* o) { o->set_calibration("moana-camera v1\ngarbage\n"); }),
+      Code::kInvalidArgument, "open.calibration");
+  add("Track: bad open.options",
+      open_with([](v1::OpenStream* o) { o->mutable_options()->set_tau_s(-1); }),
+      Code::kInvalidArgument, "open.options");
+  add("Track: open.site not the token's",
+      open_with([](v1::OpenStream* o) { o->set_site("site-b"); }), Code::kPermissionDenied,
+      "open.site");
+  add("Track: another site's live stream", [&] { return StatusOf(b->OpenStream(MakeOpen("live-a"))); },
+      Code::kPermissionDenied, "live-a");
+  add("Track: a stream attached to another call",
+      [&] { return StatusOf(a->OpenStream(MakeOpen("live-a"))); }, Code::kAborted, "live-a");
+  add("Track: a second open", [&] {
+        absl::StatusOr<std::unique_ptr<client::TrackStream>> st = a->OpenStream(MakeOpen("twice-a"));
+        if (!st.ok()) return st.status();
+        v1::TrackRequest req;
+        *req.mutable_open() = MakeOpen("twice-a");
+        return StatusOf((*st)->SendRaw(req));
+      }, Code::kInvalidArgument, "open");
+  add("Track: a message with neither open nor frame", [&] {
+        absl::StatusOr<std::unique_ptr<client::TrackStream>> st = a->OpenStream(MakeOpen("empty-a"));
+        if (!st.ok()) return st.status();
+        return StatusOf((*st)->SendRaw(v1::TrackRequest()));
+      }, Code::kInvalidArgument, "'frame'");
+
+  // DescribeStream and CloseStream.
+  for (const bool close : {false, true}) {
+    const std::string rpc = close ? "CloseStream" : "DescribeStream";
+    auto call = [&a, &b, close](bool other_site, const std::string& id) {
+      client::TrackerClient& c = other_site ? *b : *a;
+      return close ? StatusOf(c.CloseStream(id)) : StatusOf(c.DescribeStream(id));
+    };
+    add(rpc + ": malformed stream_id", [=] { return call(false, malformed); },
+        Code::kInvalidArgument, "stream_id");
+    add(rpc + ": empty stream_id", [=] { return call(false, ""); }, Code::kInvalidArgument,
+        "stream_id");
+    add(rpc + ": unknown stream", [=] { return call(false, "nope"); }, Code::kNotFound, "nope");
+    add(rpc + ": another site's stream", [=] { return call(true, "live-a"); },
+        Code::kPermissionDenied, "live-a");
+  }
+
+  // QueryTrajectories.
+  auto query = [&](std::function<void(v1::QueryTrajectoriesRequest*)> change,
+                   client::TrackerClient* c = nullptr) {
+    return [&a, c, change] {
+      v1::QueryTrajectoriesRequest q = Query("stored-a");
+      change(&q);
+      return StatusOf((c != nullptr ? *c : *a).QueryTrajectories(q));
+    };
+  };
+  add("QueryTrajectories: malformed stream_id",
+      query([&](auto* q) { q->set_stream_id(malformed); }), Code::kInvalidArgument, "stream_id");
+  add("QueryTrajectories: end before start", query([](auto* q) {
+        q->set_start_timestamp_us(500);
+        q->set_end_timestamp_us(100);
+      }), Code::kInvalidArgument, "end_timestamp_us");
+  add("QueryTrajectories: rect min > max", query([](auto* q) {
+        q->mutable_rect()->set_min_x_m(2);
+        q->mutable_rect()->set_max_x_m(1);
+      }), Code::kInvalidArgument, "rect");
+  add("QueryTrajectories: rect not finite",
+      query([](auto* q) { q->mutable_rect()->set_max_y_m(std::nan("")); }),
+      Code::kInvalidArgument, "rect");
+  add("QueryTrajectories: polygon of 2 vertices", query([](auto* q) {
+        q->add_polygon()->set_x_m(1);
+        q->add_polygon()->set_x_m(2);
+      }), Code::kInvalidArgument, "polygon");
+  add("QueryTrajectories: track_id 0", query([](auto* q) { q->set_track_id(0); }),
+      Code::kInvalidArgument, "track_id");
+  add("QueryTrajectories: page_size -1", query([](auto* q) { q->set_page_size(-1); }),
+      Code::kInvalidArgument, "page_size");
+  add("QueryTrajectories: page_size 10001", query([](auto* q) { q->set_page_size(10001); }),
+      Code::kInvalidArgument, "page_size");
+  add("QueryTrajectories: bad page_token", query([](auto* q) { q->set_page_token("nope"); }),
+      Code::kInvalidArgument, "page_token");
+  add("QueryTrajectories: unknown stream", query([](auto* q) { q->set_stream_id("nope"); }),
+      Code::kNotFound, "nope");
+  add("QueryTrajectories: unknown track", query([](auto* q) { q->set_track_id(999999); }),
+      Code::kNotFound, "999999");
+  add("QueryTrajectories: unknown track in every stream", query([](auto* q) {
+        q->clear_stream_id();
+        q->set_track_id(999999);
+      }), Code::kNotFound, "999999");
+  add("QueryTrajectories: another site's stream", query([](auto*) {}, b.get()),
+      Code::kPermissionDenied, "stored-a");
+
+  // GetTrack, TracksActiveAt, GetGallery.
+  add("GetTrack: malformed stream_id", [&] { return StatusOf(a->GetTrack(malformed, 1)); },
+      Code::kInvalidArgument, "stream_id");
+  add("GetTrack: track_id 0", [&] { return StatusOf(a->GetTrack("stored-a", 0)); },
+      Code::kInvalidArgument, "track_id");
+  add("GetTrack: unknown stream", [&] { return StatusOf(a->GetTrack("nope", 1)); },
+      Code::kNotFound, "nope");
+  add("GetTrack: unknown track", [&] { return StatusOf(a->GetTrack("stored-a", 999999)); },
+      Code::kNotFound, "999999");
+  add("GetTrack: another site's stream", [&] { return StatusOf(b->GetTrack("stored-a", track)); },
+      Code::kPermissionDenied, "stored-a");
+  add("TracksActiveAt: malformed stream_id",
+      [&] { return StatusOf(a->TracksActiveAt(malformed, 0)); }, Code::kInvalidArgument,
+      "stream_id");
+  add("TracksActiveAt: unknown stream", [&] { return StatusOf(a->TracksActiveAt("nope", 0)); },
+      Code::kNotFound, "nope");
+  add("TracksActiveAt: another site's stream",
+      [&] { return StatusOf(b->TracksActiveAt("stored-a", 0)); }, Code::kPermissionDenied,
+      "stored-a");
+  add("GetGallery: malformed stream_id", [&] { return StatusOf(a->GetGallery(malformed, 1)); },
+      Code::kInvalidArgument, "stream_id");
+  add("GetGallery: track_id 0", [&] { return StatusOf(a->GetGallery("stored-a", 0)); },
+      Code::kInvalidArgument, "track_id");
+  add("GetGallery: unknown stream", [&] { return StatusOf(a->GetGallery("nope", 1)); },
+      Code::kNotFound, "nope");
+  add("GetGallery: unknown track", [&] { return StatusOf(a->GetGallery("stored-a", 999999)); },
+      Code::kNotFound, "999999");
+  add("GetGallery: another site's stream",
+      [&] { return StatusOf(b->GetGallery("stored-a", track)); }, Code::kPermissionDenied,
+      "stored-a");
+
+  // Every RPC without a token.
+  client::TrackerClient& n = *anonymous;
+  add("Track without a token", [&] { return StatusOf(n.OpenStream(MakeOpen("x"))); },
+      Code::kUnauthenticated, "authorization");
+  add("ListStreams without a token", [&] { return StatusOf(n.ListStreams()); },
+      Code::kUnauthenticated, "authorization");
+  add("DescribeStream without a token", [&] { return StatusOf(n.DescribeStream("live-a")); },
+      Code::kUnauthenticated, "authorization");
+  add("CloseStream without a token", [&] { return StatusOf(n.CloseStream("live-a")); },
+      Code::kUnauthenticated, "authorization");
+  add("GetServerStatus without a token", [&] { return StatusOf(n.GetServerStatus()); },
+      Code::kUnauthenticated, "authorization");
+  add("GetMetrics without a token", [&] { return StatusOf(n.GetMetrics()); },
+      Code::kUnauthenticated, "authorization");
+  add("QueryTrajectories without a token",
+      [&] { return StatusOf(n.QueryTrajectories(Query("stored-a"))); }, Code::kUnauthenticated,
+      "authorization");
+  add("GetTrack without a token", [&] { return StatusOf(n.GetTrack("stored-a", track)); },
+      Code::kUnauthenticated, "authorization");
+  add("TracksActiveAt without a token", [&] { return StatusOf(n.TracksActiveAt("stored-a", 0)); },
+      Code::kUnauthenticated, "authorization");
+  add("GetGallery without a token", [&] { return StatusOf(n.GetGallery("stored-a", track)); },
+      Code::kUnauthenticated, "authorization");
+
+  for (const BadCall& row : table) {
+    EXPECT_THAT(row.call(), StatusIs(row.code, HasSubstr(row.names))) << row.what;
+  }
+  // The good calls still work after all that.
+  EXPECT_OK(a->GetGallery("stored-a", track).status());
+  EXPECT_OK(a->DescribeStream("live-a").status());
+  EXPECT_OK(live->Finish());
+}
+
+}  // namespace
+}  // namespace moana::testing
