@@ -11,6 +11,7 @@
 #include "server/convert.h"
 #include "server/status_util.h"
 #include "server/tracker_service.h"
+#include "storage/quoted_input.h"
 
 namespace moana::server {
 namespace {
@@ -73,7 +74,7 @@ absl::Status CheckTrackKnown(storage::TrackStore& store, const std::vector<std::
   }
   return absl::NotFoundError(absl::StrCat(
       "track_id ", track_id, ": unknown track (no stored data ",
-      stream_ids.size() == 1 ? absl::StrCat("in stream_id '", stream_ids[0], "'")
+      stream_ids.size() == 1 ? absl::StrCat("in stream_id ", storage::QuoteInput(stream_ids[0]))
                              : std::string("in any stream of the caller's site"),
       ")"));
 }
@@ -143,12 +144,12 @@ absl::StatusOr<storage::StreamInfo> TrackerServiceImpl::StoredStream(
   absl::StatusOr<storage::StreamInfo> s = store_->GetStream(stream_id);
   if (absl::IsNotFound(s.status())) {
     return absl::NotFoundError(
-        absl::StrCat("stream_id '", stream_id, "': unknown stream (no stored data)"));
+        absl::StrCat("stream_id ", storage::QuoteInput(stream_id), ": unknown stream (no stored data)"));
   }
   if (!s.ok()) return s.status();
   if (!caller_site.empty() && s->site != caller_site) {
     return absl::PermissionDeniedError(
-        absl::StrCat("stream_id '", stream_id, "' belongs to another site"));
+        absl::StrCat("stream_id ", storage::QuoteInput(stream_id), " belongs to another site"));
   }
   return s;
 }
@@ -246,8 +247,8 @@ absl::Status TrackerServiceImpl::DoQueryTrajectories(const v1::QueryTrajectories
     if (!s.ok()) return s.status();
     if (region && !HasGround(*s)) {
       return absl::FailedPreconditionError(absl::StrCat(
-          r.has_rect() ? "rect" : "polygon", ": stream_id '", r.stream_id(),
-          "' has no camera calibration, so its points have no ground coordinates"));
+          r.has_rect() ? "rect" : "polygon", ": stream_id ", storage::QuoteInput(r.stream_id()),
+          " has no camera calibration, so its points have no ground coordinates"));
     }
     ground[s->stream_id] = HasGround(*s);
     q.stream_ids = {r.stream_id()};

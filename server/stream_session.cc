@@ -16,6 +16,7 @@
 #include "server/convert.h"
 #include "server/image_header.h"
 #include "server/sqlite_result_sink.h"
+#include "storage/quoted_input.h"
 
 namespace moana::server {
 namespace {
@@ -33,7 +34,7 @@ absl::Status CheckBoxField(int i, const char* field, double v, bool positive) {
 
 absl::Status AccessCheck(const StreamSession& s, const std::string& caller_site) {
   if (!caller_site.empty() && caller_site != s.site()) {
-    return absl::PermissionDeniedError(absl::StrCat("stream_id '", s.id(), "' belongs to another site"));
+    return absl::PermissionDeniedError(absl::StrCat("stream_id ", storage::QuoteInput(s.id()), " belongs to another site"));
   }
   return absl::OkStatus();
 }
@@ -48,7 +49,7 @@ absl::Status CheckStreamId(const std::string& id, absl::string_view field) {
   }
   if (ok) return absl::OkStatus();
   return absl::InvalidArgumentError(
-      absl::StrCat(field, " '", id, "': must be 1 to 128 of [A-Za-z0-9._:-]"));
+      absl::StrCat(field, " ", storage::QuoteInput(id), ": must be 1 to 128 of [A-Za-z0-9._:-]"));
 }
 
 int64_t NowUnixMicros() {
@@ -309,7 +310,7 @@ absl::StatusOr<std::unique_ptr<core::Tracker>> SessionRegistry::RestoreFromStore
   if (absl::IsNotFound(stored.status())) return std::unique_ptr<core::Tracker>();
   if (!stored.ok()) {
     return absl::UnavailableError(
-        absl::StrCat("stream_id '", id, "': reading its stored record: ", stored.status().message()));
+        absl::StrCat("stream_id ", storage::QuoteInput(id), ": reading its stored record: ", stored.status().message()));
   }
   if (stored->closed_at_us.has_value()) return std::unique_ptr<core::Tracker>();  // starts fresh
   {
@@ -324,22 +325,22 @@ absl::StatusOr<std::unique_ptr<core::Tracker>> SessionRegistry::RestoreFromStore
     return std::unique_ptr<core::Tracker>();
   }
   if (!snapshot.ok()) {
-    return absl::UnavailableError(absl::StrCat("stream_id '", id, "': reading its snapshot: ",
+    return absl::UnavailableError(absl::StrCat("stream_id ", storage::QuoteInput(id), ": reading its snapshot: ",
                                                snapshot.status().message()));
   }
   if (stored->site != record->site) {
     if (!caller_site.empty()) {
       return absl::PermissionDeniedError(
-          absl::StrCat("stream_id '", id, "' belongs to another site"));
+          absl::StrCat("stream_id ", storage::QuoteInput(id), " belongs to another site"));
     }
     return absl::FailedPreconditionError(
-        absl::StrCat("open.site '", record->site, "': stream_id '", id,
-                     "' is stored for site '", stored->site, "'"));
+        absl::StrCat("open.site ", storage::QuoteInput(record->site), ": stream_id ",
+                     storage::QuoteInput(id), " is stored for site ", storage::QuoteInput(stored->site)));
   }
   auto mismatch = [&id](const std::string& field, const std::string& detail) {
     return absl::FailedPreconditionError(absl::StrCat(
-        field, ": differs from what stream_id '", id,
-        "' was opened with before the server restarted", detail,
+        field, ": differs from what stream_id ", storage::QuoteInput(id),
+        " was opened with before the server restarted", detail,
         "; open it with the same values, or use another stream_id"));
   };
   const std::string options_text = core::TrackerOptionsText(record->options);
@@ -368,7 +369,7 @@ absl::StatusOr<std::unique_ptr<core::Tracker>> SessionRegistry::RestoreFromStore
   absl::StatusOr<std::unique_ptr<core::Tracker>> tracker =
       core::Tracker::Restore(record->options, std::move(camera), snapshot->blob);
   if (!tracker.ok()) {
-    return absl::DataLossError(absl::StrCat("stream_id '", id, "': its snapshot at frame ",
+    return absl::DataLossError(absl::StrCat("stream_id ", storage::QuoteInput(id), ": its snapshot at frame ",
                                             snapshot->last_frame_index,
                                             " cannot be restored: ", tracker.status().message()));
   }
@@ -385,7 +386,7 @@ absl::StatusOr<SessionRegistry::Attached> SessionRegistry::OpenAndAttach(
   if (!id_status.ok()) return id_status;
   if (!caller_site.empty() && !open.site().empty() && open.site() != caller_site) {
     return absl::PermissionDeniedError(absl::StrCat(
-        "open.site '", open.site(), "': the caller's token is for another site"));
+        "open.site ", storage::QuoteInput(open.site()), ": the caller's token is for another site"));
   }
   const std::string site =
       !open.site().empty() ? open.site() : (!caller_site.empty() ? caller_site : options_.site);
@@ -394,10 +395,10 @@ absl::StatusOr<SessionRegistry::Attached> SessionRegistry::OpenAndAttach(
     if (!st.ok()) return st;
     if (s->attached_) {
       return absl::AbortedError(
-          absl::StrCat("stream_id '", s->id(), "' is attached to another Track call"));
+          absl::StrCat("stream_id ", storage::QuoteInput(s->id()), " is attached to another Track call"));
     }
     if (s->close_requested_) {
-      return absl::AbortedError(absl::StrCat("stream_id '", s->id(), "' is being closed"));
+      return absl::AbortedError(absl::StrCat("stream_id ", storage::QuoteInput(s->id()), " is being closed"));
     }
     s->attached_ = true;
     return Attached{s, true};
@@ -521,7 +522,7 @@ absl::StatusOr<v1::StreamInfo> SessionRegistry::Describe(const std::string& stre
     std::lock_guard<std::mutex> lock(mu_);
     auto it = sessions_.find(stream_id);
     if (it == sessions_.end()) {
-      return absl::NotFoundError(absl::StrCat("stream_id '", stream_id, "': unknown stream"));
+      return absl::NotFoundError(absl::StrCat("stream_id ", storage::QuoteInput(stream_id), ": unknown stream"));
     }
     s = it->second;
     attached = s->attached_;
@@ -541,7 +542,7 @@ absl::StatusOr<v1::StreamInfo> SessionRegistry::Describe(const std::string& stre
 absl::StatusOr<v1::StreamInfo> SessionRegistry::CloseStored(const std::string& stream_id,
                                                             const std::string& caller_site) {
   auto unknown = [&stream_id] {
-    return absl::NotFoundError(absl::StrCat("stream_id '", stream_id, "': unknown stream"));
+    return absl::NotFoundError(absl::StrCat("stream_id ", storage::QuoteInput(stream_id), ": unknown stream"));
   };
   if (store_ == nullptr) return unknown();
   {
@@ -551,14 +552,14 @@ absl::StatusOr<v1::StreamInfo> SessionRegistry::CloseStored(const std::string& s
   absl::StatusOr<storage::StreamInfo> stored = store_->GetStream(stream_id);
   if (absl::IsNotFound(stored.status())) return unknown();
   if (!stored.ok()) {
-    return absl::UnavailableError(absl::StrCat("stream_id '", stream_id,
-                                               "': reading its stored record: ",
+    return absl::UnavailableError(absl::StrCat("stream_id ", storage::QuoteInput(stream_id),
+                                               ": reading its stored record: ",
                                                stored.status().message()));
   }
   if (stored->closed_at_us.has_value()) return unknown();  // closed before: nothing to resume
   if (!caller_site.empty() && caller_site != stored->site) {
     return absl::PermissionDeniedError(
-        absl::StrCat("stream_id '", stream_id, "' belongs to another site"));
+        absl::StrCat("stream_id ", storage::QuoteInput(stream_id), " belongs to another site"));
   }
   absl::StatusOr<storage::Ticket> t;
   {
@@ -573,8 +574,8 @@ absl::StatusOr<v1::StreamInfo> SessionRegistry::CloseStored(const std::string& s
     if (t.ok()) closed_in_store_.insert(stream_id);
   }
   if (!t.ok()) {
-    return absl::UnavailableError(absl::StrCat("stream_id '", stream_id,
-                                               "': storing its close: ", t.status().message()));
+    return absl::UnavailableError(absl::StrCat("stream_id ", storage::QuoteInput(stream_id),
+                                               ": storing its close: ", t.status().message()));
   }
   MOANA_LOG(INFO) << "stream " << stream_id
                   << " closed (CloseStream) while kept in the store for a resume";
@@ -605,7 +606,7 @@ absl::StatusOr<v1::StreamInfo> SessionRegistry::Close(const std::string& stream_
     std::lock_guard<std::mutex> lock(mu_);
     auto it = sessions_.find(stream_id);
     if (it == sessions_.end()) {
-      return absl::NotFoundError(absl::StrCat("stream_id '", stream_id, "': unknown stream"));
+      return absl::NotFoundError(absl::StrCat("stream_id ", storage::QuoteInput(stream_id), ": unknown stream"));
     }
     std::shared_ptr<StreamSession> s = it->second;
     s->close_requested_ = true;

@@ -231,7 +231,7 @@ class SessionRegistry {
 };
 
 // OK when `id` is a stream id, [A-Za-z0-9._:-]{1,128}; else INVALID_ARGUMENT
-// naming `field` and quoting the id.
+// naming `field` and quoting the id (truncated, storage::QuoteInput).
 absl::Status CheckStreamId(const std::string& id, absl::string_view field);
 
 // Parses a calibration's text ("moana-camera v1", PETS Tsai XML or

@@ -8,6 +8,7 @@
 #include "absl/strings/str_cat.h"
 #include "core/common/logging.h"
 #include "server/status_util.h"
+#include "storage/quoted_input.h"
 
 namespace moana::server {
 
@@ -75,7 +76,7 @@ class TrackReactor final : public grpc::ServerBidiReactor<v1::TrackRequest, v1::
     if (!finish_pending_ && session_ != nullptr &&
         service_->registry_->CloseRequested(*session_)) {
       finish_pending_ = grpc::Status(grpc::StatusCode::ABORTED,
-                                     absl::StrCat("stream_id '", session_->id(), "' was closed"));
+                                     absl::StrCat("stream_id ", storage::QuoteInput(session_->id()), " was closed"));
     }
     if (!finish_pending_ && service_->shutting_down()) {
       RequestShutdownFinish(lock);
@@ -457,15 +458,15 @@ grpc::Status TrackerServiceImpl::ShutdownStatus(const StreamSession& session) co
   if (KeepsStreamsOnShutdown()) {
     return grpc::Status(
         grpc::StatusCode::UNAVAILABLE,
-        absl::StrCat("server is shutting down for a restart: stream_id '", session.id(),
-                     "' is kept at frame ", last,
+        absl::StrCat("server is shutting down for a restart: stream_id ", storage::QuoteInput(session.id()),
+                     " is kept at frame ", last,
                      " and can be resumed: open it again with the same stream_id (and the same "
                      "options) once the server is back, and send the frames after ",
                      last));
   }
   return grpc::Status(
       grpc::StatusCode::UNAVAILABLE,
-      absl::StrCat("server is shutting down: stream_id '", session.id(), "' is closed at frame ",
+      absl::StrCat("server is shutting down: stream_id ", storage::QuoteInput(session.id()), " is closed at frame ",
                    last,
                    store_ == nullptr ? " (the server has no database to keep it across a restart)"
                                      : " (close_streams_on_shutdown)",

@@ -24,6 +24,7 @@
 #include "core/common/status_macros.h"
 #include "storage/sqlite_connection.h"
 #include "storage/sqlite_schema.h"
+#include "storage/quoted_input.h"
 
 namespace moana::storage {
 
@@ -119,7 +120,7 @@ std::string EncodeToken(const Cursor& c, uint64_t fingerprint) {
 absl::StatusOr<Cursor> DecodeToken(const std::string& token, uint64_t fingerprint) {
   std::string raw;
   const absl::Status bad = absl::InvalidArgumentError(
-      absl::StrCat("page_token \"", token, "\" is not a token of this store"));
+      absl::StrCat("page_token ", QuoteInput(token), " is not a token of this store"));
   if (!absl::WebSafeBase64Unescape(token, &raw)) return bad;
   std::vector<std::string> parts = absl::StrSplit(raw, ':');
   Cursor c;
@@ -529,8 +530,8 @@ absl::StatusOr<Ticket> SqliteTrackStore::Impl::Enqueue(Op op, size_t weight) {
     return absl::UnavailableError(absl::StrCat(options_.path, ": the track store is closed"));
   }
   if (op.kind != Op::Kind::kOpenStream && !known_streams_.contains(op.stream_id)) {
-    return absl::NotFoundError(absl::StrCat("stream_id \"", op.stream_id,
-                                            "\" is not open in the track store"));
+    return absl::NotFoundError(absl::StrCat("stream_id ", QuoteInput(op.stream_id),
+                                            " is not open in the track store"));
   }
   const int64_t w = static_cast<int64_t>(weight);
   auto has_room = [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
@@ -661,7 +662,7 @@ absl::StatusOr<int64_t> SqliteTrackStore::Impl::DurableFrameIndex(
     absl::string_view stream_id) const {
   absl::MutexLock l(&mu_);
   if (!known_streams_.contains(stream_id)) {
-    return absl::NotFoundError(absl::StrCat("stream_id \"", stream_id, "\" is not known"));
+    return absl::NotFoundError(absl::StrCat("stream_id ", QuoteInput(stream_id), " is not known"));
   }
   auto it = durable_frame_.find(stream_id);
   return it == durable_frame_.end() ? -1 : it->second;
@@ -890,8 +891,8 @@ absl::Status SqliteTrackStore::Impl::ApplyOp(
       // rest of the batch can.
       op_errors->emplace_back(
           op.ticket, absl::FailedPreconditionError(absl::StrCat(
-                         options_.path, ": stream \"", op.stream_id,
-                         "\" was never stored (its OpenStream failed); write dropped")));
+                         options_.path, ": stream ", QuoteInput(op.stream_id),
+                         " was never stored (its OpenStream failed); write dropped")));
       return absl::OkStatus();
     }
     key = it->second;
@@ -1134,8 +1135,8 @@ absl::StatusOr<int64_t> SqliteTrackStore::Impl::LookupKey(Connection* conn,
   s->BindText(1, stream_id);
   MOANA_ASSIGN_OR_RETURN(bool row, s->Step());
   if (!row) {
-    return absl::NotFoundError(absl::StrCat("stream_id \"", stream_id,
-                                            "\" has no stored data (unknown or not committed)"));
+    return absl::NotFoundError(absl::StrCat("stream_id ", QuoteInput(stream_id),
+                                            " has no stored data (unknown or not committed)"));
   }
   return s->ColumnInt64(0);
 }
@@ -1360,7 +1361,7 @@ absl::StatusOr<TrackInfo> SqliteTrackStore::Impl::GetTrack(absl::string_view str
   MOANA_ASSIGN_OR_RETURN(bool row, s->Step());
   if (!row) {
     return absl::NotFoundError(
-        absl::StrCat("stream \"", stream_id, "\" has no track_id ", track_id));
+        absl::StrCat("stream ", QuoteInput(stream_id), " has no track_id ", track_id));
   }
   return ReadTrack(*s, stream_id);
 }
@@ -1440,7 +1441,7 @@ absl::StatusOr<StreamInfo> SqliteTrackStore::Impl::GetStream(absl::string_view s
   s->BindText(1, stream_id);
   MOANA_ASSIGN_OR_RETURN(bool row, s->Step());
   if (!row) {
-    return absl::NotFoundError(absl::StrCat("stream_id \"", stream_id, "\" is not stored"));
+    return absl::NotFoundError(absl::StrCat("stream_id ", QuoteInput(stream_id), " is not stored"));
   }
   return ReadStream(*s);
 }
@@ -1456,7 +1457,7 @@ absl::StatusOr<SnapshotRecord> SqliteTrackStore::Impl::LatestSnapshot(
   s->BindInt64(1, key);
   MOANA_ASSIGN_OR_RETURN(bool row, s->Step());
   if (!row) {
-    return absl::NotFoundError(absl::StrCat("stream \"", stream_id, "\" has no snapshot"));
+    return absl::NotFoundError(absl::StrCat("stream ", QuoteInput(stream_id), " has no snapshot"));
   }
   SnapshotRecord r;
   r.last_frame_index = s->ColumnInt64(0);

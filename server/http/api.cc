@@ -16,6 +16,7 @@
 #include "nlohmann/json.hpp"
 #include "server/http/embedded_files.h"
 #include "server/http/track_math.h"
+#include "storage/quoted_input.h"
 
 namespace moana::http {
 namespace {
@@ -79,7 +80,7 @@ const std::string* Param(const ApiRequest& r, const std::string& name) {
 }
 
 absl::Status BadParam(const std::string& name, const std::string& value, const std::string& why) {
-  return absl::InvalidArgumentError(absl::StrCat(name, "='", value, "': ", why));
+  return absl::InvalidArgumentError(absl::StrCat(name, "=", storage::QuoteInput(value), ": ", why));
 }
 
 // Unix seconds (with a fraction) or RFC 3339, as microseconds.
@@ -159,8 +160,8 @@ absl::StatusOr<Window> WindowParams(const ApiRequest& r) {
   if (start->has_value()) w.start_us = **start;
   if (end->has_value()) w.end_us = **end;
   if (w.start_us > w.end_us) {
-    return absl::InvalidArgumentError(absl::StrCat("end='", *Param(r, "end"),
-                                                   "': must not be before start"));
+    return absl::InvalidArgumentError(absl::StrCat("end=", storage::QuoteInput(*Param(r, "end")),
+                                                   ": must not be before start"));
   }
   return w;
 }
@@ -327,7 +328,7 @@ absl::StatusOr<std::vector<std::string>> FieldsParam(const ApiRequest& r) {
     const std::string name(f);
     if (std::find(PointFields().begin(), PointFields().end(), name) == PointFields().end()) {
       return BadParam("fields", *v,
-                      absl::StrCat("unknown field '", name, "' (known: ",
+                      absl::StrCat("unknown field ", storage::QuoteInput(name), " (known: ",
                                    absl::StrJoin(PointFields(), ","), ")"));
     }
     out.push_back(name);
@@ -403,10 +404,10 @@ class StoreReader {
   absl::StatusOr<storage::StreamInfo> OneStream(const std::string& id) {
     absl::StatusOr<storage::StreamInfo> s = store_->GetStream(id);
     if (!s.ok() && s.status().code() == absl::StatusCode::kNotFound) {
-      return absl::NotFoundError(absl::StrCat("stream '", id, "': no such stream"));
+      return absl::NotFoundError(absl::StrCat("stream ", storage::QuoteInput(id), ": no such stream"));
     }
     if (s.ok() && !request_.site_scope.empty() && s->site != request_.site_scope) {
-      return absl::NotFoundError(absl::StrCat("stream '", id, "': no such stream"));
+      return absl::NotFoundError(absl::StrCat("stream ", storage::QuoteInput(id), ": no such stream"));
     }
     return s;
   }
@@ -544,7 +545,7 @@ absl::StatusOr<std::pair<std::string, int64_t>> ParseTrackId(const ApiRequest& r
   int64_t track = 0;
   if (stream.empty() || !absl::SimpleAtoi(track_text, &track) || track <= 0) {
     return absl::InvalidArgumentError(absl::StrCat(
-        "id '", id, "': must be <stream>:<track id> (or a track id with stream=)"));
+        "id ", storage::QuoteInput(id), ": must be <stream>:<track id> (or a track id with stream=)"));
   }
   return std::make_pair(stream, track);
 }
@@ -615,7 +616,7 @@ ApiResponse Api::Handle(ApiRequest request) const {
       return Error(500, absl::StrCat("internal error: ", e.what()));
     }
   }
-  return Error(404, absl::StrCat("path '", request.path, "': no such endpoint (see /api/v1/openapi.json)"));
+  return Error(404, absl::StrCat("path ", storage::QuoteInput(request.path), ": no such endpoint (see /api/v1/openapi.json)"));
 }
 
 ApiResponse Api::Health(const ApiRequest& r) const {
@@ -763,7 +764,7 @@ ApiResponse Api::Track(const ApiRequest& r) const {
   if (!stream.ok()) return Error(stream.status());
   absl::StatusOr<storage::TrackInfo> info = store_->GetTrack(id->first, id->second);
   if (!info.ok() && info.status().code() == absl::StatusCode::kNotFound) {
-    return Error(404, absl::StrCat("track '", r.matches[0], "': no such track"));
+    return Error(404, absl::StrCat("track ", storage::QuoteInput(r.matches[0]), ": no such track"));
   }
   if (!info.ok()) return Error(info.status());
   absl::StatusOr<std::vector<storage::PointRecord>> points =
@@ -813,7 +814,7 @@ ApiResponse Api::TrackPoints(const ApiRequest& r) const {
   absl::StatusOr<std::vector<storage::PointRecord>> points =
       store_->GetTrackPoints(id->first, id->second);
   if (!points.ok() && points.status().code() == absl::StatusCode::kNotFound) {
-    return Error(404, absl::StrCat("track '", r.matches[0], "': no such track"));
+    return Error(404, absl::StrCat("track ", storage::QuoteInput(r.matches[0]), ": no such track"));
   }
   if (!points.ok()) return Error(points.status());
   for (storage::PointRecord& p : *points) ToViewSpace(HasGround(*stream), &p);

@@ -15,6 +15,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "server/http/embedded_files.h"
+#include "storage/quoted_input.h"
 
 namespace moana::http {
 namespace {
@@ -218,14 +219,14 @@ class HttpServer::Impl {
   void ServeStatic(const httplib::Request& req, httplib::Response& res) {
     const std::string path = StaticPath(req.path);
     if (path.find("..") != std::string::npos) {
-      SendJsonError(res, 400, absl::StrCat("path '", req.path, "': may not contain '..'"));
+      SendJsonError(res, 400, absl::StrCat("path ", storage::QuoteInput(req.path), ": may not contain '..'"));
       return;
     }
     std::string body, etag, type;
     if (!options_.web_root.empty()) {
       std::ifstream in(options_.web_root + path, std::ios::binary);
       if (!in) {
-        SendJsonError(res, 404, absl::StrCat("path '", req.path, "': no such file"));
+        SendJsonError(res, 404, absl::StrCat("path ", storage::QuoteInput(req.path), ": no such file"));
         return;
       }
       std::ostringstream ss;
@@ -239,7 +240,7 @@ class HttpServer::Impl {
         if (path == f.path) file = &f;
       }
       if (file == nullptr) {
-        SendJsonError(res, 404, absl::StrCat("path '", req.path, "': no such file"));
+        SendJsonError(res, 404, absl::StrCat("path ", storage::QuoteInput(req.path), ": no such file"));
         return;
       }
       etag = file->etag;

@@ -294,5 +294,43 @@ TEST_F(RpcErrorsTest, EveryRpcAnswersItsDocumentedBadInputsWithItsCodeNamingTheF
   EXPECT_OK(live->Finish());
 }
 
+// An error quotes client input cut to 64 bytes with its length: a 9000-byte
+// stream id or page token echoed whole would make a trailer over gRPC's 8 KB
+// metadata limit, and the caller would see RESOURCE_EXHAUSTED instead.
+TEST_F(RpcErrorsTest, AnInputOfManyKilobytesIsQuotedCutWithItsLength) {
+  server::ServerOptions options = TestOptions();
+  options.tokens = {{"token-a", "site-a"}};
+  ASSERT_OK_AND_ASSIGN(std::unique_ptr<server::MoanaServer> s, StartWithDb(options));
+  ASSERT_OK_AND_ASSIGN(auto a, Connect(*s, "token-a"));
+  client::ReplayOptions replay;
+  replay.stream_id = "stored-a";
+  replay.send_images = false;
+  ASSERT_OK(client::ReplaySequence(*a, seq_, replay).status());
+  WaitUntilClosedInStore(*s, "stored-a");
+
+  const std::string big(9000, 'x');
+  const auto quoted = [](const std::string& field, absl::StatusCode code) {
+    return StatusIs(code, ::testing::AllOf(HasSubstr(field), HasSubstr("...' (9000 bytes)"),
+                                           ::testing::Not(HasSubstr(std::string(65, 'x')))));
+  };
+  const absl::StatusCode kInvalid = absl::StatusCode::kInvalidArgument;
+  EXPECT_THAT(a->DescribeStream(big), quoted("stream_id", kInvalid));
+  EXPECT_THAT(a->CloseStream(big), quoted("stream_id", kInvalid));
+  EXPECT_THAT(a->QueryTrajectories(Query(big)), quoted("stream_id", kInvalid));
+  EXPECT_THAT(a->GetTrack(big, 1), quoted("stream_id", kInvalid));
+  EXPECT_THAT(a->TracksActiveAt(big, 0), quoted("stream_id", kInvalid));
+  EXPECT_THAT(a->GetGallery(big, 1), quoted("stream_id", kInvalid));
+  v1::QueryTrajectoriesRequest q = Query("stored-a");
+  q.set_page_token(big);
+  EXPECT_THAT(a->QueryTrajectories(q), quoted("page_token", kInvalid));
+  EXPECT_THAT(a->OpenStream(MakeOpen(big)), quoted("open.stream_id", kInvalid));
+  v1::OpenStream open = MakeOpen("new-a");
+  open.set_site(big);
+  EXPECT_THAT(a->OpenStream(open), quoted("open.site", absl::StatusCode::kPermissionDenied));
+  // Bytes that are not text are escaped.
+  EXPECT_THAT(a->DescribeStream(std::string("a\nb\0c", 5)),
+              StatusIs(kInvalid, HasSubstr("'a\\nb\\x00")));
+}
+
 }  // namespace
 }  // namespace moana::testing
