@@ -11,6 +11,7 @@
 #include "server/convert.h"
 #include "server/status_util.h"
 #include "server/tracker_service.h"
+#include "storage/polygon.h"
 #include "storage/quoted_input.h"
 
 namespace moana::server {
@@ -215,17 +216,16 @@ absl::Status TrackerServiceImpl::DoQueryTrajectories(const v1::QueryTrajectories
     }
     q.rect = storage::GroundRect{g.min_x_m(), g.min_y_m(), g.max_x_m(), g.max_y_m()};
   }
-  if (r.polygon_size() > 0 && r.polygon_size() < 3) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("polygon: has ", r.polygon_size(), " vertices (at least 3, or none)"));
+  // Bounded before it is copied; then simple, or the point-in-polygon
+  // filter's answer means nothing.
+  if (r.polygon_size() > static_cast<int>(storage::kMaxPolygonVertices)) {
+    return absl::InvalidArgumentError(absl::StrCat("polygon: has ", r.polygon_size(),
+                                                   " vertices (3 to ",
+                                                   storage::kMaxPolygonVertices, ", or none)"));
   }
-  for (int i = 0; i < r.polygon_size(); ++i) {
-    const v1::GroundVertex& v = r.polygon(i);
-    if (!std::isfinite(v.x_m()) || !std::isfinite(v.y_m())) {
-      return absl::InvalidArgumentError(absl::StrCat("polygon[", i, "]: must be finite"));
-    }
-    q.polygon.push_back({v.x_m(), v.y_m()});
-  }
+  for (const v1::GroundVertex& v : r.polygon()) q.polygon.push_back({v.x_m(), v.y_m()});
+  absl::Status polygon = storage::CheckSimplePolygon(q.polygon, "polygon");
+  if (!polygon.ok()) return polygon;
   if (r.has_track_id()) {
     absl::Status st = CheckTrackId(r.track_id());
     if (!st.ok()) return st;

@@ -22,6 +22,7 @@
 #include "absl/synchronization/mutex.h"
 #include "core/common/logging.h"
 #include "core/common/status_macros.h"
+#include "storage/polygon.h"
 #include "storage/sqlite_connection.h"
 #include "storage/sqlite_schema.h"
 #include "storage/quoted_input.h"
@@ -1173,10 +1174,7 @@ absl::StatusOr<PointPage> SqliteTrackStore::Impl::QueryPoints(const PointQuery& 
     region = true;
   }
   if (!q.polygon.empty()) {
-    if (q.polygon.size() < 3) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("polygon has ", q.polygon.size(), " vertices (at least 3)"));
-    }
+    MOANA_RETURN_IF_ERROR(CheckSimplePolygon(q.polygon, "polygon"));
     double px0 = HUGE_VAL, py0 = HUGE_VAL, px1 = -HUGE_VAL, py1 = -HUGE_VAL;
     for (size_t i = 0; i < q.polygon.size(); ++i) {
       const GroundVertex& v = q.polygon[i];

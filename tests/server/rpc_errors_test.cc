@@ -332,5 +332,58 @@ TEST_F(RpcErrorsTest, AnInputOfManyKilobytesIsQuotedCutWithItsLength) {
               StatusIs(kInvalid, HasSubstr("'a\\nb\\x00")));
 }
 
+// Region queries take a simple polygon: crossing edges, zero area, repeated
+// vertices and too many vertices are refused naming polygon.
+TEST_F(RpcErrorsTest, APolygonThatIsNotSimpleIsRefusedNamingTheField) {
+  ASSERT_OK_AND_ASSIGN(std::unique_ptr<server::MoanaServer> s, StartWithDb());
+  ASSERT_OK_AND_ASSIGN(auto c, Connect(*s, ""));
+  client::ReplayOptions replay;
+  replay.stream_id = "ground";
+  replay.send_images = false;
+  ASSERT_OK_AND_ASSIGN(client::ReplayResult r, client::ReplaySequence(*c, seq_, replay));
+  ASSERT_TRUE(r.has_camera);
+  WaitUntilClosedInStore(*s, "ground");
+
+  auto with = [](std::vector<std::pair<double, double>> vertices) {
+    v1::QueryTrajectoriesRequest q = Query("ground");
+    for (const auto& [x, y] : vertices) {
+      v1::GroundVertex* v = q.add_polygon();
+      v->set_x_m(x);
+      v->set_y_m(y);
+    }
+    return q;
+  };
+  struct Case {
+    std::string what;
+    v1::QueryTrajectoriesRequest query;
+    std::string names;
+  };
+  std::vector<std::pair<double, double>> many;
+  for (int i = 0; i < 1001; ++i) {
+    many.push_back({100 * std::cos(2 * M_PI * i / 1001), 100 * std::sin(2 * M_PI * i / 1001)});
+  }
+  const std::vector<Case> bad = {
+      {"a bow tie", with({{-100, -100}, {100, 100}, {100, -100}, {-100, 100}}), "cross"},
+      {"collinear vertices", with({{0, 0}, {1, 1}, {2, 2}}), "zero area"},
+      {"a repeated vertex", with({{0, 0}, {0, 0}, {10, 0}, {0, 10}}), "repeats"},
+      {"an edge folding back", with({{0, 0}, {10, 0}, {5, 0}, {5, 10}}), "not a simple polygon"},
+      {"a vertex touching an edge",
+       with({{0, 0}, {10, 0}, {10, 10}, {5, 0}, {0, 10}}), "not a simple polygon"},
+      {"1001 vertices", with(many), "1001 vertices"},
+  };
+  for (const Case& k : bad) {
+    EXPECT_THAT(c->QueryTrajectories(k.query),
+                StatusIs(absl::StatusCode::kInvalidArgument,
+                         ::testing::AllOf(HasSubstr("polygon"), HasSubstr(k.names))))
+        << k.what;
+  }
+  // A simple polygon, either winding, concave or not, of up to 1000 vertices.
+  many.pop_back();
+  EXPECT_OK(c->QueryTrajectories(with(many)).status());
+  EXPECT_OK(c->QueryTrajectories(with({{-1e3, -1e3}, {1e3, -1e3}, {1e3, 1e3}, {-1e3, 1e3}})).status());
+  EXPECT_OK(c->QueryTrajectories(with({{-1e3, 1e3}, {1e3, 1e3}, {0, 0}, {1e3, -1e3}, {-1e3, -1e3}}))
+                .status());
+}
+
 }  // namespace
 }  // namespace moana::testing
