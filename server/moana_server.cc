@@ -193,8 +193,11 @@ MoanaServer::~MoanaServer() { Shutdown(); }
 int MoanaServer::metrics_port() const { return http_ ? http_->port() : -1; }
 
 void MoanaServer::ReapLoop() {
+  // A quarter of the shortest delay the reaper acts on.
+  double shortest_s = options_.idle_timeout_s;
+  if (options_.detached_release_s > 0) shortest_s = std::min(shortest_s, options_.detached_release_s);
   const auto period = std::chrono::duration_cast<std::chrono::milliseconds>(
-      std::chrono::duration<double>(std::clamp(options_.idle_timeout_s / 4, 0.02, 1.0)));
+      std::chrono::duration<double>(std::clamp(shortest_s / 4, 0.02, 1.0)));
   std::unique_lock<std::mutex> lock(mu_);
   while (!stopping_) {
     cv_.wait_for(lock, period);

@@ -4,6 +4,7 @@
 //                [--token [SITE:]TOKEN]... [--tls-cert F --tls-key F [--tls-client-ca F]
 //                [--require-client-cert]] [--max-streams N] [--max-frame-bytes N]
 //                [--max-detections N] [--idle-timeout S] [--workers N]
+//                [--max-streams-per-site N] [--detached-release-s S]
 //                [--shutdown-deadline S] [--stream-window-bytes N]
 //                [--metrics-port P] [--metrics-address A]
 //                [--db PATH] [--snapshot-every N] [--close-streams-on-shutdown]
@@ -39,6 +40,10 @@ void Usage() {
                "  --max-streams N (64) --max-frame-bytes N (8 MiB) --max-detections N (1000)\n"
                "  --max-frame-pixels N (33554432: width x height a frame may declare)\n"
                "  --idle-timeout S (300) --workers N (cores) --shutdown-deadline S (5)\n"
+               "  --max-streams-per-site N (0: no limit but --max-streams): sessions one\n"
+               "                         site may hold, so that it cannot take the others'\n"
+               "  --detached-release-s S (30; 0: never) with --db: a stream detached this long\n"
+               "                         leaves memory (and the limits); reopening restores it\n"
                "  --stream-window-bytes N (1 MiB): flow-control window per call, what a\n"
                "                         client not reading its replies can make us buffer\n"
                "  --metrics-port P (-1: off) --metrics-address A (127.0.0.1)\n"
@@ -89,6 +94,10 @@ absl::Status ApplyFlags(moana::common::Args& args, ServerOptions* o) {
   MOANA_ASSIGN_OR_RETURN(v, args.GetInt("max-detections", o->max_detections));
   o->max_detections = static_cast<int>(v);
   MOANA_ASSIGN_OR_RETURN(o->idle_timeout_s, args.GetDouble("idle-timeout", o->idle_timeout_s));
+  MOANA_ASSIGN_OR_RETURN(v, args.GetInt("max-streams-per-site", o->max_streams_per_site));
+  o->max_streams_per_site = static_cast<int>(std::clamp<int64_t>(v, INT32_MIN, INT32_MAX));
+  MOANA_ASSIGN_OR_RETURN(o->detached_release_s,
+                         args.GetDouble("detached-release-s", o->detached_release_s));
   MOANA_ASSIGN_OR_RETURN(v, args.GetInt("workers", o->worker_threads));
   o->worker_threads = static_cast<int>(v);
   MOANA_ASSIGN_OR_RETURN(o->shutdown_deadline_s,

@@ -51,6 +51,14 @@ absl::Status ServerOptions::Validate() const {
   if (max_detections < 1) {
     return FieldError("max_detections", absl::StrCat(max_detections, ": must be >= 1"));
   }
+  if (max_streams_per_site < 0) {
+    return FieldError("max_streams_per_site",
+                      absl::StrCat(max_streams_per_site, ": must be >= 0 (0: no limit)"));
+  }
+  if (!(detached_release_s >= 0)) {
+    return FieldError("detached_release_s",
+                      absl::StrCat(detached_release_s, ": must be >= 0 (0: never)"));
+  }
   if (!(idle_timeout_s > 0)) {
     return FieldError("idle_timeout_s", absl::StrCat(idle_timeout_s, ": must be > 0"));
   }
@@ -156,6 +164,12 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& source_
     } else if (key == "max_streams") {
       if (!get_int(&i)) return bad("an integer");
       o->max_streams = static_cast<int>(i);
+    } else if (key == "max_streams_per_site") {
+      if (!get_int(&i)) return bad("an integer");
+      o->max_streams_per_site = static_cast<int>(std::clamp<int64_t>(i, INT32_MIN, INT32_MAX));
+    } else if (key == "detached_release_s") {
+      if (!absl::SimpleAtod(value, &d)) return bad("a number");
+      o->detached_release_s = d;
     } else if (key == "max_frame_bytes") {
       if (!get_int(&i)) return bad("an integer");
       o->max_frame_bytes = i;

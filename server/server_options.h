@@ -9,6 +9,9 @@
 //   tls_require_client_cert = true
 //   max_streams = 64   max_frame_bytes = 8388608   max_detections = 1000
 //   idle_timeout_s = 300   worker_threads = 2   shutdown_deadline_s = 5
+//   max_streams_per_site = 16     (sessions one site may hold; 0: no limit)
+//   detached_release_s = 30       (with a database: a detached session is
+//                                  released from memory after this; 0: never)
 //   stream_window_bytes = 1048576  (flow-control window per call)
 //   metrics_address = 127.0.0.1   metrics_port = 9464   (-1: off)
 //   db_path = /var/lib/moana/lobby.db   (trajectory database; absent: none)
@@ -57,6 +60,12 @@ struct ServerOptions {
 
   // Limits.
   int max_streams = 64;                     // live sessions; RESOURCE_EXHAUSTED beyond
+  // Live sessions of one site (attached or detached, counted by the site
+  // they belong to); RESOURCE_EXHAUSTED beyond, naming the site. So that one
+  // site opening streams without end (or hanging up and reopening under new
+  // ids) cannot take every one of max_streams from the others. 0: no limit
+  // but max_streams (a server of one site).
+  int max_streams_per_site = 0;
   int64_t max_frame_bytes = 8 << 20;        // encoded image bytes per frame
   int max_detections = 1000;                // detections per frame
   // Pixels (width x height) a frame's image header may declare; checked
@@ -65,6 +74,14 @@ struct ServerOptions {
   // open.image_width x open.image_height.
   int64_t max_frame_pixels = int64_t{32} << 20;
   double idle_timeout_s = 300;              // an unattached session is closed after this
+  // With a database: a session detached for this long is released from
+  // memory (and from max_streams and max_streams_per_site) after a final
+  // snapshot at its last frame is committed. It stays open in the store:
+  // opening it again restores it there, exactly as an in-memory resume
+  // would continue; after idle_timeout_s it is closed in the store. Without
+  // a database this does nothing (the session is the only copy). 0: keep
+  // detached sessions in memory for the whole idle timeout.
+  double detached_release_s = 30;
   int worker_threads = 0;                   // tracking threads; 0 = hardware concurrency
   double shutdown_deadline_s = 5;           // graceful shutdown gives streams this long
   // HTTP/2 flow-control window of each call's incoming data, fixed (gRPC's

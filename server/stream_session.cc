@@ -404,14 +404,17 @@ absl::StatusOr<SessionRegistry::Attached> SessionRegistry::OpenAndAttach(
     return Attached{s, true};
   };
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    std::unique_lock<std::mutex> lock(mu_);
     if (shutting_down_) return absl::UnavailableError("server is shutting down");
+    // A session being released is restored from the store once it is there.
+    released_cv_.wait(lock, [&] {
+      auto r = sessions_.find(open.stream_id());
+      return r == sessions_.end() || !r->second->releasing_;
+    });
     auto it = sessions_.find(open.stream_id());
     if (it != sessions_.end()) return resume(it->second);
-    if (static_cast<int>(sessions_.size()) >= options_.max_streams) {
-      return absl::ResourceExhaustedError(
-          absl::StrCat("max_streams ", options_.max_streams, " streams are open"));
-    }
+    absl::Status room = CheckRoomLocked(site);
+    if (!room.ok()) return room;
   }
   // A new session: validate and build it outside the lock.
   if (!(open.frame_rate_hz() > 0) || !std::isfinite(open.frame_rate_hz())) {
@@ -472,16 +475,21 @@ absl::StatusOr<SessionRegistry::Attached> SessionRegistry::OpenAndAttach(
   // The stored snapshot already covers everything up to it.
   session->last_snapshot_frame_ = restored_frame;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    std::unique_lock<std::mutex> lock(mu_);
     if (shutting_down_) return absl::UnavailableError("server is shutting down");
     auto it = sessions_.find(open.stream_id());
-    if (it != sessions_.end()) return resume(it->second);  // lost a race: resume theirs
-    if (static_cast<int>(sessions_.size()) >= options_.max_streams) {
-      return absl::ResourceExhaustedError(
-          absl::StrCat("max_streams ", options_.max_streams, " streams are open"));
+    if (it != sessions_.end() && it->second->releasing_) {
+      // Lost a race with a release: what was built above may predate the
+      // release's snapshot. Start again once it is stored.
+      lock.unlock();
+      return OpenAndAttach(open, caller_site);
     }
+    if (it != sessions_.end()) return resume(it->second);  // lost a race: resume theirs
+    absl::Status room = CheckRoomLocked(site);
+    if (!room.ok()) return room;
     session->attached_ = true;
     sessions_[record.stream_id] = session;
+    released_.erase(record.stream_id);
     // Its OnStreamOpened re-opens it in the store, after any queued close.
     closed_in_store_.erase(record.stream_id);
   }
@@ -569,6 +577,7 @@ absl::StatusOr<v1::StreamInfo> SessionRegistry::CloseStored(const std::string& s
     std::lock_guard<std::mutex> lock(mu_);
     if (sessions_.count(stream_id) > 0) return absl::AbortedError("a session appeared");
     t = store_->CloseStream(stream_id, NowUnixMicros());
+    released_.erase(stream_id);
     // The store's reads see the close only once it is committed; until then
     // a re-open must still start fresh.
     if (t.ok()) closed_in_store_.insert(stream_id);
@@ -603,10 +612,19 @@ absl::StatusOr<v1::StreamInfo> SessionRegistry::Close(const std::string& stream_
   if (!info.ok()) return info;
   std::shared_ptr<StreamSession> to_close;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    std::unique_lock<std::mutex> lock(mu_);
     auto it = sessions_.find(stream_id);
     if (it == sessions_.end()) {
       return absl::NotFoundError(absl::StrCat("stream_id ", storage::QuoteInput(stream_id), ": unknown stream"));
+    }
+    if (it->second->releasing_) {
+      // The reaper is storing it: once it is released, close it in the store.
+      released_cv_.wait(lock, [&] {
+        auto r = sessions_.find(stream_id);
+        return r == sessions_.end() || !r->second->releasing_;
+      });
+      lock.unlock();
+      return Close(stream_id, caller_site);
     }
     std::shared_ptr<StreamSession> s = it->second;
     s->close_requested_ = true;
@@ -638,25 +656,117 @@ std::vector<v1::StreamInfo> SessionRegistry::List(const std::string& caller_site
 }
 
 int SessionRegistry::CloseIdle() {
-  std::vector<std::shared_ptr<StreamSession>> idle;
+  std::vector<std::shared_ptr<StreamSession>> idle, to_release;
   const auto now = Clock::now();
   const auto timeout = std::chrono::duration_cast<Clock::duration>(
       std::chrono::duration<double>(options_.idle_timeout_s));
+  // Only with a store: without one the session is the stream's only copy.
+  const bool release = store_ != nullptr && options_.detached_release_s > 0;
+  const auto release_after = std::chrono::duration_cast<Clock::duration>(
+      std::chrono::duration<double>(options_.detached_release_s));
   {
     std::lock_guard<std::mutex> lock(mu_);
     for (auto it = sessions_.begin(); it != sessions_.end();) {
       StreamSession& s = *it->second;
-      if (!s.attached_ && !s.closed_ && now - s.detached_at_ >= timeout) {
+      const bool detached = !s.attached_ && !s.closed_ && !s.releasing_;
+      if (detached && now - s.detached_at_ >= timeout) {
         s.closed_ = true;
         idle.push_back(it->second);
         it = sessions_.erase(it);
-      } else {
-        ++it;
+        continue;
       }
+      if (release && detached && !s.close_requested_ && now - s.detached_at_ >= release_after) {
+        s.releasing_ = true;
+        to_release.push_back(it->second);
+      }
+      ++it;
     }
   }
   for (const auto& s : idle) CloseNow(s, "idle timeout");
-  return static_cast<int>(idle.size());
+  for (const auto& s : to_release) Release(s);
+  int closed = static_cast<int>(idle.size());
+  if (store_ != nullptr) closed += CloseReleasedIdle(now - timeout);
+  return closed;
+}
+
+void SessionRegistry::Release(const std::shared_ptr<StreamSession>& session) {
+  int64_t last = 0, snapshot_frame = 0;
+  {
+    std::lock_guard<std::mutex> lock(session->stats_mu_);
+    last = session->last_frame_index_;
+    snapshot_frame = session->last_snapshot_frame_;
+  }
+  // As KeepAllForResume: a snapshot at the last frame unless the stored one
+  // is there (a stream with no frame tracked restores as a fresh one).
+  if (last > snapshot_frame) {
+    int64_t frame = 0;
+    std::string blob = session->Snapshot(&frame);
+    sink_->OnSnapshot(session->id(), frame, std::move(blob));
+  }
+  // Committed before the session leaves memory, so that a re-open restores
+  // exactly this state.
+  const absl::Status flushed = sink_->Flush();
+  if (!flushed.ok()) {
+    MOANA_LOG(WARNING) << "stream " << session->id()
+                       << " kept in memory: its snapshot could not be stored: "
+                       << flushed.message();
+  }
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    session->releasing_ = false;
+    if (flushed.ok()) {
+      sessions_.erase(session->id());
+      released_[session->id()] = session->detached_at_;
+    }
+  }
+  released_cv_.notify_all();
+  if (flushed.ok()) {
+    MOANA_LOG(INFO) << "stream " << session->id() << " released from memory at frame " << last
+                    << " (detached for detached_release_s; it resumes from the store)";
+  }
+}
+
+int SessionRegistry::CloseReleasedIdle(Clock::time_point cutoff) {
+  int closed = 0;
+  std::lock_guard<std::mutex> lock(mu_);
+  for (auto it = released_.begin(); it != released_.end();) {
+    if (sessions_.count(it->first) > 0) {  // re-opened meanwhile
+      it = released_.erase(it);
+      continue;
+    }
+    if (it->second > cutoff) {
+      ++it;
+      continue;
+    }
+    // Under the lock (the store only queues), as in CloseStored.
+    absl::StatusOr<storage::Ticket> t = store_->CloseStream(it->first, NowUnixMicros());
+    if (t.ok()) {
+      closed_in_store_.insert(it->first);
+      MOANA_LOG(INFO) << "stream " << it->first << " closed in the store (idle timeout, released)";
+      ++closed;
+    } else {
+      MOANA_LOG(WARNING) << "stream " << it->first << ": storing its idle close: " << t.status().message();
+    }
+    it = released_.erase(it);
+  }
+  return closed;
+}
+
+absl::Status SessionRegistry::CheckRoomLocked(const std::string& site) const {
+  if (static_cast<int>(sessions_.size()) >= options_.max_streams) {
+    return absl::ResourceExhaustedError(
+        absl::StrCat("max_streams ", options_.max_streams, " streams are open"));
+  }
+  if (options_.max_streams_per_site > 0) {
+    int of_site = 0;
+    for (const auto& [id, s] : sessions_) of_site += s->site() == site ? 1 : 0;
+    if (of_site >= options_.max_streams_per_site) {
+      return absl::ResourceExhaustedError(
+          absl::StrCat("max_streams_per_site ", options_.max_streams_per_site, " streams of site ",
+                       storage::QuoteInput(site), " are open"));
+    }
+  }
+  return absl::OkStatus();
 }
 
 void SessionRegistry::SetShuttingDown() {
@@ -681,6 +791,8 @@ void SessionRegistry::CloseAllDetached(const std::string& reason) {
     }
   }
   for (const auto& s : all) CloseNow(s, reason);
+  // Released streams are open only in the store: closed there too.
+  if (store_ != nullptr) CloseReleasedIdle(Clock::time_point::max());
 }
 
 int SessionRegistry::KeepAllForResume() {

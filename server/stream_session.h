@@ -35,6 +35,7 @@
 #define MOANA_SERVER_STREAM_SESSION_H_
 
 #include <chrono>
+#include <condition_variable>
 #include <cstdint>
 #include <functional>
 #include <map>
@@ -118,6 +119,7 @@ class StreamSession {
 
   // Guarded by the registry's mutex.
   bool attached_ = false;
+  bool releasing_ = false;  // the reaper is storing it to drop it from memory
   bool close_requested_ = false;
   bool closed_ = false;
   std::string close_reason_;
@@ -146,7 +148,8 @@ class SessionRegistry {
   //   PERMISSION_DENIED open.site is not the caller's, or the stream is
   //                     another site's;
   //   ABORTED           the stream is attached to another Track call;
-  //   RESOURCE_EXHAUSTED max_streams sessions are alive;
+  //   RESOURCE_EXHAUSTED max_streams sessions are alive, or
+  //                     max_streams_per_site of the stream's site;
   //   UNAVAILABLE       the server is shutting down, or the store cannot
   //                     be read;
   //   FAILED_PRECONDITION a stored stream to restore was opened with other
@@ -179,7 +182,10 @@ class SessionRegistry {
   std::vector<v1::StreamInfo> List(const std::string& caller_site) const;
 
   // Closes sessions detached for longer than the idle timeout; returns how
-  // many. Blocking (sink); call from a background thread.
+  // many. With a store, first releases those detached for longer than
+  // options.detached_release_s (Release), and closes in the store the
+  // released ones idle for longer than the idle timeout. Blocking (sink);
+  // call from a background thread.
   int CloseIdle();
   // Refuses new sessions from now on (UNAVAILABLE).
   void SetShuttingDown();
@@ -203,6 +209,16 @@ class SessionRegistry {
   // Finishes the tracker and reports the close to the sink. The session is
   // already out of the map.
   void CloseNow(const std::shared_ptr<StreamSession>& session, const std::string& reason);
+  // Drops a detached session (marked releasing_) from memory once a
+  // snapshot at its last frame is committed; it stays open in the store. A
+  // concurrent open of its id waits for this (released_cv_) and then
+  // restores it. Blocking (sink flush).
+  void Release(const std::shared_ptr<StreamSession>& session);
+  // Closes in the store the released streams detached since before `cutoff`.
+  int CloseReleasedIdle(Clock::time_point cutoff);
+  // RESOURCE_EXHAUSTED when a new session of `site` would pass max_streams or
+  // max_streams_per_site. Under mu_.
+  absl::Status CheckRoomLocked(const std::string& site) const;
 
   // Close() of a stream not in memory: closes it in the store when it is
   // stored open (NOT_FOUND when not; ABORTED when a session for it appeared
@@ -227,6 +243,10 @@ class SessionRegistry {
   // Streams CloseStored closed in the store and no session has re-opened
   // since: a restore treats them as closed whatever the store says yet.
   std::set<std::string> closed_in_store_;
+  // Released streams (open in the store, not in memory): when they were
+  // detached, for the idle timeout.
+  std::map<std::string, Clock::time_point> released_;
+  std::condition_variable released_cv_;  // a release has finished
   bool shutting_down_ = false;
 };
 

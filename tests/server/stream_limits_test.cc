@@ -1,0 +1,184 @@
+// What one client can hold of the server, in process on 127.0.0.1:0: a
+// site's streams are capped by max_streams_per_site, so it cannot take every
+// one of max_streams; with a database a detached stream is released from
+// memory after detached_release_s and resumes exactly where it was.
+//
+// Counts and events, not times: the waits below poll for an event with a
+// generous bound, and what is checked is the event and its effects.
+#include <chrono>
+#include <filesystem>
+#include <functional>
+#include <thread>
+
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "tests/server/server_test_util.h"
+#include "tests/testing/status_matchers.h"
+
+namespace moana::testing {
+namespace {
+
+using ::testing::HasSubstr;
+
+class StreamLimitsTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    absl::StatusOr<core::Sequence> seq = LoadCiSequence();
+    ASSERT_TRUE(seq.ok()) << seq.status();
+    seq_ = *std::move(seq);
+    db_path_ = absl::StrCat(TestDir("stream_limits"), "/",
+                            ::testing::UnitTest::GetInstance()->current_test_info()->name(), ".db");
+    for (const char* suffix : {"", "-wal", "-shm"}) {
+      std::filesystem::remove(absl::StrCat(db_path_, suffix));
+    }
+  }
+
+  static absl::StatusOr<std::unique_ptr<client::TrackerClient>> Connect(
+      const server::MoanaServer& s, const std::string& token = "") {
+    client::ClientOptions options;
+    options.address = absl::StrCat("127.0.0.1:", s.port());
+    options.token = token;
+    return client::TrackerClient::Connect(options);
+  }
+
+  // Frame `f` (any f >= 1): the sequence's frame ((f - 1) mod length) + 1,
+  // with increasing index and timestamp.
+  v1::Frame MakeFrame(int f, bool with_image = true) const {
+    const int src = (f - 1) % seq_.info.seq_length + 1;
+    v1::Frame frame;
+    frame.set_frame_index(f);
+    frame.set_timestamp_us(static_cast<int64_t>((f - 1) * 1e6 / seq_.info.frame_rate + 0.5));
+    for (const core::MotRow& r : seq_.detections) {
+      if (r.frame != src) continue;
+      v1::Detection* d = frame.add_detections();
+      d->mutable_box()->set_left(r.box.left);
+      d->mutable_box()->set_top(r.box.top);
+      d->mutable_box()->set_width(r.box.width);
+      d->mutable_box()->set_height(r.box.height);
+      d->set_score(r.conf);
+    }
+    if (with_image) frame.set_image(ReadAll(core::FramePath(seq_, src)));
+    return frame;
+  }
+
+  v1::OpenStream MakeOpen(const std::string& id) const {
+    v1::OpenStream open;
+    open.set_stream_id(id);
+    open.set_frame_rate_hz(seq_.info.frame_rate);
+    open.set_image_width(seq_.info.im_width);
+    open.set_image_height(seq_.info.im_height);
+    std::string how;
+    auto camera = cli::ChooseCamera(seq_, "", &how);
+    if (camera.ok() && *camera != nullptr) open.set_calibration((*camera)->Serialize());
+    core::TrackerOptions t = core::TrackerOptions::Tuned();
+    t.frame_rate_hz = seq_.info.frame_rate;
+    *open.mutable_options() = client::TrackerOptionsToProto(t);
+    return open;
+  }
+
+  // Polls `done` every 10 ms for up to 20 s.
+  static bool Eventually(const std::function<bool()>& done) {
+    for (int i = 0; i < 2000; ++i) {
+      if (done()) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return done();
+  }
+
+  core::Sequence seq_;
+  std::string db_path_;
+};
+
+TEST_F(StreamLimitsTest, OneSiteCannotTakeTheStreamsOfTheOthers) {
+  server::ServerOptions options = TestOptions();
+  options.max_streams = 4;
+  options.max_streams_per_site = 2;
+  options.tokens = {{"token-a", "site-a"}, {"token-b", "site-b"}};
+  ASSERT_OK_AND_ASSIGN(TestServer t, StartServer(options));
+  ASSERT_OK_AND_ASSIGN(auto a, t.Client("token-a"));
+  ASSERT_OK_AND_ASSIGN(auto b, t.Client("token-b"));
+  ASSERT_OK_AND_ASSIGN(auto a1, a->OpenStream(MakeOpen("a1")));
+  ASSERT_OK_AND_ASSIGN(auto a2, a->OpenStream(MakeOpen("a2")));
+  EXPECT_THAT(a->OpenStream(MakeOpen("a3")),
+              StatusIs(absl::StatusCode::kResourceExhausted,
+                       ::testing::AllOf(HasSubstr("max_streams_per_site 2"), HasSubstr("site-a"))));
+  // A detached stream still counts (it holds its session) ...
+  EXPECT_OK(a2->Finish());
+  EXPECT_THAT(a->OpenStream(MakeOpen("a3")),
+              StatusIs(absl::StatusCode::kResourceExhausted, HasSubstr("max_streams_per_site")));
+  // ... and resuming it takes no new room.
+  ASSERT_OK_AND_ASSIGN(a2, a->OpenStream(MakeOpen("a2")));
+  EXPECT_TRUE(a2->opened().resumed());
+  // The other site still has its share.
+  ASSERT_OK_AND_ASSIGN(auto b1, b->OpenStream(MakeOpen("b1")));
+  ASSERT_OK_AND_ASSIGN(auto b2, b->OpenStream(MakeOpen("b2")));
+  ASSERT_OK_AND_ASSIGN(v1::ServerStatus status, a->GetServerStatus());
+  EXPECT_EQ(status.open_streams(), 4);
+
+  server::ServerOptions parsed;
+  ASSERT_OK(server::ApplyConfigText(
+      "max_streams_per_site = 8\ndetached_release_s = 5\n", "site.conf", &parsed));
+  EXPECT_EQ(parsed.max_streams_per_site, 8);
+  EXPECT_EQ(parsed.detached_release_s, 5);
+  EXPECT_OK(parsed.Validate());
+  parsed.max_streams_per_site = -1;
+  EXPECT_THAT(parsed.Validate(),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("max_streams_per_site")));
+}
+
+// With a database a detached stream's session is released from memory (it
+// no longer counts against max_streams); opening it again restores it from
+// the snapshot taken at its last frame, and the whole run is byte-identical
+// to one uninterrupted offline run.
+TEST_F(StreamLimitsTest, ADetachedStreamIsReleasedAndResumesExactlyWhereItWas) {
+  server::ServerOptions options = TestOptions();
+  options.db_path = db_path_;
+  options.max_streams = 1;
+  options.detached_release_s = 0.1;
+  options.snapshot_interval_frames = 7;  // the last periodic snapshot is not at frame 25
+  ASSERT_OK_AND_ASSIGN(std::unique_ptr<server::MoanaServer> s, server::MoanaServer::Start(options));
+  ASSERT_OK_AND_ASSIGN(auto c, Connect(*s));
+  std::vector<v1::TrackPoint> points;
+  {
+    ASSERT_OK_AND_ASSIGN(auto stream, c->OpenStream(MakeOpen("released")));
+    for (int f = 1; f <= 25; ++f) {
+      ASSERT_OK_AND_ASSIGN(v1::FrameResult r, stream->Send(MakeFrame(f)));
+      ASSERT_FALSE(r.has_error()) << r.error().message();
+      points.insert(points.end(), r.points().begin(), r.points().end());
+    }
+    EXPECT_OK(stream->Finish());  // the client hangs up: detached
+  }
+  ASSERT_TRUE(Eventually([&] {
+    absl::StatusOr<v1::ServerStatus> status = c->GetServerStatus();
+    return status.ok() && status->open_streams() == 0;
+  })) << "the detached stream was never released";
+  EXPECT_THAT(c->DescribeStream("released"), StatusIs(absl::StatusCode::kNotFound, ::testing::_));
+  // Its slot is free: another stream may use it meanwhile.
+  {
+    ASSERT_OK_AND_ASSIGN(auto other, c->OpenStream(MakeOpen("other")));
+    EXPECT_OK(c->CloseStream("other").status());
+  }
+  ASSERT_TRUE(Eventually([&] {
+    absl::StatusOr<v1::ServerStatus> status = c->GetServerStatus();
+    return status.ok() && status->open_streams() == 0;
+  }));
+
+  ASSERT_OK_AND_ASSIGN(auto stream, c->OpenStream(MakeOpen("released")));
+  EXPECT_TRUE(stream->opened().resumed());
+  EXPECT_EQ(stream->opened().last_frame_index(), 25);
+  for (int f = 26; f <= seq_.info.seq_length; ++f) {
+    ASSERT_OK_AND_ASSIGN(v1::FrameResult r, stream->Send(MakeFrame(f)));
+    ASSERT_FALSE(r.has_error()) << r.error().message();
+    points.insert(points.end(), r.points().begin(), r.points().end());
+  }
+  EXPECT_OK(stream->Finish());
+  const std::string path = TestDir("stream_limits") + "/released.txt";
+  ASSERT_OK(core::WriteMotFile(path, client::PointsToRows(points)));
+  ASSERT_OK_AND_ASSIGN(std::string offline,
+                       OfflineResult(seq_, core::TrackerOptions::Tuned(), true,
+                                     TestDir("stream_limits") + "/offline.txt"));
+  EXPECT_EQ(ReadAll(path), offline);
+}
+
+}  // namespace
+}  // namespace moana::testing
