@@ -196,6 +196,7 @@ void MoanaServer::ReapLoop() {
   // A quarter of the shortest delay the reaper acts on.
   double shortest_s = options_.idle_timeout_s;
   if (options_.detached_release_s > 0) shortest_s = std::min(shortest_s, options_.detached_release_s);
+  if (options_.write_timeout_s > 0) shortest_s = std::min(shortest_s, options_.write_timeout_s);
   const auto period = std::chrono::duration_cast<std::chrono::milliseconds>(
       std::chrono::duration<double>(std::clamp(shortest_s / 4, 0.02, 1.0)));
   std::unique_lock<std::mutex> lock(mu_);
@@ -203,6 +204,8 @@ void MoanaServer::ReapLoop() {
     cv_.wait_for(lock, period);
     if (stopping_) break;
     lock.unlock();
+    // First: a stream detached from a deaf client may then be released.
+    service_->ExpireStalledWrites();
     registry_->CloseIdle();
     lock.lock();
   }

@@ -4,7 +4,7 @@
 //                [--token [SITE:]TOKEN]... [--tls-cert F --tls-key F [--tls-client-ca F]
 //                [--require-client-cert]] [--max-streams N] [--max-frame-bytes N]
 //                [--max-detections N] [--idle-timeout S] [--workers N]
-//                [--max-streams-per-site N] [--detached-release-s S]
+//                [--max-streams-per-site N] [--detached-release-s S] [--write-timeout-s S]
 //                [--shutdown-deadline S] [--stream-window-bytes N]
 //                [--metrics-port P] [--metrics-address A]
 //                [--db PATH] [--snapshot-every N] [--close-streams-on-shutdown]
@@ -44,6 +44,8 @@ void Usage() {
                "                         site may hold, so that it cannot take the others'\n"
                "  --detached-release-s S (30; 0: never) with --db: a stream detached this long\n"
                "                         leaves memory (and the limits); reopening restores it\n"
+               "  --write-timeout-s S (30; 0: never): a reply waiting this long for a client\n"
+               "                         that does not read ends its call, the stream detached\n"
                "  --stream-window-bytes N (1 MiB): flow-control window per call, what a\n"
                "                         client not reading its replies can make us buffer\n"
                "  --metrics-port P (-1: off) --metrics-address A (127.0.0.1)\n"
@@ -98,6 +100,7 @@ absl::Status ApplyFlags(moana::common::Args& args, ServerOptions* o) {
   o->max_streams_per_site = static_cast<int>(std::clamp<int64_t>(v, INT32_MIN, INT32_MAX));
   MOANA_ASSIGN_OR_RETURN(o->detached_release_s,
                          args.GetDouble("detached-release-s", o->detached_release_s));
+  MOANA_ASSIGN_OR_RETURN(o->write_timeout_s, args.GetDouble("write-timeout-s", o->write_timeout_s));
   MOANA_ASSIGN_OR_RETURN(v, args.GetInt("workers", o->worker_threads));
   o->worker_threads = static_cast<int>(v);
   MOANA_ASSIGN_OR_RETURN(o->shutdown_deadline_s,

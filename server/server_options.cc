@@ -59,6 +59,9 @@ absl::Status ServerOptions::Validate() const {
     return FieldError("detached_release_s",
                       absl::StrCat(detached_release_s, ": must be >= 0 (0: never)"));
   }
+  if (!(write_timeout_s >= 0)) {
+    return FieldError("write_timeout_s", absl::StrCat(write_timeout_s, ": must be >= 0 (0: never)"));
+  }
   if (!(idle_timeout_s > 0)) {
     return FieldError("idle_timeout_s", absl::StrCat(idle_timeout_s, ": must be > 0"));
   }
@@ -170,6 +173,9 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& source_
     } else if (key == "detached_release_s") {
       if (!absl::SimpleAtod(value, &d)) return bad("a number");
       o->detached_release_s = d;
+    } else if (key == "write_timeout_s") {
+      if (!absl::SimpleAtod(value, &d)) return bad("a number");
+      o->write_timeout_s = d;
     } else if (key == "max_frame_bytes") {
       if (!get_int(&i)) return bad("an integer");
       o->max_frame_bytes = i;

@@ -12,6 +12,8 @@
 //   max_streams_per_site = 16     (sessions one site may hold; 0: no limit)
 //   detached_release_s = 30       (with a database: a detached session is
 //                                  released from memory after this; 0: never)
+//   write_timeout_s = 30          (a reply waiting this long for the client's
+//                                  flow-control window ends the call; 0: never)
 //   stream_window_bytes = 1048576  (flow-control window per call)
 //   metrics_address = 127.0.0.1   metrics_port = 9464   (-1: off)
 //   db_path = /var/lib/moana/lobby.db   (trajectory database; absent: none)
@@ -82,6 +84,12 @@ struct ServerOptions {
   // a database this does nothing (the session is the only copy). 0: keep
   // detached sessions in memory for the whole idle timeout.
   double detached_release_s = 30;
+  // A reply that has waited this long for the client's HTTP/2 flow-control
+  // window (the client does not read) ends its Track call with
+  // DEADLINE_EXCEEDED naming the stream, and the stream is detached, so that
+  // it can be resumed by another call and is released or closed like any
+  // detached stream. 0: wait for ever.
+  double write_timeout_s = 30;
   int worker_threads = 0;                   // tracking threads; 0 = hardware concurrency
   double shutdown_deadline_s = 5;           // graceful shutdown gives streams this long
   // HTTP/2 flow-control window of each call's incoming data, fixed (gRPC's

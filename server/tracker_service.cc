@@ -68,6 +68,7 @@ class TrackReactor final : public grpc::ServerBidiReactor<v1::TrackRequest, v1::
   void OnWriteDone(bool ok) override {
     std::unique_lock<std::mutex> lock(mu_);
     writing_ = false;
+    if (finished_) return;  // ExpireStalledWrite finished the call meanwhile
     if (!ok) {
       RequestFinish(grpc::Status(grpc::StatusCode::CANCELLED, "the reply could not be written"),
                     lock);
@@ -89,6 +90,35 @@ class TrackReactor final : public grpc::ServerBidiReactor<v1::TrackRequest, v1::
     reading_ = true;
     lock.unlock();
     StartRead(&request_);
+  }
+
+  // The reaper: when the reply has waited for the client's flow-control
+  // window for longer than `timeout`, detaches the stream and finishes the
+  // call with DEADLINE_EXCEEDED (delivered after the reply, if the client
+  // ever reads). True when it did. Not while a worker owns the call.
+  bool ExpireStalledWrite(std::chrono::steady_clock::time_point now,
+                          std::chrono::steady_clock::duration timeout, double timeout_s) {
+    std::unique_lock<std::mutex> lock(mu_);
+    if (finished_ || !writing_ || busy_ || now - write_started_ < timeout) return false;
+    finished_ = true;
+    std::string what = "the call";
+    std::string resume;
+    if (session_ != nullptr) {
+      what = absl::StrCat("stream_id ", storage::QuoteInput(session_->id()));
+      resume = absl::StrCat("; the stream is detached at frame ", session_->last_frame_index(),
+                            ": open it again to resume");
+    }
+    const grpc::Status status(
+        grpc::StatusCode::DEADLINE_EXCEEDED,
+        absl::StrCat(what, ": a reply waited more than write_timeout_s ", timeout_s,
+                     " s for the client to read it (its flow-control window stayed shut)",
+                     resume));
+    if (session_ != nullptr) service_->registry_->Detach(session_);
+    service_->metrics_->RecordError(absl::StatusCode::kDeadlineExceeded);
+    MOANA_LOG(WARNING) << status.error_message();
+    lock.unlock();
+    Finish(status);
+    return true;
   }
 
   void OnCancel() override {
@@ -135,6 +165,7 @@ class TrackReactor final : public grpc::ServerBidiReactor<v1::TrackRequest, v1::
         return;
       }
       writing_ = true;
+      write_started_ = std::chrono::steady_clock::now();
       lock.unlock();
       StartWrite(&response_);
       // The reply is queued: now the step may go to the sink (blocking is
@@ -272,6 +303,7 @@ class TrackReactor final : public grpc::ServerBidiReactor<v1::TrackRequest, v1::
   std::shared_ptr<StreamSession> session_;
   bool reading_ = false;
   bool writing_ = false;
+  std::chrono::steady_clock::time_point write_started_;  // of the write in progress
   bool busy_ = false;           // a pool task owns request_/response_
   bool frame_pending_ = false;  // a read completed while busy_
   bool cancelled_ = false;
@@ -471,6 +503,27 @@ grpc::Status TrackerServiceImpl::ShutdownStatus(const StreamSession& session) co
                    store_ == nullptr ? " (the server has no database to keep it across a restart)"
                                      : " (close_streams_on_shutdown)",
                    "; opening it again starts a new stream"));
+}
+
+int TrackerServiceImpl::ExpireStalledWrites() {
+  if (!(options_.write_timeout_s > 0)) return 0;
+  const auto timeout = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+      std::chrono::duration<double>(options_.write_timeout_s));
+  const auto now = std::chrono::steady_clock::now();
+  std::vector<TrackReactor*> live;
+  {
+    std::lock_guard<std::mutex> lock(reactors_mu_);
+    for (TrackReactor* r : reactors_) {
+      r->Ref();  // as in BeginShutdown: OnDone cannot delete it under us
+      live.push_back(r);
+    }
+  }
+  int expired = 0;
+  for (TrackReactor* r : live) {
+    expired += r->ExpireStalledWrite(now, timeout, options_.write_timeout_s) ? 1 : 0;
+    r->Unref();
+  }
+  return expired;
 }
 
 bool TrackerServiceImpl::WaitForReactors(std::chrono::milliseconds timeout) {

@@ -100,6 +100,12 @@ class TrackerServiceImpl final : public v1::TrackerService::CallbackService {
   // down: UNAVAILABLE, naming the stream and its last processed frame, and
   // saying whether reopening it resumes there or starts a new stream.
   grpc::Status ShutdownStatus(const StreamSession& session) const;
+  // Ends every Track call whose reply has waited for the client's
+  // flow-control window for longer than options.write_timeout_s: the call
+  // is finished with DEADLINE_EXCEEDED naming the stream, and the stream is
+  // detached at once (the status reaches the client only if it reads).
+  // Returns how many. Non-blocking; the server's reaper calls it.
+  int ExpireStalledWrites();
   // Waits until every Track reactor is done; false on timeout.
   bool WaitForReactors(std::chrono::milliseconds timeout);
   bool shutting_down() const { return shutting_down_.load(); }

@@ -1,10 +1,13 @@
 // What one client can hold of the server, in process on 127.0.0.1:0: a
 // site's streams are capped by max_streams_per_site, so it cannot take every
 // one of max_streams; with a database a detached stream is released from
-// memory after detached_release_s and resumes exactly where it was.
+// memory after detached_release_s and resumes exactly where it was; a client
+// that stops reading its replies is cut off after write_timeout_s and its
+// stream detached.
 //
 // Counts and events, not times: the waits below poll for an event with a
 // generous bound, and what is checked is the event and its effects.
+#include <atomic>
 #include <chrono>
 #include <filesystem>
 #include <functional>
@@ -178,6 +181,78 @@ TEST_F(StreamLimitsTest, ADetachedStreamIsReleasedAndResumesExactlyWhereItWas) {
                        OfflineResult(seq_, core::TrackerOptions::Tuned(), true,
                                      TestDir("stream_limits") + "/offline.txt"));
   EXPECT_EQ(ReadAll(path), offline);
+}
+
+// A client that sends frames and never reads the replies: once a reply has
+// waited write_timeout_s for its window, the call is ended and the stream
+// detached, so another call can resume it; the first client, when it reads
+// at last, gets its replies and then DEADLINE_EXCEEDED naming the stream.
+TEST_F(StreamLimitsTest, AClientThatDoesNotReadIsCutOffAndItsStreamDetached) {
+  server::ServerOptions options = TestOptions();
+  options.write_timeout_s = 0.3;
+  ASSERT_OK_AND_ASSIGN(TestServer t, StartServer(options));
+  ASSERT_OK_AND_ASSIGN(auto c, t.Client());
+
+  grpc::ChannelArguments args;
+  args.SetInt(GRPC_ARG_HTTP2_BDP_PROBE, 0);
+  args.SetInt(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, 64 * 1024);
+  auto stub = v1::TrackerService::NewStub(
+      grpc::CreateCustomChannel(t.address, grpc::InsecureChannelCredentials(), args));
+  grpc::ClientContext ctx;
+  auto call = stub->Track(&ctx);
+  std::atomic<bool> stop{false};
+  std::thread writer([&] {
+    v1::TrackRequest open;
+    *open.mutable_open() = MakeOpen("deaf");
+    if (!call->Write(open)) return;
+    for (int f = 1; f <= 2000 && !stop; ++f) {
+      v1::TrackRequest frame;
+      *frame.mutable_frame() = MakeFrame(f);
+      if (!call->Write(frame)) return;  // the server has ended the call
+    }
+  });
+  absl::StatusOr<v1::StreamInfo> info;
+  const bool detached = Eventually([&] {
+    info = c->DescribeStream("deaf");
+    return info.ok() && info->frames() > 0 && !info->attached();
+  });
+  if (!detached) {
+    ctx.TryCancel();
+    writer.join();
+    FAIL() << "the stream of a client that does not read stayed attached";
+  }
+  const int64_t tracked = info->frames();
+  // Another call resumes it after the last frame tracked.
+  ASSERT_OK_AND_ASSIGN(auto resumed, c->OpenStream(MakeOpen("deaf")));
+  EXPECT_TRUE(resumed->opened().resumed());
+  EXPECT_EQ(resumed->opened().last_frame_index(), tracked);
+  ASSERT_OK_AND_ASSIGN(v1::FrameResult next, resumed->Send(MakeFrame(static_cast<int>(tracked) + 1)));
+  EXPECT_FALSE(next.has_error()) << next.error().message();
+  EXPECT_OK(resumed->Finish());
+
+  // The deaf client reads at last: its replies, in order, then the status.
+  stop = true;
+  v1::TrackResponse reply;
+  ASSERT_TRUE(call->Read(&reply));
+  EXPECT_TRUE(reply.has_opened());
+  int64_t replies = 0;
+  while (call->Read(&reply)) {
+    ASSERT_TRUE(reply.has_frame());
+    EXPECT_EQ(reply.frame().frame_index(), ++replies);
+  }
+  writer.join();
+  EXPECT_EQ(replies, tracked);
+  const grpc::Status status = call->Finish();
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED) << status.error_message();
+  EXPECT_THAT(status.error_message(), HasSubstr("deaf"));
+  EXPECT_THAT(status.error_message(), HasSubstr("write_timeout_s"));
+
+  server::ServerOptions parsed;
+  ASSERT_OK(server::ApplyConfigText("write_timeout_s = 12.5\n", "site.conf", &parsed));
+  EXPECT_EQ(parsed.write_timeout_s, 12.5);
+  parsed.write_timeout_s = -1;
+  EXPECT_THAT(parsed.Validate(),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("write_timeout_s")));
 }
 
 }  // namespace
