@@ -64,4 +64,26 @@ absl::StatusOr<ImageSize> ReadImageSize(absl::string_view bytes) {
   return Bad(absl::StrCat(bytes.size(), " bytes are neither a JPEG nor a PNG image"));
 }
 
+absl::Status CheckImageComplete(absl::string_view bytes, bool jpeg) {
+  if (jpeg) {
+    // The scan data stuffs every FF byte (FF 00), so an FF D9 after the last
+    // FF DA can only be the end marker.
+    const size_t sos = bytes.rfind("\xFF\xDA");
+    if (sos != absl::string_view::npos &&
+        bytes.find("\xFF\xD9", sos + 2) != absl::string_view::npos) {
+      return absl::OkStatus();
+    }
+    return absl::InvalidArgumentError(absl::StrCat(
+        "frame.image: a JPEG of ", bytes.size(),
+        " bytes without its end-of-image marker after the scan: truncated"));
+  }
+  // IEND: length 0, type, CRC AE 42 60 82.
+  constexpr absl::string_view kIend("\0\0\0\0IEND\xAE\x42\x60\x82", 12);
+  if (bytes.size() >= kIend.size() && bytes.substr(bytes.size() - kIend.size()) == kIend) {
+    return absl::OkStatus();
+  }
+  return absl::InvalidArgumentError(absl::StrCat(
+      "frame.image: a PNG of ", bytes.size(), " bytes that does not end with its IEND chunk: truncated"));
+}
+
 }  // namespace moana::server

@@ -12,6 +12,7 @@
 
 #include <cstdint>
 
+#include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
 
@@ -28,6 +29,14 @@ struct ImageSize {
 // `frame.image` for bytes of another format, a header cut short, or a zero
 // size. Reads at most the bytes before the frame header (JPEG) or 33 (PNG).
 absl::StatusOr<ImageSize> ReadImageSize(absl::string_view bytes);
+
+// Whether the file is whole: a JPEG has its end-of-image marker (FF D9)
+// after its last start-of-scan (trailing bytes after it are allowed), a PNG
+// ends with its IEND chunk. A cut file still decodes (libjpeg fills what is
+// missing with grey and only warns), so it is refused before decoding:
+// INVALID_ARGUMENT "frame.image: ... truncated". `jpeg` as ReadImageSize
+// found it.
+absl::Status CheckImageComplete(absl::string_view bytes, bool jpeg);
 
 }  // namespace moana::server
 

@@ -216,6 +216,8 @@ absl::Status StreamSession::ProcessFrame(const v1::Frame& frame, v1::FrameResult
           ", not the stream's open.image_width x open.image_height ", record_.image_width, "x",
           record_.image_height)));
     }
+    absl::Status complete = CheckImageComplete(frame.image(), declared->jpeg);
+    if (!complete.ok()) return reject(complete);
     try {
       const cv::Mat raw(1, static_cast<int>(frame.image().size()), CV_8UC1,
                         const_cast<char*>(frame.image().data()));

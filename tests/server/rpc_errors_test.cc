@@ -11,6 +11,7 @@
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "core/mot/mot_io.h"
 #include "tests/server/server_test_util.h"
 #include "tests/testing/status_matchers.h"
 
@@ -383,6 +384,33 @@ TEST_F(RpcErrorsTest, APolygonThatIsNotSimpleIsRefusedNamingTheField) {
   EXPECT_OK(c->QueryTrajectories(with({{-1e3, -1e3}, {1e3, -1e3}, {1e3, 1e3}, {-1e3, 1e3}})).status());
   EXPECT_OK(c->QueryTrajectories(with({{-1e3, 1e3}, {1e3, 1e3}, {0, 0}, {1e3, -1e3}, {-1e3, -1e3}}))
                 .status());
+}
+
+// A truncated JPEG decodes (libjpeg fills the rest with grey) and would be
+// tracked as a valid frame: it is rejected, naming frame.image.
+TEST_F(RpcErrorsTest, ATruncatedImageIsRejectedAndTheStreamGoesOn) {
+  ASSERT_OK_AND_ASSIGN(std::unique_ptr<server::MoanaServer> s,
+                       server::MoanaServer::Start(TestOptions()));
+  ASSERT_OK_AND_ASSIGN(auto c, Connect(*s, ""));
+  v1::OpenStream open = MakeOpen("cut");
+  open.set_image_width(seq_.info.im_width);
+  open.set_image_height(seq_.info.im_height);
+  ASSERT_OK_AND_ASSIGN(std::unique_ptr<client::TrackStream> stream, c->OpenStream(open));
+  const std::string jpeg = ReadAll(core::FramePath(seq_, 1));
+  ASSERT_GT(jpeg.size(), 1000u);
+  v1::Frame frame;
+  frame.set_frame_index(1);
+  frame.set_timestamp_us(0);
+  frame.set_image(jpeg.substr(0, jpeg.size() * 2 / 3));
+  ASSERT_OK_AND_ASSIGN(v1::FrameResult cut, stream->Send(frame));
+  ASSERT_TRUE(cut.has_error());
+  EXPECT_EQ(cut.error().code(), static_cast<int>(absl::StatusCode::kInvalidArgument));
+  EXPECT_THAT(cut.error().message(), HasSubstr("frame.image"));
+  EXPECT_THAT(cut.error().message(), HasSubstr("truncated"));
+  frame.set_image(jpeg);
+  ASSERT_OK_AND_ASSIGN(v1::FrameResult whole, stream->Send(frame));
+  EXPECT_FALSE(whole.has_error()) << whole.error().message();
+  EXPECT_OK(stream->Finish());
 }
 
 }  // namespace
