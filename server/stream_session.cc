@@ -390,6 +390,12 @@ absl::StatusOr<SessionRegistry::Attached> SessionRegistry::OpenAndAttach(
     return absl::PermissionDeniedError(absl::StrCat(
         "open.site ", storage::QuoteInput(open.site()), ": the caller's token is for another site"));
   }
+  // Without tokens the server serves its own site only.
+  if (caller_site.empty() && !open.site().empty() && open.site() != options_.site) {
+    return absl::PermissionDeniedError(absl::StrCat(
+        "open.site ", storage::QuoteInput(open.site()), ": this server serves site ",
+        storage::QuoteInput(options_.site), " (and has no tokens for others)"));
+  }
   const std::string site =
       !open.site().empty() ? open.site() : (!caller_site.empty() ? caller_site : options_.site);
   auto resume = [&](const std::shared_ptr<StreamSession>& s) -> absl::StatusOr<Attached> {

@@ -413,5 +413,21 @@ TEST_F(RpcErrorsTest, ATruncatedImageIsRejectedAndTheStreamGoesOn) {
   EXPECT_OK(stream->Finish());
 }
 
+// On a server without tokens a stream still belongs to the server's site:
+// an open naming another site is refused, as it is with tokens.
+TEST_F(RpcErrorsTest, AnOpenNamingAnotherSiteIsRefusedWithoutTokensToo) {
+  server::ServerOptions options = TestOptions();
+  options.site = "lobby";
+  ASSERT_OK_AND_ASSIGN(std::unique_ptr<server::MoanaServer> s, server::MoanaServer::Start(options));
+  ASSERT_OK_AND_ASSIGN(auto c, Connect(*s, ""));
+  v1::OpenStream open = MakeOpen("elsewhere");
+  open.set_site("gate");
+  EXPECT_THAT(c->OpenStream(open),
+              StatusIs(absl::StatusCode::kPermissionDenied,
+                       ::testing::AllOf(HasSubstr("open.site 'gate'"), HasSubstr("lobby"))));
+  open.set_site("lobby");
+  EXPECT_OK(c->OpenStream(open).status());
+}
+
 }  // namespace
 }  // namespace moana::testing
