@@ -11,6 +11,8 @@
 #include "server/convert.h"
 #include "server/status_util.h"
 #include "server/tracker_service.h"
+#include "storage/polygon.h"
+#include "storage/quoted_input.h"
 
 namespace moana::server {
 namespace {
@@ -18,17 +20,6 @@ namespace {
 constexpr int32_t kDefaultPageSize = 1000;
 // A page of TrackPoint messages stays near 1 MB, under gRPC's default 4 MB.
 constexpr int32_t kMaxPageSize = 10000;
-
-absl::Status CheckStreamId(const std::string& id, const char* field) {
-  bool ok = !id.empty() && id.size() <= 128;
-  for (char c : id) {
-    ok = ok && ((c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
-                c == '.' || c == '_' || c == ':' || c == '-');
-  }
-  if (ok) return absl::OkStatus();
-  return absl::InvalidArgumentError(
-      absl::StrCat(field, " '", id, "': must be 1 to 128 of [A-Za-z0-9._:-]"));
-}
 
 absl::Status CheckTrackId(int64_t track_id) {
   if (track_id > 0) return absl::OkStatus();
@@ -72,6 +63,21 @@ void PointToProto(const std::string& stream_id, const storage::PointRecord& p, b
   }
   q->set_confidence(p.confidence);
   q->set_interpolated(p.interpolated);
+}
+
+// NOT_FOUND naming the track when none of `stream_ids` has `track_id` stored.
+absl::Status CheckTrackKnown(storage::TrackStore& store, const std::vector<std::string>& stream_ids,
+                             int64_t track_id) {
+  for (const std::string& id : stream_ids) {
+    absl::StatusOr<storage::TrackInfo> t = store.GetTrack(id, track_id);
+    if (t.ok()) return absl::OkStatus();
+    if (!absl::IsNotFound(t.status())) return t.status();
+  }
+  return absl::NotFoundError(absl::StrCat(
+      "track_id ", track_id, ": unknown track (no stored data ",
+      stream_ids.size() == 1 ? absl::StrCat("in stream_id ", storage::QuoteInput(stream_ids[0]))
+                             : std::string("in any stream of the caller's site"),
+      ")"));
 }
 
 // A stream has ground coordinates when it was opened with a calibration.
@@ -139,12 +145,12 @@ absl::StatusOr<storage::StreamInfo> TrackerServiceImpl::StoredStream(
   absl::StatusOr<storage::StreamInfo> s = store_->GetStream(stream_id);
   if (absl::IsNotFound(s.status())) {
     return absl::NotFoundError(
-        absl::StrCat("stream_id '", stream_id, "': unknown stream (no stored data)"));
+        absl::StrCat("stream_id ", storage::QuoteInput(stream_id), ": unknown stream (no stored data)"));
   }
   if (!s.ok()) return s.status();
   if (!caller_site.empty() && s->site != caller_site) {
     return absl::PermissionDeniedError(
-        absl::StrCat("stream_id '", stream_id, "' belongs to another site"));
+        absl::StrCat("stream_id ", storage::QuoteInput(stream_id), " belongs to another site"));
   }
   return s;
 }
@@ -210,17 +216,16 @@ absl::Status TrackerServiceImpl::DoQueryTrajectories(const v1::QueryTrajectories
     }
     q.rect = storage::GroundRect{g.min_x_m(), g.min_y_m(), g.max_x_m(), g.max_y_m()};
   }
-  if (r.polygon_size() > 0 && r.polygon_size() < 3) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("polygon: has ", r.polygon_size(), " vertices (at least 3, or none)"));
+  // Bounded before it is copied; then simple, or the point-in-polygon
+  // filter's answer means nothing.
+  if (r.polygon_size() > static_cast<int>(storage::kMaxPolygonVertices)) {
+    return absl::InvalidArgumentError(absl::StrCat("polygon: has ", r.polygon_size(),
+                                                   " vertices (3 to ",
+                                                   storage::kMaxPolygonVertices, ", or none)"));
   }
-  for (int i = 0; i < r.polygon_size(); ++i) {
-    const v1::GroundVertex& v = r.polygon(i);
-    if (!std::isfinite(v.x_m()) || !std::isfinite(v.y_m())) {
-      return absl::InvalidArgumentError(absl::StrCat("polygon[", i, "]: must be finite"));
-    }
-    q.polygon.push_back({v.x_m(), v.y_m()});
-  }
+  for (const v1::GroundVertex& v : r.polygon()) q.polygon.push_back({v.x_m(), v.y_m()});
+  absl::Status polygon = storage::CheckSimplePolygon(q.polygon, "polygon");
+  if (!polygon.ok()) return polygon;
   if (r.has_track_id()) {
     absl::Status st = CheckTrackId(r.track_id());
     if (!st.ok()) return st;
@@ -242,8 +247,8 @@ absl::Status TrackerServiceImpl::DoQueryTrajectories(const v1::QueryTrajectories
     if (!s.ok()) return s.status();
     if (region && !HasGround(*s)) {
       return absl::FailedPreconditionError(absl::StrCat(
-          r.has_rect() ? "rect" : "polygon", ": stream_id '", r.stream_id(),
-          "' has no camera calibration, so its points have no ground coordinates"));
+          r.has_rect() ? "rect" : "polygon", ": stream_id ", storage::QuoteInput(r.stream_id()),
+          " has no camera calibration, so its points have no ground coordinates"));
     }
     ground[s->stream_id] = HasGround(*s);
     q.stream_ids = {r.stream_id()};
@@ -256,7 +261,13 @@ absl::Status TrackerServiceImpl::DoQueryTrajectories(const v1::QueryTrajectories
       ground[s.stream_id] = HasGround(s);
       q.stream_ids.push_back(s.stream_id);
     }
-    if (q.stream_ids.empty()) return absl::OkStatus();  // nothing stored for this site
+    if (q.stream_ids.empty() && !q.track_id.has_value()) {
+      return absl::OkStatus();  // nothing stored for this site
+    }
+  }
+  if (q.track_id.has_value()) {
+    absl::Status known = CheckTrackKnown(*store_, q.stream_ids, *q.track_id);
+    if (!known.ok()) return known;
   }
   absl::StatusOr<storage::PointPage> page = store_->QueryPoints(q);
   if (!page.ok()) return page.status();
@@ -310,6 +321,8 @@ absl::Status TrackerServiceImpl::DoGetGallery(const v1::GetGalleryRequest& r,
   if (!st.ok()) return st;
   absl::StatusOr<storage::StreamInfo> s = StoredStream(r.stream_id(), caller_site);
   if (!s.ok()) return s.status();
+  absl::Status known = CheckTrackKnown(*store_, {r.stream_id()}, r.track_id());
+  if (!known.ok()) return known;
   absl::StatusOr<std::vector<storage::GalleryEntry>> entries =
       store_->GetGallery(r.stream_id(), r.track_id());
   if (!entries.ok()) return entries.status();

@@ -16,21 +16,12 @@
 #include "server/convert.h"
 #include "server/image_header.h"
 #include "server/sqlite_result_sink.h"
+#include "storage/quoted_input.h"
 
 namespace moana::server {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-
-bool ValidStreamId(const std::string& id) {
-  if (id.empty() || id.size() > 128) return false;
-  for (char c : id) {
-    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
-                    c == '.' || c == '_' || c == ':' || c == '-';
-    if (!ok) return false;
-  }
-  return true;
-}
 
 absl::Status CheckBoxField(int i, const char* field, double v, bool positive) {
   if (!std::isfinite(v) || (positive && !(v > 0))) {
@@ -43,12 +34,23 @@ absl::Status CheckBoxField(int i, const char* field, double v, bool positive) {
 
 absl::Status AccessCheck(const StreamSession& s, const std::string& caller_site) {
   if (!caller_site.empty() && caller_site != s.site()) {
-    return absl::PermissionDeniedError(absl::StrCat("stream_id '", s.id(), "' belongs to another site"));
+    return absl::PermissionDeniedError(absl::StrCat("stream_id ", storage::QuoteInput(s.id()), " belongs to another site"));
   }
   return absl::OkStatus();
 }
 
 }  // namespace
+
+absl::Status CheckStreamId(const std::string& id, absl::string_view field) {
+  bool ok = !id.empty() && id.size() <= 128;
+  for (char c : id) {
+    ok = ok && ((c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
+                c == '.' || c == '_' || c == ':' || c == '-');
+  }
+  if (ok) return absl::OkStatus();
+  return absl::InvalidArgumentError(
+      absl::StrCat(field, " ", storage::QuoteInput(id), ": must be 1 to 128 of [A-Za-z0-9._:-]"));
+}
 
 int64_t NowUnixMicros() {
   return std::chrono::duration_cast<std::chrono::microseconds>(
@@ -214,6 +216,8 @@ absl::Status StreamSession::ProcessFrame(const v1::Frame& frame, v1::FrameResult
           ", not the stream's open.image_width x open.image_height ", record_.image_width, "x",
           record_.image_height)));
     }
+    absl::Status complete = CheckImageComplete(frame.image(), declared->jpeg);
+    if (!complete.ok()) return reject(complete);
     try {
       const cv::Mat raw(1, static_cast<int>(frame.image().size()), CV_8UC1,
                         const_cast<char*>(frame.image().data()));
@@ -308,7 +312,7 @@ absl::StatusOr<std::unique_ptr<core::Tracker>> SessionRegistry::RestoreFromStore
   if (absl::IsNotFound(stored.status())) return std::unique_ptr<core::Tracker>();
   if (!stored.ok()) {
     return absl::UnavailableError(
-        absl::StrCat("stream_id '", id, "': reading its stored record: ", stored.status().message()));
+        absl::StrCat("stream_id ", storage::QuoteInput(id), ": reading its stored record: ", stored.status().message()));
   }
   if (stored->closed_at_us.has_value()) return std::unique_ptr<core::Tracker>();  // starts fresh
   {
@@ -323,22 +327,22 @@ absl::StatusOr<std::unique_ptr<core::Tracker>> SessionRegistry::RestoreFromStore
     return std::unique_ptr<core::Tracker>();
   }
   if (!snapshot.ok()) {
-    return absl::UnavailableError(absl::StrCat("stream_id '", id, "': reading its snapshot: ",
+    return absl::UnavailableError(absl::StrCat("stream_id ", storage::QuoteInput(id), ": reading its snapshot: ",
                                                snapshot.status().message()));
   }
   if (stored->site != record->site) {
     if (!caller_site.empty()) {
       return absl::PermissionDeniedError(
-          absl::StrCat("stream_id '", id, "' belongs to another site"));
+          absl::StrCat("stream_id ", storage::QuoteInput(id), " belongs to another site"));
     }
     return absl::FailedPreconditionError(
-        absl::StrCat("open.site '", record->site, "': stream_id '", id,
-                     "' is stored for site '", stored->site, "'"));
+        absl::StrCat("open.site ", storage::QuoteInput(record->site), ": stream_id ",
+                     storage::QuoteInput(id), " is stored for site ", storage::QuoteInput(stored->site)));
   }
   auto mismatch = [&id](const std::string& field, const std::string& detail) {
     return absl::FailedPreconditionError(absl::StrCat(
-        field, ": differs from what stream_id '", id,
-        "' was opened with before the server restarted", detail,
+        field, ": differs from what stream_id ", storage::QuoteInput(id),
+        " was opened with before the server restarted", detail,
         "; open it with the same values, or use another stream_id"));
   };
   const std::string options_text = core::TrackerOptionsText(record->options);
@@ -367,7 +371,7 @@ absl::StatusOr<std::unique_ptr<core::Tracker>> SessionRegistry::RestoreFromStore
   absl::StatusOr<std::unique_ptr<core::Tracker>> tracker =
       core::Tracker::Restore(record->options, std::move(camera), snapshot->blob);
   if (!tracker.ok()) {
-    return absl::DataLossError(absl::StrCat("stream_id '", id, "': its snapshot at frame ",
+    return absl::DataLossError(absl::StrCat("stream_id ", storage::QuoteInput(id), ": its snapshot at frame ",
                                             snapshot->last_frame_index,
                                             " cannot be restored: ", tracker.status().message()));
   }
@@ -380,13 +384,17 @@ absl::StatusOr<std::unique_ptr<core::Tracker>> SessionRegistry::RestoreFromStore
 
 absl::StatusOr<SessionRegistry::Attached> SessionRegistry::OpenAndAttach(
     const v1::OpenStream& open, const std::string& caller_site) {
-  if (!ValidStreamId(open.stream_id())) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "open.stream_id '", open.stream_id(), "': must be 1 to 128 of [A-Za-z0-9._:-]"));
-  }
+  absl::Status id_status = CheckStreamId(open.stream_id(), "open.stream_id");
+  if (!id_status.ok()) return id_status;
   if (!caller_site.empty() && !open.site().empty() && open.site() != caller_site) {
     return absl::PermissionDeniedError(absl::StrCat(
-        "open.site '", open.site(), "': the caller's token is for another site"));
+        "open.site ", storage::QuoteInput(open.site()), ": the caller's token is for another site"));
+  }
+  // Without tokens the server serves its own site only.
+  if (caller_site.empty() && !open.site().empty() && open.site() != options_.site) {
+    return absl::PermissionDeniedError(absl::StrCat(
+        "open.site ", storage::QuoteInput(open.site()), ": this server serves site ",
+        storage::QuoteInput(options_.site), " (and has no tokens for others)"));
   }
   const std::string site =
       !open.site().empty() ? open.site() : (!caller_site.empty() ? caller_site : options_.site);
@@ -395,23 +403,26 @@ absl::StatusOr<SessionRegistry::Attached> SessionRegistry::OpenAndAttach(
     if (!st.ok()) return st;
     if (s->attached_) {
       return absl::AbortedError(
-          absl::StrCat("stream_id '", s->id(), "' is attached to another Track call"));
+          absl::StrCat("stream_id ", storage::QuoteInput(s->id()), " is attached to another Track call"));
     }
     if (s->close_requested_) {
-      return absl::AbortedError(absl::StrCat("stream_id '", s->id(), "' is being closed"));
+      return absl::AbortedError(absl::StrCat("stream_id ", storage::QuoteInput(s->id()), " is being closed"));
     }
     s->attached_ = true;
     return Attached{s, true};
   };
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    std::unique_lock<std::mutex> lock(mu_);
     if (shutting_down_) return absl::UnavailableError("server is shutting down");
+    // A session being released is restored from the store once it is there.
+    released_cv_.wait(lock, [&] {
+      auto r = sessions_.find(open.stream_id());
+      return r == sessions_.end() || !r->second->releasing_;
+    });
     auto it = sessions_.find(open.stream_id());
     if (it != sessions_.end()) return resume(it->second);
-    if (static_cast<int>(sessions_.size()) >= options_.max_streams) {
-      return absl::ResourceExhaustedError(
-          absl::StrCat("max_streams ", options_.max_streams, " streams are open"));
-    }
+    absl::Status room = CheckRoomLocked(site);
+    if (!room.ok()) return room;
   }
   // A new session: validate and build it outside the lock.
   if (!(open.frame_rate_hz() > 0) || !std::isfinite(open.frame_rate_hz())) {
@@ -472,16 +483,21 @@ absl::StatusOr<SessionRegistry::Attached> SessionRegistry::OpenAndAttach(
   // The stored snapshot already covers everything up to it.
   session->last_snapshot_frame_ = restored_frame;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    std::unique_lock<std::mutex> lock(mu_);
     if (shutting_down_) return absl::UnavailableError("server is shutting down");
     auto it = sessions_.find(open.stream_id());
-    if (it != sessions_.end()) return resume(it->second);  // lost a race: resume theirs
-    if (static_cast<int>(sessions_.size()) >= options_.max_streams) {
-      return absl::ResourceExhaustedError(
-          absl::StrCat("max_streams ", options_.max_streams, " streams are open"));
+    if (it != sessions_.end() && it->second->releasing_) {
+      // Lost a race with a release: what was built above may predate the
+      // release's snapshot. Start again once it is stored.
+      lock.unlock();
+      return OpenAndAttach(open, caller_site);
     }
+    if (it != sessions_.end()) return resume(it->second);  // lost a race: resume theirs
+    absl::Status room = CheckRoomLocked(site);
+    if (!room.ok()) return room;
     session->attached_ = true;
     sessions_[record.stream_id] = session;
+    released_.erase(record.stream_id);
     // Its OnStreamOpened re-opens it in the store, after any queued close.
     closed_in_store_.erase(record.stream_id);
   }
@@ -513,6 +529,8 @@ bool SessionRegistry::CloseRequested(const StreamSession& session) const {
 
 absl::StatusOr<v1::StreamInfo> SessionRegistry::Describe(const std::string& stream_id,
                                                          const std::string& caller_site) const {
+  absl::Status id_status = CheckStreamId(stream_id, "stream_id");
+  if (!id_status.ok()) return id_status;
   std::shared_ptr<StreamSession> s;
   bool attached;
   Clock::time_point detached_at;
@@ -520,7 +538,7 @@ absl::StatusOr<v1::StreamInfo> SessionRegistry::Describe(const std::string& stre
     std::lock_guard<std::mutex> lock(mu_);
     auto it = sessions_.find(stream_id);
     if (it == sessions_.end()) {
-      return absl::NotFoundError(absl::StrCat("stream_id '", stream_id, "': unknown stream"));
+      return absl::NotFoundError(absl::StrCat("stream_id ", storage::QuoteInput(stream_id), ": unknown stream"));
     }
     s = it->second;
     attached = s->attached_;
@@ -540,9 +558,9 @@ absl::StatusOr<v1::StreamInfo> SessionRegistry::Describe(const std::string& stre
 absl::StatusOr<v1::StreamInfo> SessionRegistry::CloseStored(const std::string& stream_id,
                                                             const std::string& caller_site) {
   auto unknown = [&stream_id] {
-    return absl::NotFoundError(absl::StrCat("stream_id '", stream_id, "': unknown stream"));
+    return absl::NotFoundError(absl::StrCat("stream_id ", storage::QuoteInput(stream_id), ": unknown stream"));
   };
-  if (store_ == nullptr || !ValidStreamId(stream_id)) return unknown();
+  if (store_ == nullptr) return unknown();
   {
     std::lock_guard<std::mutex> lock(mu_);
     if (closed_in_store_.count(stream_id) > 0) return unknown();  // closed a moment ago
@@ -550,14 +568,14 @@ absl::StatusOr<v1::StreamInfo> SessionRegistry::CloseStored(const std::string& s
   absl::StatusOr<storage::StreamInfo> stored = store_->GetStream(stream_id);
   if (absl::IsNotFound(stored.status())) return unknown();
   if (!stored.ok()) {
-    return absl::UnavailableError(absl::StrCat("stream_id '", stream_id,
-                                               "': reading its stored record: ",
+    return absl::UnavailableError(absl::StrCat("stream_id ", storage::QuoteInput(stream_id),
+                                               ": reading its stored record: ",
                                                stored.status().message()));
   }
   if (stored->closed_at_us.has_value()) return unknown();  // closed before: nothing to resume
   if (!caller_site.empty() && caller_site != stored->site) {
     return absl::PermissionDeniedError(
-        absl::StrCat("stream_id '", stream_id, "' belongs to another site"));
+        absl::StrCat("stream_id ", storage::QuoteInput(stream_id), " belongs to another site"));
   }
   absl::StatusOr<storage::Ticket> t;
   {
@@ -567,13 +585,14 @@ absl::StatusOr<v1::StreamInfo> SessionRegistry::CloseStored(const std::string& s
     std::lock_guard<std::mutex> lock(mu_);
     if (sessions_.count(stream_id) > 0) return absl::AbortedError("a session appeared");
     t = store_->CloseStream(stream_id, NowUnixMicros());
+    released_.erase(stream_id);
     // The store's reads see the close only once it is committed; until then
     // a re-open must still start fresh.
     if (t.ok()) closed_in_store_.insert(stream_id);
   }
   if (!t.ok()) {
-    return absl::UnavailableError(absl::StrCat("stream_id '", stream_id,
-                                               "': storing its close: ", t.status().message()));
+    return absl::UnavailableError(absl::StrCat("stream_id ", storage::QuoteInput(stream_id),
+                                               ": storing its close: ", t.status().message()));
   }
   MOANA_LOG(INFO) << "stream " << stream_id
                   << " closed (CloseStream) while kept in the store for a resume";
@@ -601,10 +620,19 @@ absl::StatusOr<v1::StreamInfo> SessionRegistry::Close(const std::string& stream_
   if (!info.ok()) return info;
   std::shared_ptr<StreamSession> to_close;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    std::unique_lock<std::mutex> lock(mu_);
     auto it = sessions_.find(stream_id);
     if (it == sessions_.end()) {
-      return absl::NotFoundError(absl::StrCat("stream_id '", stream_id, "': unknown stream"));
+      return absl::NotFoundError(absl::StrCat("stream_id ", storage::QuoteInput(stream_id), ": unknown stream"));
+    }
+    if (it->second->releasing_) {
+      // The reaper is storing it: once it is released, close it in the store.
+      released_cv_.wait(lock, [&] {
+        auto r = sessions_.find(stream_id);
+        return r == sessions_.end() || !r->second->releasing_;
+      });
+      lock.unlock();
+      return Close(stream_id, caller_site);
     }
     std::shared_ptr<StreamSession> s = it->second;
     s->close_requested_ = true;
@@ -636,25 +664,117 @@ std::vector<v1::StreamInfo> SessionRegistry::List(const std::string& caller_site
 }
 
 int SessionRegistry::CloseIdle() {
-  std::vector<std::shared_ptr<StreamSession>> idle;
+  std::vector<std::shared_ptr<StreamSession>> idle, to_release;
   const auto now = Clock::now();
   const auto timeout = std::chrono::duration_cast<Clock::duration>(
       std::chrono::duration<double>(options_.idle_timeout_s));
+  // Only with a store: without one the session is the stream's only copy.
+  const bool release = store_ != nullptr && options_.detached_release_s > 0;
+  const auto release_after = std::chrono::duration_cast<Clock::duration>(
+      std::chrono::duration<double>(options_.detached_release_s));
   {
     std::lock_guard<std::mutex> lock(mu_);
     for (auto it = sessions_.begin(); it != sessions_.end();) {
       StreamSession& s = *it->second;
-      if (!s.attached_ && !s.closed_ && now - s.detached_at_ >= timeout) {
+      const bool detached = !s.attached_ && !s.closed_ && !s.releasing_;
+      if (detached && now - s.detached_at_ >= timeout) {
         s.closed_ = true;
         idle.push_back(it->second);
         it = sessions_.erase(it);
-      } else {
-        ++it;
+        continue;
       }
+      if (release && detached && !s.close_requested_ && now - s.detached_at_ >= release_after) {
+        s.releasing_ = true;
+        to_release.push_back(it->second);
+      }
+      ++it;
     }
   }
   for (const auto& s : idle) CloseNow(s, "idle timeout");
-  return static_cast<int>(idle.size());
+  for (const auto& s : to_release) Release(s);
+  int closed = static_cast<int>(idle.size());
+  if (store_ != nullptr) closed += CloseReleasedIdle(now - timeout);
+  return closed;
+}
+
+void SessionRegistry::Release(const std::shared_ptr<StreamSession>& session) {
+  int64_t last = 0, snapshot_frame = 0;
+  {
+    std::lock_guard<std::mutex> lock(session->stats_mu_);
+    last = session->last_frame_index_;
+    snapshot_frame = session->last_snapshot_frame_;
+  }
+  // As KeepAllForResume: a snapshot at the last frame unless the stored one
+  // is there (a stream with no frame tracked restores as a fresh one).
+  if (last > snapshot_frame) {
+    int64_t frame = 0;
+    std::string blob = session->Snapshot(&frame);
+    sink_->OnSnapshot(session->id(), frame, std::move(blob));
+  }
+  // Committed before the session leaves memory, so that a re-open restores
+  // exactly this state.
+  const absl::Status flushed = sink_->Flush();
+  if (!flushed.ok()) {
+    MOANA_LOG(WARNING) << "stream " << session->id()
+                       << " kept in memory: its snapshot could not be stored: "
+                       << flushed.message();
+  }
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    session->releasing_ = false;
+    if (flushed.ok()) {
+      sessions_.erase(session->id());
+      released_[session->id()] = session->detached_at_;
+    }
+  }
+  released_cv_.notify_all();
+  if (flushed.ok()) {
+    MOANA_LOG(INFO) << "stream " << session->id() << " released from memory at frame " << last
+                    << " (detached for detached_release_s; it resumes from the store)";
+  }
+}
+
+int SessionRegistry::CloseReleasedIdle(Clock::time_point cutoff) {
+  int closed = 0;
+  std::lock_guard<std::mutex> lock(mu_);
+  for (auto it = released_.begin(); it != released_.end();) {
+    if (sessions_.count(it->first) > 0) {  // re-opened meanwhile
+      it = released_.erase(it);
+      continue;
+    }
+    if (it->second > cutoff) {
+      ++it;
+      continue;
+    }
+    // Under the lock (the store only queues), as in CloseStored.
+    absl::StatusOr<storage::Ticket> t = store_->CloseStream(it->first, NowUnixMicros());
+    if (t.ok()) {
+      closed_in_store_.insert(it->first);
+      MOANA_LOG(INFO) << "stream " << it->first << " closed in the store (idle timeout, released)";
+      ++closed;
+    } else {
+      MOANA_LOG(WARNING) << "stream " << it->first << ": storing its idle close: " << t.status().message();
+    }
+    it = released_.erase(it);
+  }
+  return closed;
+}
+
+absl::Status SessionRegistry::CheckRoomLocked(const std::string& site) const {
+  if (static_cast<int>(sessions_.size()) >= options_.max_streams) {
+    return absl::ResourceExhaustedError(
+        absl::StrCat("max_streams ", options_.max_streams, " streams are open"));
+  }
+  if (options_.max_streams_per_site > 0) {
+    int of_site = 0;
+    for (const auto& [id, s] : sessions_) of_site += s->site() == site ? 1 : 0;
+    if (of_site >= options_.max_streams_per_site) {
+      return absl::ResourceExhaustedError(
+          absl::StrCat("max_streams_per_site ", options_.max_streams_per_site, " streams of site ",
+                       storage::QuoteInput(site), " are open"));
+    }
+  }
+  return absl::OkStatus();
 }
 
 void SessionRegistry::SetShuttingDown() {
@@ -679,6 +799,8 @@ void SessionRegistry::CloseAllDetached(const std::string& reason) {
     }
   }
   for (const auto& s : all) CloseNow(s, reason);
+  // Released streams are open only in the store: closed there too.
+  if (store_ != nullptr) CloseReleasedIdle(Clock::time_point::max());
 }
 
 int SessionRegistry::KeepAllForResume() {
