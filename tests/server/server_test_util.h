@@ -42,6 +42,27 @@ inline absl::StatusOr<std::string> CiSequenceDir() {
   return dir;
 }
 
+// Frame `f` (>= 1) of `seq` as a replay sends it: the detections and image
+// of the sequence's frame ((f - 1) mod length) + 1, with index f and the
+// timestamp of frame f (so a stream can run past the sequence's end).
+inline v1::Frame SequenceFrame(const core::Sequence& seq, int f, bool with_image = true) {
+  const int src = (f - 1) % seq.info.seq_length + 1;
+  v1::Frame frame;
+  frame.set_frame_index(f);
+  frame.set_timestamp_us(static_cast<int64_t>((f - 1) * 1e6 / seq.info.frame_rate + 0.5));
+  for (const core::MotRow& r : seq.detections) {
+    if (r.frame != src) continue;
+    v1::Detection* d = frame.add_detections();
+    d->mutable_box()->set_left(r.box.left);
+    d->mutable_box()->set_top(r.box.top);
+    d->mutable_box()->set_width(r.box.width);
+    d->mutable_box()->set_height(r.box.height);
+    d->set_score(r.conf);
+  }
+  if (with_image) frame.set_image(ReadAll(core::FramePath(seq, src)));
+  return frame;
+}
+
 // The ci sequence (rendered once by CiSequenceDir), loaded.
 inline absl::StatusOr<core::Sequence> LoadCiSequence() {
   absl::StatusOr<std::string> dir = CiSequenceDir();

@@ -36,20 +36,7 @@ class TrackServiceTest : public ::testing::Test {
 
   // The frame `f` of the sequence as the replay sends it.
   v1::Frame MakeFrame(int f, bool with_image = true) {
-    v1::Frame frame;
-    frame.set_frame_index(f);
-    frame.set_timestamp_us(static_cast<int64_t>((f - 1) * 1e6 / seq_.info.frame_rate + 0.5));
-    for (const core::MotRow& r : seq_.detections) {
-      if (r.frame != f) continue;
-      v1::Detection* d = frame.add_detections();
-      d->mutable_box()->set_left(r.box.left);
-      d->mutable_box()->set_top(r.box.top);
-      d->mutable_box()->set_width(r.box.width);
-      d->mutable_box()->set_height(r.box.height);
-      d->set_score(r.conf);
-    }
-    if (with_image) frame.set_image(ReadAll(core::FramePath(seq_, f)));
-    return frame;
+    return SequenceFrame(seq_, f, with_image);
   }
 
   v1::OpenStream MakeOpen(const std::string& id) {
