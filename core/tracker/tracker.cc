@@ -98,6 +98,7 @@ namespace {
 
 constexpr double kMinDistanceM = 0.05;  // keeps 1/distance finite
 constexpr double kDepth2dM = 10.0;      // the depth every observation has in 2D mode
+constexpr int kScaleBoxes = 5;          // 2D mode: boxes the pixel scale is taken from
 constexpr double kSimilarityFloor = 1e-3;
 
 enum class TargetState { kTentative, kActive, kLost };
@@ -182,6 +183,7 @@ class MoanaTracker final : public Tracker {
   absl::Status ValidateFrame(const FrameInput& frame) const;
   void GateScores(const FrameInput& frame);
   void SetPixelScale(const FrameInput& frame);
+  void RescaleTargets(double ratio);
   void CheckCamera(const FrameInput& frame);
   void DropCamera(const FrameInput& frame, const std::string& reason);
   // The camera motion of this frame (nullopt without frames or estimator);
@@ -213,6 +215,7 @@ class MoanaTracker final : public Tracker {
   double last_t_ = 0;
   bool started_ = false;
   double pixel_scale_ = 0;  // 2D mode: pseudo-metres per pixel
+  std::vector<double> scale_heights_;  // 2D mode: the first kScaleBoxes box heights
   TrackerStats stats_;
   ScoreGate score_gate_;
   // This frame's score limits (the options' quantiles of the gate's window,
@@ -380,11 +383,40 @@ void MoanaTracker::DropCamera(const FrameInput& frame, const std::string& reason
 }
 
 void MoanaTracker::SetPixelScale(const FrameInput& frame) {
-  if (camera_ != nullptr || pixel_scale_ != 0 || frame.detections.empty()) return;
-  std::vector<double> heights;
-  for (const Detection& d : frame.detections) heights.push_back(d.box.height);
+  // 2D: the pseudo-metre scale is the assumed person height over the median
+  // box height of the stream's first kScaleBoxes boxes, refined frame by
+  // frame until then (one tiny or huge box in the first frame must not fix
+  // the scale for good); the targets' states follow each refinement.
+  if (camera_ != nullptr || frame.detections.empty() ||
+      static_cast<int>(scale_heights_.size()) >= kScaleBoxes) {
+    return;
+  }
+  for (const Detection& d : frame.detections) {
+    if (static_cast<int>(scale_heights_.size()) < kScaleBoxes) {
+      scale_heights_.push_back(d.box.height);
+    }
+  }
+  std::vector<double> heights = scale_heights_;
   std::nth_element(heights.begin(), heights.begin() + heights.size() / 2, heights.end());
-  pixel_scale_ = options_.assumed_person_height_m / heights[heights.size() / 2];
+  const double scale = options_.assumed_person_height_m / heights[heights.size() / 2];
+  if (pixel_scale_ != 0 && scale != pixel_scale_) RescaleTargets(scale / pixel_scale_);
+  pixel_scale_ = scale;
+}
+
+void MoanaTracker::RescaleTargets(double r) {
+  // Every state component (position, velocity, size) is pixels x scale.
+  auto rescale = [r](GroundKalmanFilter& kf) {
+    kf.set_state(kf.state() * r, kf.covariance() * (r * r));
+  };
+  for (Target& t : targets_) {
+    rescale(t.kf);
+    rescale(t.output_kf);
+    t.last_ground *= r;
+  }
+  for (RunningStat* st : {&properties_.mutable_speed(), &properties_.mutable_width(),
+                          &properties_.mutable_height()}) {
+    st->Restore(st->count(), st->mean() * r, st->m2() * r * r);
+  }
 }
 
 void MoanaTracker::Measure(const FrameInput& frame, std::vector<Obs>& obs) {
@@ -1055,6 +1087,8 @@ std::string MoanaTracker::Snapshot() const {
   w.Put<uint64_t>(check.heights.size());
   for (double h : check.heights) w.Put(h);
   w.PutBytes(check.reason);
+  w.Put<uint64_t>(scale_heights_.size());
+  for (double h : scale_heights_) w.Put(h);
   w.Put<uint8_t>(motion_.has_value());
   if (motion_) w.PutBytes(motion_->Serialize());
   return w.Take();
@@ -1103,6 +1137,11 @@ absl::Status MoanaTracker::LoadVersion3State(SnapshotReader& r) {
   }
   if (!r.GetBytes(check.reason)) return bad("truncated camera check");
   camera_check_.Load(check);
+  if (!r.Get(n) || n > static_cast<uint64_t>(kScaleBoxes)) return bad("bad pixel-scale boxes");
+  scale_heights_.resize(n);
+  for (double& h : scale_heights_) {
+    if (!r.Get(h)) return bad("truncated pixel-scale boxes");
+  }
   uint8_t has_motion = 0;
   if (!r.Get(has_motion) || (has_motion != 0) != motion_.has_value()) {
     return bad("taken with other camera-motion options");

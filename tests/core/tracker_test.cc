@@ -393,6 +393,42 @@ TEST(TrackerTest, TracksInTwoDimensionsWithoutACamera) {
   EXPECT_NE(*ids_a.begin(), *ids_b.begin());
 }
 
+TEST(TrackerTest, OneOddBoxInTheFirstFrameDoesNotFixTheTwoDimensionalScale) {
+  // 2D: the first frame holds only a 1.5 px tall false box (or, second run,
+  // a 600 px one); two people 100 px tall walk 6 px a frame from frame 2 on.
+  // Were the pixel scale taken from frame 1 alone, 6 px would be 7 pseudo-
+  // metres and no walker would ever match its own prediction; it comes from
+  // the median of the first boxes instead.
+  for (double odd : {1.5, 600.0}) {
+    TrackerOptions o = Options();
+    o.use_appearance = false;
+    auto tracker = Tracker::Create(o, nullptr);
+    ASSERT_THAT(tracker, IsOk());
+    std::set<int64_t> ids_a, ids_b;
+    int tracked = 0;
+    for (int f = 1; f <= 40; ++f) {
+      FrameInput in;
+      in.frame_index = f;
+      in.timestamp_s = (f - 1) / 10.0;
+      if (f == 1) {
+        in.detections.push_back({{300, 200, odd / 2, odd}, 60});
+      } else {
+        in.detections.push_back({{50.0 + 6 * f, 100, 40, 100}, 60});
+        in.detections.push_back({{500.0 - 6 * f, 300, 40, 100}, 60});
+      }
+      auto r = (*tracker)->Step(in);
+      ASSERT_THAT(r, IsOk());
+      if (f == 1) continue;
+      if (r->detections[0].track_id) ids_a.insert(r->detections[0].track_id);
+      if (r->detections[1].track_id) ids_b.insert(r->detections[1].track_id);
+      tracked += (r->detections[0].track_id != 0) + (r->detections[1].track_id != 0);
+    }
+    EXPECT_EQ(ids_a.size(), 1u) << "odd box " << odd;
+    EXPECT_EQ(ids_b.size(), 1u) << "odd box " << odd;
+    EXPECT_GE(tracked, 2 * 35) << "odd box " << odd;
+  }
+}
+
 TEST(TrackerTest, SameInputGivesSameOutput) {
   const std::vector<Walker> walkers = {{-4, 10, 1.2, 0.0, 1, 40, {10, 11}},
                                        {4, 10, -1.2, 0.0, 1, 40, {}}};
