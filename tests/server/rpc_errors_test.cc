@@ -26,11 +26,7 @@ class RpcErrorsTest : public ::testing::Test {
     absl::StatusOr<core::Sequence> seq = LoadCiSequence();
     ASSERT_TRUE(seq.ok()) << seq.status();
     seq_ = *std::move(seq);
-    db_path_ = absl::StrCat(TestDir("rpc_errors"), "/",
-                            ::testing::UnitTest::GetInstance()->current_test_info()->name(), ".db");
-    for (const char* suffix : {"", "-wal", "-shm"}) {
-      std::filesystem::remove(absl::StrCat(db_path_, suffix));
-    }
+    db_path_ = FreshDbPath("rpc_errors");
   }
 
   absl::StatusOr<std::unique_ptr<server::MoanaServer>> StartWithDb(

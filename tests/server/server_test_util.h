@@ -14,6 +14,7 @@
 #include "core/cli/track_command.h"
 #include "core/mot/mot_io.h"
 #include "core/synth/synth.h"
+#include "gtest/gtest.h"
 #include "server/moana_server.h"
 #include "tests/testing/render_once.h"
 
@@ -61,6 +62,36 @@ inline v1::Frame SequenceFrame(const core::Sequence& seq, int f, bool with_image
   }
   if (with_image) frame.set_image(ReadAll(core::FramePath(seq, src)));
   return frame;
+}
+
+// The OpenStream a replay of `seq` sends: its rate and size, its camera as
+// `moana track` chooses it, the tuned options; `camera_id` when not empty.
+inline v1::OpenStream SequenceOpen(const core::Sequence& seq, const std::string& stream_id,
+                                   const std::string& camera_id = "") {
+  v1::OpenStream open;
+  open.set_stream_id(stream_id);
+  if (!camera_id.empty()) open.set_camera_id(camera_id);
+  open.set_frame_rate_hz(seq.info.frame_rate);
+  open.set_image_width(seq.info.im_width);
+  open.set_image_height(seq.info.im_height);
+  std::string how;
+  auto camera = cli::ChooseCamera(seq, "", &how);
+  if (camera.ok() && *camera != nullptr) open.set_calibration((*camera)->Serialize());
+  core::TrackerOptions t = core::TrackerOptions::Tuned();
+  t.frame_rate_hz = seq.info.frame_rate;
+  *open.mutable_options() = client::TrackerOptionsToProto(t);
+  return open;
+}
+
+// A database path of the running test's own under TestDir(area), with any
+// file left there by an earlier run removed.
+inline std::string FreshDbPath(const std::string& area) {
+  const std::string path = absl::StrCat(
+      TestDir(area), "/", ::testing::UnitTest::GetInstance()->current_test_info()->name(), ".db");
+  for (const char* suffix : {"", "-wal", "-shm"}) {
+    std::filesystem::remove(absl::StrCat(path, suffix));
+  }
+  return path;
 }
 
 // The ci sequence (rendered once by CiSequenceDir), loaded.

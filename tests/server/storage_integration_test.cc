@@ -27,11 +27,7 @@ class StorageIntegrationTest : public ::testing::Test {
     absl::StatusOr<core::Sequence> seq = LoadCiSequence();
     ASSERT_TRUE(seq.ok()) << seq.status();
     seq_ = *std::move(seq);
-    db_path_ = absl::StrCat(TestDir("storage"), "/",
-                            ::testing::UnitTest::GetInstance()->current_test_info()->name(), ".db");
-    for (const char* suffix : {"", "-wal", "-shm"}) {
-      std::filesystem::remove(absl::StrCat(db_path_, suffix));
-    }
+    db_path_ = FreshDbPath("storage");
   }
 
   absl::StatusOr<std::unique_ptr<server::MoanaServer>> StartWithDb(

@@ -51,18 +51,7 @@ class StreamLimitsTest : public ::testing::Test {
   }
 
   v1::OpenStream MakeOpen(const std::string& id) const {
-    v1::OpenStream open;
-    open.set_stream_id(id);
-    open.set_frame_rate_hz(seq_.info.frame_rate);
-    open.set_image_width(seq_.info.im_width);
-    open.set_image_height(seq_.info.im_height);
-    std::string how;
-    auto camera = cli::ChooseCamera(seq_, "", &how);
-    if (camera.ok() && *camera != nullptr) open.set_calibration((*camera)->Serialize());
-    core::TrackerOptions t = core::TrackerOptions::Tuned();
-    t.frame_rate_hz = seq_.info.frame_rate;
-    *open.mutable_options() = client::TrackerOptionsToProto(t);
-    return open;
+    return SequenceOpen(seq_, id);
   }
 
   // Polls `done` every 10 ms for up to 20 s.
