@@ -20,20 +20,9 @@ namespace {
 
 using ::testing::HasSubstr;
 
-class RpcErrorsTest : public ::testing::Test {
+class RpcErrorsTest : public CiDbTest {
  protected:
-  void SetUp() override {
-    absl::StatusOr<core::Sequence> seq = LoadCiSequence();
-    ASSERT_TRUE(seq.ok()) << seq.status();
-    seq_ = *std::move(seq);
-    db_path_ = FreshDbPath("rpc_errors");
-  }
-
-  absl::StatusOr<std::unique_ptr<server::MoanaServer>> StartWithDb(
-      server::ServerOptions options = TestOptions()) {
-    options.db_path = db_path_;
-    return server::MoanaServer::Start(options);
-  }
+  RpcErrorsTest() : CiDbTest("rpc_errors") {}
 
   static absl::StatusOr<std::unique_ptr<client::TrackerClient>> Connect(
       const server::MoanaServer& s, const std::string& token) {
@@ -62,8 +51,6 @@ class RpcErrorsTest : public ::testing::Test {
     return open;
   }
 
-  core::Sequence seq_;
-  std::string db_path_;
 };
 
 v1::QueryTrajectoriesRequest Query(const std::string& stream_id) {

@@ -150,6 +150,33 @@ inline absl::StatusOr<TestServer> StartServer(server::ServerOptions options = Te
   return t;
 }
 
+// A fixture with the ci sequence loaded (seq_) and a database path of the
+// running test's own under TestDir(area) (db_path_); StartWithDb starts an
+// in-process server on it.
+class CiDbTest : public ::testing::Test {
+ protected:
+  explicit CiDbTest(std::string area) : area_(std::move(area)) {}
+
+  void SetUp() override {
+    absl::StatusOr<core::Sequence> seq = LoadCiSequence();
+    ASSERT_TRUE(seq.ok()) << seq.status();
+    seq_ = *std::move(seq);
+    db_path_ = FreshDbPath(area_);
+  }
+
+  absl::StatusOr<std::unique_ptr<server::MoanaServer>> StartWithDb(
+      server::ServerOptions options = TestOptions()) {
+    options.db_path = db_path_;
+    return server::MoanaServer::Start(options);
+  }
+
+  core::Sequence seq_;
+  std::string db_path_;
+
+ private:
+  std::string area_;
+};
+
 }  // namespace moana::testing
 
 #endif  // MOANA_TESTS_SERVER_SERVER_TEST_UTIL_H_

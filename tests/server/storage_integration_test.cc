@@ -21,20 +21,9 @@ namespace {
 using ::testing::HasSubstr;
 using ::testing::SizeIs;
 
-class StorageIntegrationTest : public ::testing::Test {
+class StorageIntegrationTest : public CiDbTest {
  protected:
-  void SetUp() override {
-    absl::StatusOr<core::Sequence> seq = LoadCiSequence();
-    ASSERT_TRUE(seq.ok()) << seq.status();
-    seq_ = *std::move(seq);
-    db_path_ = FreshDbPath("storage");
-  }
-
-  absl::StatusOr<std::unique_ptr<server::MoanaServer>> StartWithDb(
-      server::ServerOptions options = TestOptions()) {
-    options.db_path = db_path_;
-    return server::MoanaServer::Start(options);
-  }
+  StorageIntegrationTest() : CiDbTest("storage") {}
 
   static std::string Address(const server::MoanaServer& s) {
     return absl::StrCat("127.0.0.1:", s.port());
@@ -74,8 +63,6 @@ class StorageIntegrationTest : public ::testing::Test {
     return ReadAll(path);
   }
 
-  core::Sequence seq_;
-  std::string db_path_;
 };
 
 // (frame, track id) of every point, each counted.

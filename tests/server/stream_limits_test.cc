@@ -23,18 +23,9 @@ namespace {
 
 using ::testing::HasSubstr;
 
-class StreamLimitsTest : public ::testing::Test {
+class StreamLimitsTest : public CiDbTest {
  protected:
-  void SetUp() override {
-    absl::StatusOr<core::Sequence> seq = LoadCiSequence();
-    ASSERT_TRUE(seq.ok()) << seq.status();
-    seq_ = *std::move(seq);
-    db_path_ = absl::StrCat(TestDir("stream_limits"), "/",
-                            ::testing::UnitTest::GetInstance()->current_test_info()->name(), ".db");
-    for (const char* suffix : {"", "-wal", "-shm"}) {
-      std::filesystem::remove(absl::StrCat(db_path_, suffix));
-    }
-  }
+  StreamLimitsTest() : CiDbTest("stream_limits") {}
 
   static absl::StatusOr<std::unique_ptr<client::TrackerClient>> Connect(
       const server::MoanaServer& s, const std::string& token = "") {
@@ -63,8 +54,6 @@ class StreamLimitsTest : public ::testing::Test {
     return done();
   }
 
-  core::Sequence seq_;
-  std::string db_path_;
 };
 
 TEST_F(StreamLimitsTest, OneSiteCannotTakeTheStreamsOfTheOthers) {
