@@ -1,1 +1,2 @@
-moana_module(geometry DEPS moana::common moana::mot Eigen3::Eigen opencv::core opencv::imgproc)
+moana_module(geometry DEPS moana::common moana::mot Eigen3::Eigen opencv::core opencv::imgproc
+                           opencv::video)

@@ -134,21 +134,17 @@ Matrix34d SelfCalibrationProjection(double focal_px, double tilt_rad, double rol
   return k * rt;
 }
 
-absl::StatusOr<SelfCalibrationResult> SelfCalibrateDetailed(const std::vector<Box>& person_boxes,
-                                                            int image_width, int image_height,
-                                                            const SelfCalibrationOptions& options) {
+namespace {
+
+absl::StatusOr<SelfCalibrationResult> Calibrate(const std::vector<Pole>& poles, int image_width,
+                                                int image_height,
+                                                const SelfCalibrationOptions& options) {
   MOANA_RETURN_IF_ERROR(options.Validate());
   if (image_width <= 0 || image_height <= 0) {
     return absl::InvalidArgumentError(
         absl::StrCat("self-calibration needs the image size, got ", image_width, "x", image_height));
   }
   const double cx = 0.5 * image_width, cy = 0.5 * image_height;
-  std::vector<Pole> poles;
-  for (const Box& b : person_boxes) {
-    if (!(b.width > 0) || !(b.height > 2) || !std::isfinite(b.left) || !std::isfinite(b.top)) continue;
-    poles.push_back({Eigen::Vector2d(b.head_x(), b.head_y()), Eigen::Vector2d(b.foot_x(), b.foot_y()),
-                     b.height});
-  }
   if (static_cast<int>(poles.size()) < options.min_boxes) {
     return absl::FailedPreconditionError(absl::StrCat("self-calibration needs >= ", options.min_boxes,
                                                       " usable person boxes, got ", poles.size()));
@@ -371,6 +367,38 @@ absl::StatusOr<SelfCalibrationResult> SelfCalibrateDetailed(const std::vector<Bo
   }
   MOANA_ASSIGN_OR_RETURN(out.camera, MakeProjectionCamera(out.projection, image_width, image_height));
   return out;
+}
+
+}  // namespace
+
+absl::StatusOr<SelfCalibrationResult> SelfCalibrateDetailed(const std::vector<Box>& person_boxes,
+                                                            int image_width, int image_height,
+                                                            const SelfCalibrationOptions& options) {
+  std::vector<Pole> poles;
+  for (const Box& b : person_boxes) {
+    if (!(b.width > 0) || !(b.height > 2) || !std::isfinite(b.left) || !std::isfinite(b.top)) continue;
+    poles.push_back({Eigen::Vector2d(b.head_x(), b.head_y()), Eigen::Vector2d(b.foot_x(), b.foot_y()),
+                     b.height});
+  }
+  return Calibrate(poles, image_width, image_height, options);
+}
+
+absl::StatusOr<SelfCalibrationResult> SelfCalibrateFromPoles(const std::vector<PoleSample>& samples,
+                                                             int image_width, int image_height,
+                                                             const SelfCalibrationOptions& options) {
+  // The confident half by the samples' own scores (no score scale assumed).
+  std::vector<double> scores;
+  for (const PoleSample& s : samples) {
+    if (std::isfinite(s.score)) scores.push_back(s.score);
+  }
+  const double median = scores.empty() ? 0 : Median(scores);
+  std::vector<Pole> poles;
+  for (const PoleSample& s : samples) {
+    const double h = s.height_px();
+    if (!(s.score >= median) || !(h > 2) || !s.head.allFinite() || !s.foot.allFinite()) continue;
+    poles.push_back({s.head, s.foot, h});
+  }
+  return Calibrate(poles, image_width, image_height, options);
 }
 
 absl::StatusOr<std::unique_ptr<Camera>> SelfCalibrate(const std::vector<Box>& person_boxes,

@@ -37,6 +37,7 @@
 #define MOANA_CORE_GEOMETRY_SELF_CALIBRATION_H_
 
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <vector>
 
@@ -47,6 +48,20 @@
 #include "core/geometry/camera.h"
 
 namespace moana::core {
+
+// One person seen as a vertical pole in one frame (pole_collector.h).
+struct PoleSample {
+  Eigen::Vector2d head = Eigen::Vector2d::Zero();  // image pixels: top end of the axis
+  Eigen::Vector2d foot = Eigen::Vector2d::Zero();  // bottom end (on the ground)
+  double score = 0;          // the detection's score, any scale
+  int64_t frame_index = 0;
+  int64_t track_id = 0;      // 0 when unknown
+  // Head, foot and direction from a foreground blob's principal axis (the
+  // lean is measured); false: the box's centre line (axis-aligned, no lean).
+  bool from_foreground = false;
+  Box box;                   // the detection box
+  double height_px() const { return (head - foot).norm(); }
+};
 
 struct SelfCalibrationOptions {
   // Assumed average person height; sets the metric scale.
@@ -80,6 +95,16 @@ struct SelfCalibrationOptions {
 
 struct SelfCalibrationResult {
   double focal_px = 0;
+  // True when the focal length is decided by the field-of-view prior (no
+  // usable lean: boxes only); the other parameters are then conditional on it.
+  bool focal_from_prior = true;
+  // One standard deviation of each parameter (bootstrap over the poles); NaN
+  // when not computed.
+  double focal_sd_px = std::numeric_limits<double>::quiet_NaN();
+  double tilt_sd_rad = std::numeric_limits<double>::quiet_NaN();
+  double roll_sd_rad = std::numeric_limits<double>::quiet_NaN();
+  double camera_height_sd_m = std::numeric_limits<double>::quiet_NaN();
+  int num_lean_poles = 0;  // foreground poles used for the vertical vanishing point
   double tilt_rad = 0;  // optical axis below the horizontal
   double roll_rad = 0;
   double camera_height_m = 0;
@@ -104,6 +129,13 @@ Eigen::Matrix<double, 3, 4> SelfCalibrationProjection(double focal_px, double ti
 absl::StatusOr<SelfCalibrationResult> SelfCalibrateDetailed(const std::vector<Box>& person_boxes,
                                                             int image_width, int image_height,
                                                             const SelfCalibrationOptions& options);
+
+// The same from pole samples (pole_collector.h): the confident half of the
+// samples by score are used; foreground poles with a measured lean fix the
+// vertical vanishing point and so the focal length.
+absl::StatusOr<SelfCalibrationResult> SelfCalibrateFromPoles(const std::vector<PoleSample>& poles,
+                                                             int image_width, int image_height,
+                                                             const SelfCalibrationOptions& options);
 
 // SelfCalibrateDetailed(...)->camera.
 absl::StatusOr<std::unique_ptr<Camera>> SelfCalibrate(const std::vector<Box>& person_boxes,
