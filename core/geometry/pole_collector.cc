@@ -75,47 +75,60 @@ struct PoleCollector::Foreground {
     const int y1 = std::min(mask.rows, static_cast<int>(std::ceil(box.bottom() * scale)));
     if (x1 - x0 < 6 || y1 - y0 < 12) return false;
     const cv::Mat roi = mask(cv::Rect(x0, y0, x1 - x0, y1 - y0));
-    // Moments of the foreground pixels (shadows excluded).
-    double m0 = 0, mx = 0, my = 0, mxx = 0, myy = 0, mxy = 0;
+    // The body's centre in each row: the median column of its foreground
+    // pixels (shadows excluded). Walking legs and swinging arms are
+    // symmetric about it, and stray foreground pixels elsewhere in the box
+    // move a median little, where they would pull the blob's second moments
+    // towards the box's own (vertical) axis.
+    std::vector<double> rows, centres;
+    std::vector<int> columns;
+    int fg_total = 0, first_row = -1, last_row = -1;
     for (int r = 0; r < roi.rows; ++r) {
       const uint8_t* row = roi.ptr<uint8_t>(r);
+      columns.clear();
       for (int c = 0; c < roi.cols; ++c) {
-        if (row[c] != kForeground) continue;
-        m0 += 1, mx += c, my += r, mxx += double(c) * c, myy += double(r) * r, mxy += double(c) * r;
+        if (row[c] == kForeground) columns.push_back(c);
       }
+      fg_total += static_cast<int>(columns.size());
+      if (static_cast<int>(columns.size()) < std::max(2, roi.cols / 8)) continue;
+      if (first_row < 0) first_row = r;
+      last_row = r;
+      rows.push_back(r + 0.5);
+      centres.push_back(columns[columns.size() / 2] + 0.5);
     }
-    const double area = static_cast<double>(roi.rows) * roi.cols;
-    const double fill = m0 / area;
-    if (fill < 0.25 || fill > 0.9) return false;
-    const double cxl = mx / m0, cyl = my / m0;
-    const double a = mxx / m0 - cxl * cxl, c = myy / m0 - cyl * cyl, b = mxy / m0 - cxl * cyl;
-    // Eigen-decomposition of [[a, b], [b, c]]: the major axis must be near
-    // vertical and clearly longer than the minor one.
-    const double tr = a + c, det = a * c - b * b;
-    const double disc = std::sqrt(std::max(0.0, 0.25 * tr * tr - det));
-    const double l1 = 0.5 * tr + disc, l2 = 0.5 * tr - disc;
-    if (!(l2 > 0) || l1 < 4 * l2) return false;
-    Eigen::Vector2d d(b, l1 - a);  // eigenvector of l1
-    if (d.norm() < 1e-12) d = Eigen::Vector2d(0, 1);
-    d.normalize();
-    if (d.y() < 0) d = -d;  // pointing down, head to foot
-    if (d.y() < std::cos(20 * 3.14159265358979323846 / 180)) return false;
-    // Ends: the 1st and 99th percentiles of the pixels along the axis.
-    std::vector<float> t;
-    t.reserve(static_cast<size_t>(m0));
-    for (int r = 0; r < roi.rows; ++r) {
-      const uint8_t* row = roi.ptr<uint8_t>(r);
-      for (int cc = 0; cc < roi.cols; ++cc) {
-        if (row[cc] == kForeground) t.push_back(static_cast<float>((cc - cxl) * d.x() + (r - cyl) * d.y()));
+    const double fill = fg_total / (static_cast<double>(roi.rows) * roi.cols);
+    if (fill < 0.25 || fill > 0.9 || rows.size() < 0.6 * roi.rows) return false;
+    // Line x = a + b (y - y_mean) by least squares, then again without the
+    // rows farther than 2.5 robust sigmas from it.
+    double a = 0, b = 0;
+    std::vector<bool> keep(rows.size(), true);
+    for (int pass = 0; pass < 2; ++pass) {
+      double n = 0, sy = 0, sx = 0;
+      for (size_t i = 0; i < rows.size(); ++i) {
+        if (keep[i]) n += 1, sy += rows[i], sx += centres[i];
       }
+      if (n < 8) return false;
+      const double my = sy / n, mx = sx / n;
+      double syy = 0, sxy = 0;
+      for (size_t i = 0; i < rows.size(); ++i) {
+        if (!keep[i]) continue;
+        syy += (rows[i] - my) * (rows[i] - my);
+        sxy += (rows[i] - my) * (centres[i] - mx);
+      }
+      if (!(syy > 0)) return false;
+      b = sxy / syy;
+      a = mx - b * my;
+      std::vector<double> dev;
+      for (size_t i = 0; i < rows.size(); ++i) dev.push_back(std::abs(centres[i] - a - b * rows[i]));
+      std::vector<double> sorted = dev;
+      std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+      const double tol = std::max(1.0, 2.5 * 1.4826 * sorted[sorted.size() / 2]);
+      for (size_t i = 0; i < rows.size(); ++i) keep[i] = dev[i] <= tol;
     }
-    const size_t lo = t.size() / 100, hi = t.size() - 1 - t.size() / 100;
-    std::nth_element(t.begin(), t.begin() + lo, t.end());
-    const double t_lo = t[lo];
-    std::nth_element(t.begin(), t.begin() + hi, t.end());
-    const double t_hi = t[hi];
-    const Eigen::Vector2d centre(x0 + cxl + 0.5, y0 + cyl + 0.5);
-    const Eigen::Vector2d h = (centre + t_lo * d) / scale, f = (centre + t_hi * d) / scale;
+    if (std::abs(b) > std::tan(20 * 3.14159265358979323846 / 180)) return false;
+    const double top = first_row, bottom = last_row + 1.0;
+    const Eigen::Vector2d h = Eigen::Vector2d(x0 + a + b * top, y0 + top) / scale;
+    const Eigen::Vector2d f = Eigen::Vector2d(x0 + a + b * bottom, y0 + bottom) / scale;
     // The blob must span most of the box: a half person gives a short axis.
     const double len = (f - h).norm();
     if (len < 0.8 * box.height || len > 1.1 * box.height) return false;

@@ -90,8 +90,60 @@ struct SelfCalibrationOptions {
   double mad_factor = 3.0;
   double min_inlier_residual = 0.02;
   uint64_t seed = 1;
+  // A person is modelled as a body this deep (metres): the box bottom is its
+  // near edge on the ground, the box top the far edge of the head, which
+  // removes the bias of treating the box as a pole. 0: a thin pole.
+  double person_depth_m = 0.3;
+  // Foreground poles with a measured lean needed for the vertical vanishing
+  // point (below that, the focal length comes from the prior).
+  int min_lean_poles = 30;
+  // A vanishing point farther from the image centre than this many image
+  // heights means lean lines parallel within their noise (a level camera):
+  // the focal length is not observable from them.
+  double max_vp_distance = 40;
+  // Bootstrap resamples for the standard deviations (0: none).
+  int bootstrap_runs = 24;
+  // Refusals: the middle 80 % of the foot rows must span this share of the
+  // image height (else: one depth only); the camera must be higher than
+  // this many person heights; the tilt at most max_tilt_deg; an estimated
+  // height or focal length whose standard deviation exceeds this share of
+  // itself is undetermined.
+  double min_depth_spread = 0.08;
+  double min_height_over_person = 1.3;
+  double max_tilt_deg = 75;
+  double max_relative_sd = 0.2;
   absl::Status Validate() const;
 };
+
+// The vertical vanishing point, where the image lines of vertical poles
+// meet: RANSAC over pairs of lean lines (inliers within inlier_deg of
+// pointing at it), then a least-squares fit minimising the angles of the
+// inliers. Homogeneous (z = 0: at infinity, the lines are parallel), with
+// z >= 0.
+struct VanishingPoint {
+  Eigen::Vector3d point = Eigen::Vector3d::Zero();
+  int num_inliers = 0;
+  double median_angle_rad = 0;  // of the inliers, to the fitted point
+};
+// FAILED_PRECONDITION with fewer than 8 poles of positive height, or when no
+// pair of lines gives a point that at least 20 % of them point at.
+absl::StatusOr<VanishingPoint> VerticalVanishingPoint(const std::vector<PoleSample>& poles,
+                                                      uint64_t seed, double inlier_deg = 2.5);
+
+// Focal length, tilt and roll in closed form from the vertical vanishing
+// point `vp` (pixels), the horizon line (a, b, c: a u + b v + c = 0) and
+// the principal point, for square pixels and zero skew: the principal point
+// lies between them (on the vanishing point's side of the horizon), at f tan(tilt) from the horizon and f / tan(tilt) from
+// the vanishing point, so f^2 is the product of the two distances.
+// INVALID_ARGUMENT when the principal point is not between them.
+struct VanishingPointCamera {
+  double focal_px = 0;
+  double tilt_rad = 0;
+  double roll_rad = 0;
+};
+absl::StatusOr<VanishingPointCamera> CameraFromVanishingPoint(const Eigen::Vector2d& vp,
+                                                              const Eigen::Vector3d& horizon,
+                                                              const Eigen::Vector2d& principal_point);
 
 struct SelfCalibrationResult {
   double focal_px = 0;

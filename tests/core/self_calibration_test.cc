@@ -37,21 +37,25 @@ double Gaussian(common::Rng& rng) {
   return std::sqrt(-2 * std::log(u1)) * std::cos(2 * M_PI * u2);
 }
 
-// Axis-aligned boxes of people standing on the ground, seen by `camera`:
-// the box spans the projections of the foot and head points (plus a half
-// width of 0.25 m), like a detector's output.
+// Axis-aligned boxes of people standing on the ground, seen by `camera`,
+// like a detector's output: a person is a body 0.3 m deep (the model of
+// SelfCalibrationOptions::person_depth_m), so the box runs from the image of
+// its near edge on the ground to the far edge at the top of the head (plus a
+// half width of 0.25 m).
 std::vector<Box> SyntheticBoxes(const Camera& camera, int n, double height_sigma,
                                 double outlier_fraction, uint64_t seed) {
   common::Rng rng(seed);
   std::vector<Box> boxes;
   const int w = camera.image_width(), h = camera.image_height();
+  const Eigen::Vector3d c = camera.Center();
   while (static_cast<int>(boxes.size()) < n) {
     const Eigen::Vector2d px(w * rng.Uniform(), h * (0.3 + 0.7 * rng.Uniform()));
-    const auto foot = camera.BackProjectToPlane(px, 0);
-    if (!foot) continue;
+    const auto near = camera.BackProjectToPlane(px, 0);
+    if (!near) continue;
+    const Eigen::Vector3d away = Eigen::Vector3d(near->x() - c.x(), near->y() - c.y(), 0).normalized();
     const double height = 1.7 + height_sigma * Gaussian(rng);
-    const auto head = camera.Project(*foot + Eigen::Vector3d(0, 0, height));
-    const auto side = camera.Project(*foot + Eigen::Vector3d(0.25, 0, 0));
+    const auto head = camera.Project(*near + 0.3 * away + Eigen::Vector3d(0, 0, height));
+    const auto side = camera.Project(*near + Eigen::Vector3d(0.25, 0, 0));
     if (!head || !side || head->y() < 0) continue;
     const double half_w = std::max(2.0, 0.5 * (*side - px).norm() * 2);
     boxes.push_back(Box{px.x() - half_w, head->y(), 2 * half_w, px.y() - head->y()});
@@ -109,11 +113,137 @@ TEST(SelfCalibrationTest, TooFewBoxesOrBadOptions) {
   std::vector<Box> same(100, Box{10, 100, 20, 50});
   for (int i = 0; i < 100; ++i) same[i].left = 5.0 * i;
   EXPECT_THAT(SelfCalibrate(same, 640, 480, {}),
-              StatusIs(absl::StatusCode::kFailedPrecondition, HasSubstr("horizon")));
+              StatusIs(absl::StatusCode::kFailedPrecondition, HasSubstr("one depth only")));
   SelfCalibrationOptions bad;
   bad.person_height_m = 0;
   EXPECT_THAT(SelfCalibrate(same, 640, 480, bad),
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("person_height_m")));
+}
+
+// Thin vertical poles seen exactly by `camera` (head and foot projected), as
+// foreground axes: the lean is measured.
+std::vector<PoleSample> LeaningPoles(const Camera& camera, int n, double lean_noise_px,
+                                     uint64_t seed) {
+  common::Rng rng(seed);
+  std::vector<PoleSample> out;
+  const int w = camera.image_width(), h = camera.image_height();
+  while (static_cast<int>(out.size()) < n) {
+    const Eigen::Vector2d px(w * rng.Uniform(), h * (0.3 + 0.7 * rng.Uniform()));
+    const auto foot = camera.BackProjectToPlane(px, 0);
+    if (!foot) continue;
+    const auto head = camera.Project(*foot + Eigen::Vector3d(0, 0, 1.7));
+    if (!head || head->y() < 0) continue;
+    PoleSample s;
+    s.foot = px;
+    s.head = *head + Eigen::Vector2d(lean_noise_px * Gaussian(rng), 0);
+    s.from_foreground = true;
+    s.score = 1;
+    out.push_back(s);
+  }
+  return out;
+}
+
+TEST(SelfCalibrationTest, VanishingPointOfExactPolesIsTheProjectionOfTheVertical) {
+  const auto p = SelfCalibrationProjection(1000, 20 * kDeg, 2 * kDeg, 6.0, 384, 288);
+  ASSERT_OK_AND_ASSIGN(auto cam, MakeProjectionCamera(p, 768, 576));
+  ASSERT_OK_AND_ASSIGN(VanishingPoint vp, VerticalVanishingPoint(LeaningPoles(*cam, 200, 0, 3), 1));
+  const Eigen::Vector3d truth = p.col(2);
+  const Eigen::Vector2d want = truth.head<2>() / truth.z();
+  const Eigen::Vector2d got = vp.point.head<2>() / vp.point.z();
+  EXPECT_LT((got - want).norm(), 1e-6 * want.norm()) << got.transpose() << " vs " << want.transpose();
+  EXPECT_EQ(vp.num_inliers, 200);
+}
+
+TEST(SelfCalibrationTest, VanishingPointIgnoresOutlyingLeans) {
+  const auto p = SelfCalibrationProjection(900, 25 * kDeg, 0, 7.0, 384, 288);
+  ASSERT_OK_AND_ASSIGN(auto cam, MakeProjectionCamera(p, 768, 576));
+  std::vector<PoleSample> poles = LeaningPoles(*cam, 300, 0, 4);
+  for (int i = 0; i < 60; ++i) poles[i].head.x() += (i % 2 ? 25 : -25);  // 20 % bent poles
+  ASSERT_OK_AND_ASSIGN(VanishingPoint vp, VerticalVanishingPoint(poles, 1));
+  const Eigen::Vector3d truth = p.col(2);
+  const Eigen::Vector2d want = truth.head<2>() / truth.z();
+  EXPECT_LT((vp.point.head<2>() / vp.point.z() - want).norm(), 1e-6 * want.norm());
+  EXPECT_EQ(vp.num_inliers, 240);
+}
+
+TEST(SelfCalibrationTest, ClosedFormFromVanishingPointAndHorizonIsExact) {
+  for (const double roll : {-3 * kDeg, 0.0, 4 * kDeg}) {
+    const auto p = SelfCalibrationProjection(1150, 17 * kDeg, roll, 7.0, 384, 288);
+    const Eigen::Vector3d v = p.col(2);
+    const Eigen::Vector3d horizon = Eigen::Vector3d(p.col(0)).cross(Eigen::Vector3d(p.col(1)));
+    ASSERT_OK_AND_ASSIGN(VanishingPointCamera c, CameraFromVanishingPoint(
+                                                     v.head<2>() / v.z(), horizon, {384, 288}));
+    EXPECT_NEAR(c.focal_px, 1150, 1e-6);
+    EXPECT_NEAR(c.tilt_rad, 17 * kDeg, 1e-9);
+    EXPECT_NEAR(c.roll_rad, roll, 1e-9);
+  }
+  // A principal point beyond the vanishing point is no camera.
+  EXPECT_THAT(CameraFromVanishingPoint({384, 200}, {0, 1, 100}, {384, 288}),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("between")));
+}
+
+// Boxes for the head rows, leaning foreground axes for the vanishing point:
+// the focal length is measured, not the prior's.
+TEST(SelfCalibrationTest, LeaningPolesDetermineTheFocalLengthWithoutThePrior) {
+  const double f = 1400;  // a 31 deg field of view, far from the 45 deg prior
+  const auto p = SelfCalibrationProjection(f, 15 * kDeg, -2 * kDeg, 6.5, 384, 288);
+  ASSERT_OK_AND_ASSIGN(auto cam, MakeProjectionCamera(p, 768, 576));
+  const std::vector<Box> boxes = SyntheticBoxes(*cam, 400, 0.0, 0.0, 5);
+  std::vector<PoleSample> samples = LeaningPoles(*cam, 400, 0.0, 6);
+  for (size_t i = 0; i < samples.size(); ++i) samples[i].box = boxes[i];
+  ASSERT_OK_AND_ASSIGN(SelfCalibrationResult r,
+                       SelfCalibrateFromPoles(samples, 768, 576, SelfCalibrationOptions{}));
+  EXPECT_FALSE(r.focal_from_prior);
+  // The closed form takes the horizon from box pairs, which ignores the
+  // body's 0.3 m depth: a known bias of +1.2 % on f here (see Calibrate).
+  EXPECT_NEAR(r.focal_px / f, 1.012, 2e-3);
+  EXPECT_NEAR(r.tilt_rad, 15 * kDeg, 0.25 * kDeg);
+  EXPECT_NEAR(r.roll_rad, -2 * kDeg, 0.05 * kDeg);
+  EXPECT_NEAR(r.camera_height_m / 6.5, 1, 0.02);
+  // Exact data: the bootstrap spread is (numerically) nil.
+  EXPECT_LT(r.focal_sd_px, 1.0);
+  // The same boxes without the lean: the prior decides, and says so.
+  ASSERT_OK_AND_ASSIGN(SelfCalibrationResult b,
+                       SelfCalibrateDetailed(boxes, 768, 576, SelfCalibrationOptions{}));
+  EXPECT_TRUE(b.focal_from_prior);
+}
+
+TEST(SelfCalibrationTest, UncertaintyGrowsWithNoiseAndIsReported) {
+  const auto p = SelfCalibrationProjection(1100, 18 * kDeg, 0, 6.0, 384, 288);
+  ASSERT_OK_AND_ASSIGN(auto cam, MakeProjectionCamera(p, 768, 576));
+  const std::vector<Box> boxes = SyntheticBoxes(*cam, 300, 0.07, 0.05, 8);
+  double last_sd = 0;
+  for (const double noise_px : {0.5, 2.0, 6.0}) {
+    std::vector<PoleSample> samples = LeaningPoles(*cam, 300, noise_px, 9);
+    for (size_t i = 0; i < samples.size(); ++i) samples[i].box = boxes[i];
+    ASSERT_OK_AND_ASSIGN(SelfCalibrationResult r,
+                         SelfCalibrateFromPoles(samples, 768, 576, SelfCalibrationOptions{}));
+    std::printf("lean noise %.1f px: f %.0f +- %.0f, tilt %.2f +- %.2f deg, height %.2f +- %.2f m\n",
+                noise_px, r.focal_px, r.focal_sd_px, r.tilt_rad / kDeg, r.tilt_sd_rad / kDeg,
+                r.camera_height_m, r.camera_height_sd_m);
+    ASSERT_TRUE(std::isfinite(r.focal_sd_px) && std::isfinite(r.camera_height_sd_m));
+    EXPECT_GT(r.focal_sd_px, last_sd);
+    // The truth within three standard deviations (and the SD not absurd).
+    EXPECT_LT(std::abs(r.focal_px - 1100), 3 * r.focal_sd_px + 1);
+    EXPECT_LT(r.focal_sd_px, 0.2 * 1100);
+    last_sd = r.focal_sd_px;
+  }
+}
+
+TEST(SelfCalibrationTest, RefusesACameraAtHeadHeight) {
+  const auto p = SelfCalibrationProjection(900, 4 * kDeg, 0, 1.9, 384, 288);
+  ASSERT_OK_AND_ASSIGN(auto cam, MakeProjectionCamera(p, 768, 576));
+  const std::vector<Box> boxes = SyntheticBoxes(*cam, 300, 0.05, 0.0, 10);
+  EXPECT_THAT(SelfCalibrateDetailed(boxes, 768, 576, SelfCalibrationOptions{}),
+              StatusIs(absl::StatusCode::kFailedPrecondition, HasSubstr("head height")));
+}
+
+TEST(SelfCalibrationTest, RefusesACameraLookingStraightDown) {
+  const auto p = SelfCalibrationProjection(700, 80 * kDeg, 0, 12.0, 384, 288);
+  ASSERT_OK_AND_ASSIGN(auto cam, MakeProjectionCamera(p, 768, 576));
+  const std::vector<Box> boxes = SyntheticBoxes(*cam, 300, 0.0, 0.0, 11);
+  EXPECT_THAT(SelfCalibrateDetailed(boxes, 768, 576, SelfCalibrationOptions{}),
+              StatusIs(absl::StatusCode::kFailedPrecondition, HasSubstr("self-calibration")));
 }
 
 TEST(SelfCalibrationTest, WorldFrameConvention) {
