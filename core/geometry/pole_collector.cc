@@ -17,6 +17,11 @@ constexpr char kMagic[4] = {'M', 'P', 'O', 'L'};
 constexpr uint16_t kVersion = 1;
 // MOG2 marks shadows with this value and foreground with 255.
 constexpr uint8_t kForeground = 255;
+constexpr uint8_t kShadow = 127;
+// The window around a box reaches this share of its width beyond each side;
+// the bottom kFeetShare of it is where cast shadows lie.
+constexpr double kSideMargin = 0.25;
+constexpr double kFeetShare = 0.2;
 
 bool FiniteBox(const Box& b) {
   return std::isfinite(b.left) && std::isfinite(b.top) && std::isfinite(b.width) &&
@@ -69,34 +74,44 @@ struct PoleCollector::Foreground {
   // The principal axis of the foreground inside `box` as a pole (image
   // pixels); false when the blob does not look like one upright person.
   bool Axis(const Box& box, Eigen::Vector2d* head, Eigen::Vector2d* foot) const {
-    const int x0 = std::max(0, static_cast<int>(std::floor(box.left * scale)));
+    // The box widened on both sides: a leaning person's head sits near one
+    // side of the detector's box, which often cuts it there.
+    const double margin = kSideMargin * box.width;
+    const int x0 = std::max(0, static_cast<int>(std::floor((box.left - margin) * scale)));
     const int y0 = std::max(0, static_cast<int>(std::floor(box.top * scale)));
-    const int x1 = std::min(mask.cols, static_cast<int>(std::ceil(box.right() * scale)));
+    const int x1 = std::min(mask.cols, static_cast<int>(std::ceil((box.right() + margin) * scale)));
     const int y1 = std::min(mask.rows, static_cast<int>(std::ceil(box.bottom() * scale)));
     if (x1 - x0 < 6 || y1 - y0 < 12) return false;
     const cv::Mat roi = mask(cv::Rect(x0, y0, x1 - x0, y1 - y0));
-    // The body's centre in each row: the median column of its foreground
-    // pixels (shadows excluded). Walking legs and swinging arms are
-    // symmetric about it, and stray foreground pixels elsewhere in the box
-    // move a median little, where they would pull the blob's second moments
-    // towards the box's own (vertical) axis.
+    // The body's centre in each row: the median column of its pixels.
+    // Walking legs and swinging arms are symmetric about it, and stray
+    // foreground pixels move a median little, where they would pull the
+    // blob's second moments towards the box's own (vertical) axis. MOG2's
+    // "shadow" label is body above the feet (dark clothes over a brighter
+    // background get it) and only a cast shadow near them.
+    const int shadow_rows_from = static_cast<int>((1 - kFeetShare) * roi.rows);
     std::vector<double> rows, centres;
     std::vector<int> columns;
-    int fg_total = 0, first_row = -1, last_row = -1;
+    int fg_total = 0, first_row = -1, last_row = -1, touching = 0;
     for (int r = 0; r < roi.rows; ++r) {
       const uint8_t* row = roi.ptr<uint8_t>(r);
+      const bool shadow_is_body = r < shadow_rows_from;
       columns.clear();
       for (int c = 0; c < roi.cols; ++c) {
-        if (row[c] == kForeground) columns.push_back(c);
+        if (row[c] == kForeground || (shadow_is_body && row[c] == kShadow)) columns.push_back(c);
       }
       fg_total += static_cast<int>(columns.size());
-      if (static_cast<int>(columns.size()) < std::max(2, roi.cols / 8)) continue;
+      if (static_cast<int>(columns.size()) < std::max(2, roi.cols / 10)) continue;
       if (first_row < 0) first_row = r;
       last_row = r;
+      touching += columns.front() == 0 || columns.back() == roi.cols - 1;
       rows.push_back(r + 0.5);
       centres.push_back(columns[columns.size() / 2] + 0.5);
     }
-    const double fill = fg_total / (static_cast<double>(roi.rows) * roi.cols);
+    // A body running into the widened window's sides is cut (by the image,
+    // or merged with something beside it): its centre line is not its axis.
+    if (touching > 0.1 * static_cast<double>(rows.size())) return false;
+    const double fill = fg_total / (box.area() * scale * scale);
     if (fill < 0.25 || fill > 0.9 || rows.size() < 0.6 * roi.rows) return false;
     // Line x = a + b (y - y_mean) by least squares, then again without the
     // rows farther than 2.5 robust sigmas from it.
@@ -125,7 +140,7 @@ struct PoleCollector::Foreground {
       const double tol = std::max(1.0, 2.5 * 1.4826 * sorted[sorted.size() / 2]);
       for (size_t i = 0; i < rows.size(); ++i) keep[i] = dev[i] <= tol;
     }
-    if (std::abs(b) > std::tan(20 * 3.14159265358979323846 / 180)) return false;
+    if (std::abs(b) > std::tan(40 * 3.14159265358979323846 / 180)) return false;
     const double top = first_row, bottom = last_row + 1.0;
     const Eigen::Vector2d h = Eigen::Vector2d(x0 + a + b * top, y0 + top) / scale;
     const Eigen::Vector2d f = Eigen::Vector2d(x0 + a + b * bottom, y0 + bottom) / scale;

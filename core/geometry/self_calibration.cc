@@ -748,15 +748,17 @@ absl::StatusOr<SelfCalibrationResult> SelfCalibrateFromPoles(const std::vector<P
   std::vector<PoleSample> leaning;
   for (const PoleSample& s : samples) {
     const Box& b = s.box;
-    if (!(s.score >= median) || !(b.width > 0) || !(b.height > 2) || !std::isfinite(b.left) ||
-        !std::isfinite(b.top)) {
+    if (!(b.width > 0) || !(b.height > 2) || !std::isfinite(b.left) || !std::isfinite(b.top)) {
       continue;
     }
-    poles.push_back({Eigen::Vector2d(b.head_x(), b.head_y()), Eigen::Vector2d(b.foot_x(), b.foot_y()),
-                     b.height, false});
+    // Every foreground axis counts for the lean (the blob's own checks are
+    // its quality filter); only confident boxes for the rows.
     if (s.from_foreground && s.height_px() > 2 && s.head.allFinite() && s.foot.allFinite()) {
       leaning.push_back(s);
     }
+    if (!(s.score >= median)) continue;
+    poles.push_back({Eigen::Vector2d(b.head_x(), b.head_y()), Eigen::Vector2d(b.foot_x(), b.foot_y()),
+                     b.height, false});
   }
   return Calibrate(poles, leaning, image_width, image_height, options);
 }

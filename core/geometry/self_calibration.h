@@ -182,9 +182,10 @@ absl::StatusOr<SelfCalibrationResult> SelfCalibrateDetailed(const std::vector<Bo
                                                             int image_width, int image_height,
                                                             const SelfCalibrationOptions& options);
 
-// The same from pole samples (pole_collector.h): the confident half of the
-// samples by score are used; foreground poles with a measured lean fix the
-// vertical vanishing point and so the focal length.
+// The same from pole samples (pole_collector.h): the boxes of the confident
+// half of the samples by score give the horizon and the head rows; every
+// foreground axis (a measured lean) counts towards the vertical vanishing
+// point, which fixes the focal length and the roll.
 absl::StatusOr<SelfCalibrationResult> SelfCalibrateFromPoles(const std::vector<PoleSample>& poles,
                                                              int image_width, int image_height,
                                                              const SelfCalibrationOptions& options);

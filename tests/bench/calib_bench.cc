@@ -98,6 +98,7 @@ int Run(int argc, char** argv) {
     auto preset = core::SynthPreset(synth);
     if (!preset.ok()) return Fail(preset.status());
     preset->seed = static_cast<uint64_t>(*seed);
+    preset->overwrite = true;
     data = absl::StrCat(work, "/", synth, "-", *seed);
     st = core::GenerateSequence(*preset, data);
     if (!st.ok()) return Fail(st);
