@@ -180,6 +180,8 @@ absl::StatusOr<GroundComparison> CompareOnGround(const Camera& estimated, const 
       }
     }
   }
+  out.rotation = r;
+  out.translation = t;
   out.num_points = static_cast<int>(est.size());
   out.aligned_median_m = Quantile(residual, 0.5);
   out.aligned_p90_m = Quantile(residual, 0.9);

@@ -55,6 +55,9 @@ struct GroundComparison {
   int num_pairs = 0;           // same-frame pairs of people
   double distance_median_abs_m = 0;  // |d_est - d_true| over same-frame pairs
   double distance_median_rel = 0;    // |d_est - d_true| / d_true, median
+  // The alignment: truth ~= rotation * estimated + translation (ground X, Y).
+  Eigen::Matrix2d rotation = Eigen::Matrix2d::Identity();
+  Eigen::Vector2d translation = Eigen::Vector2d::Zero();
 };
 
 // Ground-truth rows (conf != 0, foot point inside the truth camera's image)

@@ -12,8 +12,11 @@
 //   calib_bench --synth pets --work /tmp/moana-calib          (a generated sequence)
 //
 // The truth: --truth FILE, else the one file in SEQ/calib/, else a ground
-// homography fitted to gt.txt's world columns (TUD-Stadtmitte). One line of
-// key=value figures per run goes to stdout (--tsv: one tab-separated line).
+// homography fitted to gt.txt's world columns (TUD-Stadtmitte). The figures
+// go to stdout (--tsv: one tab-separated line). --write CAMERA.txt saves the
+// camera; --align RESULT.txt moves the world columns of a result tracked
+// with it into the true ground frame (the rigid fit of the ground error) and
+// writes RESULT.txt.aligned (or --aligned OUT), for `moana eval --ground`.
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -75,6 +78,8 @@ int Run(int argc, char** argv) {
   const std::string truth_flag = args.GetString("truth", "");
   const std::string write = args.GetString("write", "");
   const std::string dump = args.GetString("dump", "");
+  const std::string align = args.GetString("align", "");
+  const std::string aligned = args.GetString("aligned", "");
   const bool no_frames = args.GetBool("no-frames");
   const bool tsv = args.GetBool("tsv");
   auto seconds = args.GetDouble("seconds", 30);
@@ -91,7 +96,7 @@ int Run(int argc, char** argv) {
     std::fprintf(stderr,
                  "usage: calib_bench (--data SEQ_DIR[:DET_FILE] | --synth PRESET [--work DIR] "
                  "[--seed N]) [--seconds S] [--no-frames] [--focal-px F] [--depth-m D] [--truth CAMERA] "
-                 "[--write CAMERA.txt] [--dump POLES.csv] [--tsv]\n");
+                 "[--write CAMERA.txt] [--dump POLES.csv] [--align RESULT.txt [--aligned OUT.txt]] [--tsv]\n");
     return 2;
   }
   if (!synth.empty()) {
@@ -177,6 +182,20 @@ int Run(int argc, char** argv) {
   if (!pe.ok()) return Fail(pe.status());
   auto g = core::eval::CompareOnGround(*cal->camera, **truth, *gt);
   if (!g.ok()) return Fail(g.status());
+  if (!align.empty()) {
+    // A result tracked with this camera, moved into the true ground frame
+    // for scoring only (as the paper evaluated its self-calibrated runs).
+    auto rows = core::ReadMotFile(align, core::MotFileKind::kResult);
+    if (!rows.ok()) return Fail(rows.status());
+    for (core::MotRow& r : *rows) {
+      if (!r.world_x || !r.world_y) continue;
+      const Eigen::Vector2d p = g->rotation * Eigen::Vector2d(*r.world_x, *r.world_y) + g->translation;
+      r.world_x = p.x();
+      r.world_y = p.y();
+    }
+    st = core::WriteMotFile(aligned.empty() ? align + ".aligned" : aligned, *rows);
+    if (!st.ok()) return Fail(st);
+  }
   const double focal_err = 100 * (pe->focal_px / pt->focal_px - 1);
   const double height_err = 100 * (pe->camera_height_m / pt->camera_height_m - 1);
   if (tsv) {
