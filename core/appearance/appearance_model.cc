@@ -334,13 +334,53 @@ FeatureExtractor::FeatureExtractor(const AppearanceOptions& options) : options_(
   }
 }
 
-absl::StatusOr<Observation> FeatureExtractor::Extract(const cv::Mat& bgr, const Box& box,
-                                                      absl::Span<const Box> occluders) const {
-  if (bgr.empty() || bgr.type() != CV_8UC3) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "FeatureExtractor::Extract: image must be a non-empty CV_8UC3 matrix, got type ", bgr.type(),
-        " size ", bgr.cols, "x", bgr.rows));
-  }
+// Where a box lies in an image and which template cells its inside-image
+// part maps to. Extract and MakeTemplate compute it the same way, so that a
+// patch made from one image and the visibility computed from the frame's
+// size agree cell for cell.
+struct appearance_internal::Footprint {
+  bool valid = false;      // false: no inside-image part of at least 2 x 2 px
+  int x0 = 0, x1 = 0;      // pixel ROI covering the inside-image part
+  int y0 = 0, y1 = 0;
+  int tx0 = 0, tx1 = 0;    // the template cells it maps to
+  int ty0 = 0, ty1 = 0;
+  double sx = 0, sy = 0;   // template cells per pixel
+};
+
+// The visible cells of a footprint: the ellipse, inside the image, not
+// under an occluder.
+struct appearance_internal::Visibility {
+  std::vector<uint8_t> visible;  // w * h, 1 for a visible cell
+  int cells = 0;
+  int64_t sum_x = 0, sum_y = 0;
+};
+
+namespace {
+
+ai::Footprint BoxFootprint(const Box& box, int img_cols, int img_rows, int w, int h) {
+  ai::Footprint fp;
+  if (!(box.width > 0 && box.height > 0) || img_cols <= 0 || img_rows <= 0) return fp;
+  const double img_w = img_cols, img_h = img_rows;
+  const double cl = std::max(box.left, 0.0), cr = std::min(box.right(), img_w);
+  const double ct = std::max(box.top, 0.0), cb = std::min(box.bottom(), img_h);
+  if (cr - cl < 2 || cb - ct < 2) return fp;
+  fp.x0 = std::clamp(static_cast<int>(std::floor(cl)), 0, img_cols - 1);
+  fp.x1 = std::clamp(static_cast<int>(std::ceil(cr)), fp.x0 + 1, img_cols);
+  fp.y0 = std::clamp(static_cast<int>(std::floor(ct)), 0, img_rows - 1);
+  fp.y1 = std::clamp(static_cast<int>(std::ceil(cb)), fp.y0 + 1, img_rows);
+  fp.sx = w / box.width;
+  fp.sy = h / box.height;
+  fp.tx0 = std::clamp(static_cast<int>(std::lround((fp.x0 - box.left) * fp.sx)), 0, w);
+  fp.tx1 = std::clamp(static_cast<int>(std::lround((fp.x1 - box.left) * fp.sx)), fp.tx0, w);
+  fp.ty0 = std::clamp(static_cast<int>(std::lround((fp.y0 - box.top) * fp.sy)), 0, h);
+  fp.ty1 = std::clamp(static_cast<int>(std::lround((fp.y1 - box.top) * fp.sy)), fp.ty0, h);
+  fp.valid = fp.tx1 > fp.tx0 && fp.ty1 > fp.ty0;
+  return fp;
+}
+
+}  // namespace
+
+absl::Status FeatureExtractor::CheckBoxes(const Box& box, absl::Span<const Box> occluders) const {
   if (!Finite(box)) {
     return absl::InvalidArgumentError(
         absl::StrCat("FeatureExtractor::Extract: box has a non-finite coordinate ", BoxString(box)));
@@ -352,67 +392,137 @@ absl::StatusOr<Observation> FeatureExtractor::Extract(const cv::Mat& bgr, const 
                                                      BoxString(occluders[i])));
     }
   }
-  Observation obs;
-  if (!(box.width > 0 && box.height > 0)) return obs;
+  return absl::OkStatus();
+}
+
+void FeatureExtractor::ComputeVisibility(const Box& box, const ai::Footprint& fp,
+                                         absl::Span<const Box> occluders,
+                                         ai::Visibility* vis) const {
   const int w = options_.template_width, h = options_.template_height;
-  const double img_w = bgr.cols, img_h = bgr.rows;
-  const double cl = std::max(box.left, 0.0), cr = std::min(box.right(), img_w);
-  const double ct = std::max(box.top, 0.0), cb = std::min(box.bottom(), img_h);
-  if (cr - cl < 2 || cb - ct < 2) return obs;
-
-  // Pixel ROI covering the visible part, and the template cells it maps to.
-  const int x0 = std::clamp(static_cast<int>(std::floor(cl)), 0, bgr.cols - 1);
-  const int x1 = std::clamp(static_cast<int>(std::ceil(cr)), x0 + 1, bgr.cols);
-  const int y0 = std::clamp(static_cast<int>(std::floor(ct)), 0, bgr.rows - 1);
-  const int y1 = std::clamp(static_cast<int>(std::ceil(cb)), y0 + 1, bgr.rows);
-  const double sx = w / box.width, sy = h / box.height;
-  const int tx0 = std::clamp(static_cast<int>(std::lround((x0 - box.left) * sx)), 0, w);
-  const int tx1 = std::clamp(static_cast<int>(std::lround((x1 - box.left) * sx)), tx0, w);
-  const int ty0 = std::clamp(static_cast<int>(std::lround((y0 - box.top) * sy)), 0, h);
-  const int ty1 = std::clamp(static_cast<int>(std::lround((y1 - box.top) * sy)), ty0, h);
-  if (tx1 <= tx0 || ty1 <= ty0) return obs;
-
-  // Visibility: ellipse, inside the image, not under an occluder.
   const size_t cells = static_cast<size_t>(w) * h;
-  std::vector<uint8_t> visible(cells, 0);
-  for (int y = ty0; y < ty1; ++y) {
+  std::vector<uint8_t>& visible = vis->visible;
+  visible.assign(cells, 0);
+  for (int y = fp.ty0; y < fp.ty1; ++y) {
     const size_t row = static_cast<size_t>(y) * w;
-    std::memcpy(&visible[row + tx0], &ellipse_[row + tx0], static_cast<size_t>(tx1 - tx0));
+    std::memcpy(&visible[row + fp.tx0], &ellipse_[row + fp.tx0], static_cast<size_t>(fp.tx1 - fp.tx0));
   }
   for (const Box& o : occluders) {
     if (!(o.width > 0 && o.height > 0)) continue;
-    const auto [ox0, ox1] = CoveredCells((o.left - box.left) * sx, (o.right() - box.left) * sx, w);
-    const auto [oy0, oy1] = CoveredCells((o.top - box.top) * sy, (o.bottom() - box.top) * sy, h);
+    const auto [ox0, ox1] = CoveredCells((o.left - box.left) * fp.sx, (o.right() - box.left) * fp.sx, w);
+    const auto [oy0, oy1] = CoveredCells((o.top - box.top) * fp.sy, (o.bottom() - box.top) * fp.sy, h);
     for (int y = oy0; y < oy1; ++y) {
       std::fill(visible.begin() + static_cast<ptrdiff_t>(y) * w + ox0,
                 visible.begin() + static_cast<ptrdiff_t>(y) * w + ox1, uint8_t{0});
     }
   }
-  int visible_cells = 0;
-  int64_t sum_x = 0, sum_y = 0;
+  vis->cells = 0;
+  vis->sum_x = vis->sum_y = 0;
   std::vector<int32_t> column_cells(w, 0);
   for (int y = 0; y < h; ++y) {
     const uint8_t* row = &visible[static_cast<size_t>(y) * w];
     const int32_t row_cells = AccumulateRow(row, column_cells.data(), w);
-    visible_cells += row_cells;
-    sum_y += static_cast<int64_t>(row_cells) * y;
+    vis->cells += row_cells;
+    vis->sum_y += static_cast<int64_t>(row_cells) * y;
   }
-  for (int x = 0; x < w; ++x) sum_x += static_cast<int64_t>(column_cells[x]) * x;
-  if (visible_cells == 0) return obs;
+  for (int x = 0; x < w; ++x) vis->sum_x += static_cast<int64_t>(column_cells[x]) * x;
+}
 
-  // The template: outside-image cells stay black (and masked). A box wholly
-  // inside the image covers every cell, so nothing needs clearing first.
-  const bool covers_all = tx0 == 0 && ty0 == 0 && tx1 == w && ty1 == h;
-  cv::Mat tmpl = covers_all ? cv::Mat(h, w, CV_8UC3) : cv::Mat(h, w, CV_8UC3, cv::Scalar::all(0));
+absl::Status FeatureExtractor::ResizeInto(const cv::Mat& bgr, const Box& box,
+                                          const ai::Footprint& fp, cv::Mat* tmpl) const {
+  const int w = options_.template_width, h = options_.template_height;
+  // Outside-image cells stay black (and masked). A box wholly inside the
+  // image covers every cell, so nothing needs clearing first.
+  const bool covers_all = fp.tx0 == 0 && fp.ty0 == 0 && fp.tx1 == w && fp.ty1 == h;
+  *tmpl = covers_all ? cv::Mat(h, w, CV_8UC3) : cv::Mat(h, w, CV_8UC3, cv::Scalar::all(0));
   try {
-    const cv::Mat roi = bgr(cv::Rect(x0, y0, x1 - x0, y1 - y0));
-    cv::Mat dst = tmpl(cv::Rect(tx0, ty0, tx1 - tx0, ty1 - ty0));
+    const cv::Mat roi = bgr(cv::Rect(fp.x0, fp.y0, fp.x1 - fp.x0, fp.y1 - fp.y0));
+    cv::Mat dst = (*tmpl)(cv::Rect(fp.tx0, fp.ty0, fp.tx1 - fp.tx0, fp.ty1 - fp.ty0));
     const bool shrink = dst.cols <= roi.cols && dst.rows <= roi.rows;
     cv::resize(roi, dst, dst.size(), 0, 0, shrink && options_.area_resize ? cv::INTER_AREA : cv::INTER_LINEAR);
   } catch (const cv::Exception& e) {
     return absl::InternalError(absl::StrCat("FeatureExtractor::Extract: cv::resize failed for box ",
                                             BoxString(box), ": ", e.what()));
   }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<Observation> FeatureExtractor::Extract(const cv::Mat& bgr, const Box& box,
+                                                      absl::Span<const Box> occluders) const {
+  if (bgr.empty() || bgr.type() != CV_8UC3) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "FeatureExtractor::Extract: image must be a non-empty CV_8UC3 matrix, got type ", bgr.type(),
+        " size ", bgr.cols, "x", bgr.rows));
+  }
+  if (absl::Status st = CheckBoxes(box, occluders); !st.ok()) return st;
+  const ai::Footprint fp =
+      BoxFootprint(box, bgr.cols, bgr.rows, options_.template_width, options_.template_height);
+  if (!fp.valid) return Observation();
+  ai::Visibility vis;
+  ComputeVisibility(box, fp, occluders, &vis);
+  if (vis.cells == 0) return Observation();
+  cv::Mat tmpl;
+  if (absl::Status st = ResizeInto(bgr, box, fp, &tmpl); !st.ok()) return st;
+  return Features(tmpl, vis);
+}
+
+absl::StatusOr<cv::Mat> FeatureExtractor::MakeTemplate(const cv::Mat& bgr, const Box& box,
+                                                       double scale) const {
+  if (bgr.empty() || bgr.type() != CV_8UC3) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "FeatureExtractor::MakeTemplate: image must be a non-empty CV_8UC3 matrix, got type ",
+        bgr.type(), " size ", bgr.cols, "x", bgr.rows));
+  }
+  if (!(scale > 0 && scale <= 1)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("FeatureExtractor::MakeTemplate: scale ", scale, " must be in (0, 1]"));
+  }
+  if (!Finite(box)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "FeatureExtractor::MakeTemplate: box has a non-finite coordinate ", BoxString(box)));
+  }
+  const Box scaled = scale == 1 ? box
+                                : Box{box.left * scale, box.top * scale, box.width * scale,
+                                      box.height * scale};
+  const int w = options_.template_width, h = options_.template_height;
+  const ai::Footprint fp = BoxFootprint(scaled, bgr.cols, bgr.rows, w, h);
+  if (!fp.valid) return cv::Mat(h, w, CV_8UC3, cv::Scalar::all(0));
+  cv::Mat tmpl;
+  if (absl::Status st = ResizeInto(bgr, scaled, fp, &tmpl); !st.ok()) return st;
+  return tmpl;
+}
+
+absl::StatusOr<Observation> FeatureExtractor::ExtractFromTemplate(
+    const cv::Mat& patch, cv::Size image_size, const Box& box,
+    absl::Span<const Box> occluders) const {
+  const int w = options_.template_width, h = options_.template_height;
+  if (patch.type() != CV_8UC3 || patch.cols != w || patch.rows != h) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "FeatureExtractor::ExtractFromTemplate: patch must be a ", w, "x", h,
+        " CV_8UC3 matrix (the template size), got type ", patch.type(), " size ", patch.cols,
+        "x", patch.rows));
+  }
+  if (image_size.width <= 0 || image_size.height <= 0) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "FeatureExtractor::ExtractFromTemplate: image size ", image_size.width, "x",
+        image_size.height, " must be positive"));
+  }
+  if (absl::Status st = CheckBoxes(box, occluders); !st.ok()) return st;
+  const ai::Footprint fp = BoxFootprint(box, image_size.width, image_size.height, w, h);
+  if (!fp.valid) return Observation();
+  ai::Visibility vis;
+  ComputeVisibility(box, fp, occluders, &vis);
+  if (vis.cells == 0) return Observation();
+  return Features(patch, vis);
+}
+
+absl::StatusOr<Observation> FeatureExtractor::Features(const cv::Mat& tmpl,
+                                                       const ai::Visibility& vis) const {
+  const int w = options_.template_width, h = options_.template_height;
+  const size_t cells = static_cast<size_t>(w) * h;
+  const std::vector<uint8_t>& visible = vis.visible;
+  const int visible_cells = vis.cells;
+  const int64_t sum_x = vis.sum_x, sum_y = vis.sum_y;
+  Observation obs;
 
   // Per-cell features into a scratch planar buffer (template layout).
   const Layout tl = MakeLayout([&] {

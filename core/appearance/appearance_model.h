@@ -37,6 +37,8 @@ namespace moana::core {
 
 namespace appearance_internal {
 struct PlanarView;
+struct Footprint;
+struct Visibility;
 }  // namespace appearance_internal
 
 struct AppearanceOptions {
@@ -142,7 +144,43 @@ class FeatureExtractor {
   absl::StatusOr<Observation> Extract(const cv::Mat& bgr, const Box& box,
                                       absl::Span<const Box> occluders) const;
 
+  // Crops mode, in two halves that give exactly what Extract gives:
+  //   Extract(frame, box, occluders) ==
+  //       ExtractFromTemplate(*MakeTemplate(frame, box), frame.size(), box, occluders)
+  // so that a client that has decoded the frame sends each box's patch
+  // instead of the frame.
+  //
+  // MakeTemplate returns the w x h CV_8UC3 patch Extract resamples `box`
+  // into: the box's inside-image part resized onto the cells it maps to,
+  // the cells outside the image black; all black for a box with no
+  // inside-image part of at least 2 x 2 px. `scale` (in (0, 1]) is `bgr`'s
+  // size over the frame's (0.5: decoded at half size, IMREAD_REDUCED_COLOR_2);
+  // the box is in frame pixels. The patch is a new matrix (owned by the
+  // caller). INVALID_ARGUMENT for an image that is not non-empty 8-bit
+  // 3-channel, a non-finite box or a scale outside (0, 1]; INTERNAL if
+  // OpenCV fails.
+  absl::StatusOr<cv::Mat> MakeTemplate(const cv::Mat& bgr, const Box& box, double scale = 1.0) const;
+  // The features of `box` from its patch (as MakeTemplate made it from a
+  // frame of `image_size`); the visibility mask comes from the box, the
+  // frame's size and the occluders, as in Extract. INVALID_ARGUMENT when
+  // the patch is not w x h CV_8UC3, the size is not positive, or a box is
+  // not finite.
+  absl::StatusOr<Observation> ExtractFromTemplate(const cv::Mat& patch, cv::Size image_size,
+                                                  const Box& box,
+                                                  absl::Span<const Box> occluders) const;
+
+  const AppearanceOptions& options() const { return options_; }
+
  private:
+  absl::Status CheckBoxes(const Box& box, absl::Span<const Box> occluders) const;
+  void ComputeVisibility(const Box& box, const appearance_internal::Footprint& footprint,
+                         absl::Span<const Box> occluders,
+                         appearance_internal::Visibility* visibility) const;
+  absl::Status ResizeInto(const cv::Mat& bgr, const Box& box,
+                          const appearance_internal::Footprint& footprint, cv::Mat* tmpl) const;
+  absl::StatusOr<Observation> Features(const cv::Mat& tmpl,
+                                       const appearance_internal::Visibility& visibility) const;
+
   AppearanceOptions options_;
   std::vector<uint8_t> ellipse_;  // w * h, 1 inside the maximum ellipse
   int ellipse_cells_ = 0;

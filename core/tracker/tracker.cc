@@ -181,6 +181,7 @@ class MoanaTracker final : public Tracker {
 
  private:
   absl::Status ValidateFrame(const FrameInput& frame) const;
+  absl::Status ValidateCrops(const FrameInput& frame) const;
   void GateScores(const FrameInput& frame);
   void SetPixelScale(const FrameInput& frame);
   void RescaleTargets(double ratio);
@@ -242,6 +243,7 @@ absl::Status MoanaTracker::ValidateFrame(const FrameInput& frame) const {
   if (frame.image != nullptr && !frame.image->empty() && frame.image->type() != CV_8UC3) {
     return absl::InvalidArgumentError("image must be 8-bit 3-channel BGR");
   }
+  if (absl::Status st = ValidateCrops(frame); !st.ok()) return st;
   for (size_t j = 0; j < frame.detections.size(); ++j) {
     const Detection& d = frame.detections[j];
     const Box& b = d.box;
@@ -255,6 +257,30 @@ absl::Status MoanaTracker::ValidateFrame(const FrameInput& frame) const {
     }
     if (!std::isfinite(d.score)) {
       return absl::InvalidArgumentError(absl::StrCat("detections[", j, "].score is not finite"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::Status MoanaTracker::ValidateCrops(const FrameInput& frame) const {
+  if (frame.crops.empty()) return absl::OkStatus();
+  if (frame.crops.size() != frame.detections.size()) {
+    return absl::InvalidArgumentError(absl::StrCat("crops: ", frame.crops.size(),
+                                                   " patches for ", frame.detections.size(),
+                                                   " detections: one per detection or none"));
+  }
+  if (frame.image_size.width <= 0 || frame.image_size.height <= 0) {
+    return absl::InvalidArgumentError(absl::StrCat("image_size ", frame.image_size.width, "x",
+                                                   frame.image_size.height,
+                                                   ": must be positive with crops"));
+  }
+  const int w = appearance_options_.template_width, h = appearance_options_.template_height;
+  for (size_t j = 0; j < frame.crops.size(); ++j) {
+    const cv::Mat& c = frame.crops[j];
+    if (c.type() != CV_8UC3 || c.cols != w || c.rows != h) {
+      return absl::InvalidArgumentError(absl::StrCat("crops[", j, "] is ", c.cols, "x", c.rows,
+                                                     " of type ", c.type(), ": must be ", w, "x",
+                                                     h, " 8-bit BGR (the template size)"));
     }
   }
   return absl::OkStatus();
@@ -552,13 +578,16 @@ const Observation* MoanaTracker::GetObservation(const FrameInput& frame, int j,
   Obs& o = obs[j];
   if (o.observation_state == 0) {
     o.observation_state = 2;
-    if (extractor_ && frame.image != nullptr && !frame.image->empty()) {
-      absl::StatusOr<Observation> r =
-          extractor_->Extract(*frame.image, frame.detections[j].box, o.occluders);
-      if (r.ok() && !r->empty()) {
-        o.observation = *std::move(r);
-        o.observation_state = 1;
-      }
+    absl::StatusOr<Observation> r = Observation();
+    if (extractor_ && !frame.crops.empty()) {
+      r = extractor_->ExtractFromTemplate(frame.crops[j], frame.image_size,
+                                          frame.detections[j].box, o.occluders);
+    } else if (extractor_ && frame.image != nullptr && !frame.image->empty()) {
+      r = extractor_->Extract(*frame.image, frame.detections[j].box, o.occluders);
+    }
+    if (r.ok() && !r->empty()) {
+      o.observation = *std::move(r);
+      o.observation_state = 1;
     }
   }
   return o.observation_state == 1 ? &o.observation : nullptr;

@@ -198,6 +198,16 @@ struct FrameInput {
   double timestamp_s = 0;         // non-decreasing
   const cv::Mat* image = nullptr; // BGR 8-bit; null or empty: no appearance work this frame
   std::vector<Detection> detections;
+  // Crops mode: appearance from each detection's template patch instead of
+  // `image`: one per detection, in their order, as MakeCrops
+  // (core/appearance/crops.h) makes them (appearance.template_width x
+  // template_height, CV_8UC3), with the frame's size in `image_size` (the
+  // visibility mask needs it). The same observations as from the frame the
+  // patches were made of; visibility and occlusion still come from the
+  // boxes. Empty: appearance from `image`, which, when given as well, then
+  // serves camera motion only.
+  std::vector<cv::Mat> crops;
+  cv::Size image_size;
 };
 
 enum class DetectionStatus {
@@ -296,8 +306,10 @@ class Tracker {
 
   // Processes one frame. INVALID_ARGUMENT (naming the field and detection
   // index) for a frame index that does not increase, a timestamp that goes
-  // backwards, a non-finite box or score, a box of non-positive size, or an
-  // image that is not 8-bit BGR; the tracker state is unchanged then.
+  // backwards, a non-finite box or score, a box of non-positive size, an
+  // image that is not 8-bit BGR, or crops that are not one template-sized
+  // 8-bit BGR patch per detection with a positive image_size; the tracker
+  // state is unchanged then.
   // RESOURCE_EXHAUSTED when max_targets would be exceeded.
   virtual absl::StatusOr<StepResult> Step(const FrameInput& frame) = 0;
 
