@@ -7,10 +7,12 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <optional>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
+#include "core/appearance/crops.h"
 #include "core/common/logging.h"
 #include "core/common/progress.h"
 #include "core/common/status_macros.h"
@@ -233,9 +235,19 @@ std::vector<core::MotRow> PointsToRows(std::vector<core::TrackPoint> points, boo
 absl::StatusOr<OfflineRun> TrackFrames(const core::Sequence& seq,
                                        const core::TrackerOptions& options,
                                        std::shared_ptr<const core::Camera> camera,
-                                       const FrameSource& frames, bool progress) {
+                                       const FrameSource& frames, bool progress,
+                                       const FrameMode& mode) {
   MOANA_ASSIGN_OR_RETURN(std::unique_ptr<core::Tracker> tracker,
                          core::Tracker::Create(options, camera));
+  const bool reduced = mode.reduced_decode_max_factor > 1;
+  const bool crops = (mode.crops || reduced) && frames && options.use_appearance;
+  const cv::Size frame_size(seq.info.im_width, seq.info.im_height);
+  if (crops && (frame_size.width <= 0 || frame_size.height <= 0)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        seq.dir, ": crops and reduced decoding need imWidth and imHeight in seqinfo.ini"));
+  }
+  std::optional<core::FeatureExtractor> extractor;
+  if (crops) extractor.emplace(options.appearance);
   const std::map<int, std::vector<core::MotRow>> by_frame = core::GroupByFrame(seq.detections);
   OfflineRun run;
   std::vector<core::TrackPoint> points;
@@ -254,7 +266,18 @@ absl::StatusOr<OfflineRun> TrackFrames(const core::Sequence& seq,
     }
     if (frames) {
       const auto t0 = Clock::now();
-      MOANA_ASSIGN_OR_RETURN(in.image, frames(f));
+      const int factor = reduced ? core::ReducedDecodeFactor(in.detections, options.appearance,
+                                                             mode.reduced_decode_min_ratio,
+                                                             mode.reduced_decode_max_factor)
+                                 : 1;
+      MOANA_ASSIGN_OR_RETURN(in.image, frames(f, factor));
+      if (factor > 1) ++run.frames_reduced;
+      if (crops && in.image != nullptr) {
+        MOANA_ASSIGN_OR_RETURN(in.crops, core::MakeCrops(*extractor, *in.image, in.detections,
+                                                         1.0 / factor));
+        in.image_size = frame_size;
+        in.image = nullptr;
+      }
       run.decode_seconds += Seconds(t0, Clock::now());
     }
     const auto t0 = Clock::now();
@@ -286,14 +309,15 @@ absl::StatusOr<OfflineRun> TrackFrames(const core::Sequence& seq,
 absl::StatusOr<OfflineRun> TrackSequence(const core::Sequence& seq,
                                          const core::TrackerOptions& options,
                                          std::shared_ptr<const core::Camera> camera,
-                                         bool use_images, bool progress) {
+                                         bool use_images, bool progress,
+                                         const FrameMode& mode) {
   cv::Mat image;
   FrameSource source;
   if (use_images) {
-    source = [&seq, &image](int f) -> absl::StatusOr<const cv::Mat*> {
+    source = [&seq, &image](int f, int factor) -> absl::StatusOr<const cv::Mat*> {
       const std::string path = core::FramePath(seq, f);
       try {
-        image = cv::imread(path, cv::IMREAD_COLOR);
+        image = cv::imread(path, core::ReducedDecodeFlag(factor));
       } catch (const cv::Exception& e) {
         return absl::InvalidArgumentError(absl::StrCat(path, ": cannot decode: ", e.what()));
       }
@@ -303,12 +327,34 @@ absl::StatusOr<OfflineRun> TrackSequence(const core::Sequence& seq,
       return &image;
     };
   }
-  return TrackFrames(seq, options, std::move(camera), source, progress);
+  return TrackFrames(seq, options, std::move(camera), source, progress, mode);
 }
+
+namespace {
+
+// --reduced-decode F (1, 2, 4, 8) and --reduced-decode-min-ratio R, as the
+// server's flags of the same names.
+absl::Status ParseReducedDecodeFlags(common::Args& args, FrameMode* mode) {
+  MOANA_ASSIGN_OR_RETURN(const int64_t factor, args.GetInt("reduced-decode", 1));
+  if (factor != 1 && factor != 2 && factor != 4 && factor != 8) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("flag --reduced-decode: ", factor, " is not 1, 2, 4 or 8"));
+  }
+  MOANA_ASSIGN_OR_RETURN(const double ratio, args.GetDouble("reduced-decode-min-ratio", 1.0));
+  if (!(ratio > 0 && ratio <= 16)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("flag --reduced-decode-min-ratio: ", ratio, " is not in (0, 16]"));
+  }
+  mode->reduced_decode_max_factor = static_cast<int>(factor);
+  mode->reduced_decode_min_ratio = ratio;
+  return absl::OkStatus();
+}
+
+}  // namespace
 
 int RunTrackCommand(int argc, const char* const* argv) {
   common::Args args;
-  absl::Status st = args.Parse(argc, argv, {"hist", "no-images", "quiet", "help"});
+  absl::Status st = args.Parse(argc, argv, {"hist", "no-images", "crops", "quiet", "help"});
   if (args.GetBool("help") || (st.ok() && args.positionals().size() != 1)) {
     std::fprintf(stderr,
                  "usage: moana track SEQ_DIR -o RESULT.txt [--calib FILE|det|self|none] [--det FILE] [options]\n"
@@ -317,6 +363,13 @@ int RunTrackCommand(int argc, const char* const* argv) {
                  "                   file in SEQ/calib/, else det, else self, else none\n"
                  "  --det FILE       detections to track instead of SEQ_DIR/det/det.txt\n"
                  "  --no-images      motion-only from det.txt alone (automatic without img1/)\n"
+                 "  --crops          crops mode: the tracker gets each detection's template\n"
+                 "                   patch, not the frame (as moana-client replay --crops)\n"
+                 "  --reduced-decode F  decode at 1/2, 1/4 (F = 2, 4: the largest power of two\n"
+                 "                   up to F) where every box still fills the template, as\n"
+                 "                   moana-server --reduced-decode F (default 1: off)\n"
+                 "  --reduced-decode-min-ratio R  a box at 1/f must span R x the template\n"
+                 "                   (default 1)\n"
                  "  --quiet          no progress display\n%s",
                  TrackerFlagsHelp().c_str());
     return args.GetBool("help") ? 0 : 2;
@@ -324,12 +377,17 @@ int RunTrackCommand(int argc, const char* const* argv) {
   core::TrackerOptions options = core::TrackerOptions::Tuned();
   std::string calib, output, det_file;
   bool no_images = false, quiet = false;
+  FrameMode mode;
   if (st.ok()) st = ApplyTrackerFlags(args, options);
   if (st.ok()) {
     calib = args.GetString("calib", "");
     det_file = args.GetString("det", "");
     output = args.GetString("output", "");
     no_images = args.GetBool("no-images");
+    mode.crops = args.GetBool("crops");
+    st = ParseReducedDecodeFlags(args, &mode);
+  }
+  if (st.ok()) {
     quiet = args.GetBool("quiet");
     st = args.CheckAllUsed();
   }
@@ -365,8 +423,9 @@ int RunTrackCommand(int argc, const char* const* argv) {
   if (!use_images) options.use_appearance = false;
   std::fprintf(stderr, "moana track: %s, %d frames at %g fps, camera: %s, mode: %s\n",
                seq->info.name.c_str(), seq->info.seq_length, seq->info.frame_rate, how.c_str(),
-               options.use_appearance ? "appearance" : "motion-only");
-  absl::StatusOr<OfflineRun> run = TrackSequence(*seq, options, *camera, use_images, !quiet);
+               options.use_appearance ? (mode.crops ? "appearance, crops" : "appearance")
+                                      : "motion-only");
+  absl::StatusOr<OfflineRun> run = TrackSequence(*seq, options, *camera, use_images, !quiet, mode);
   if (!run.ok()) {
     std::fprintf(stderr, "moana track: %s\n", std::string(run.status().message()).c_str());
     return 1;
@@ -396,10 +455,13 @@ int RunTrackCommand(int argc, const char* const* argv) {
   }
   std::fprintf(stderr,
                "moana track: wrote %zu rows (%lld tracks) to %s; tracker %.1f fps (%.3f s), "
-               "image decoding %.3f s\n",
+               "image decoding %.3f s%s\n",
                run->rows.size(), static_cast<long long>(run->stats.confirmed_total),
                output.c_str(), run->frames / std::max(run->track_seconds, 1e-9),
-               run->track_seconds, run->decode_seconds);
+               run->track_seconds, run->decode_seconds,
+               mode.reduced_decode_max_factor > 1
+                   ? absl::StrCat(" (", run->frames_reduced, " frames at reduced scale)").c_str()
+                   : (mode.crops ? " (crops mode)" : ""));
   return 0;
 }
 

@@ -38,7 +38,8 @@ absl::StatusOr<std::shared_ptr<const core::Camera>> ChooseCamera(const core::Seq
 struct OfflineRun {
   std::vector<core::MotRow> rows;  // sorted by frame, then track id
   double track_seconds = 0;        // tracker only
-  double decode_seconds = 0;       // image reading and decoding
+  double decode_seconds = 0;       // image reading and decoding (and making crops)
+  int frames_reduced = 0;          // frames decoded at reduced scale (FrameMode)
   int frames = 0;
   core::TrackerStats stats;        // at the end of the sequence, before Finish
   int64_t peak_targets = 0;        // most live targets (active + lost + tentative)
@@ -46,16 +47,33 @@ struct OfflineRun {
   core::CameraStatus camera;       // what became of the camera (checked, dropped, ...)
 };
 
-// Gives the decoded frame `f` (1-based), or null for none (motion-only), or
-// an error (missing or undecodable image).
-using FrameSource = std::function<absl::StatusOr<const cv::Mat*>(int frame)>;
+// Gives the decoded frame `f` (1-based) at 1/reduce_factor of its size
+// (1, 2, 4 or 8: cv::IMREAD_REDUCED_COLOR_<f>), or null for none
+// (motion-only), or an error (missing or undecodable image).
+using FrameSource = std::function<absl::StatusOr<const cv::Mat*>(int frame, int reduce_factor)>;
+
+// How the frames reach the tracker: the service's modes, offline.
+struct FrameMode {
+  // Crops mode: the tracker gets each detection's template patch
+  // (core::MakeCrops) and the frame's size, never the frame: what
+  // `moana-client replay --crops` sends and the server tracks.
+  bool crops = false;
+  // Reduced-scale decoding, as `moana-server --reduced-decode`: each frame is
+  // decoded at 1/f of its size, f = core::ReducedDecodeFactor(its detections,
+  // reduced_decode_min_ratio, reduced_decode_max_factor), and tracked as
+  // crops made from that (so never with camera motion). 1: off.
+  int reduced_decode_max_factor = 1;
+  double reduced_decode_min_ratio = 1.0;
+};
 
 // Tracks a whole loaded sequence with frames from `frames` (may be empty:
-// motion-only).
+// motion-only). Crops and reduced decoding need frames and the sequence's
+// imWidth x imHeight (INVALID_ARGUMENT otherwise).
 absl::StatusOr<OfflineRun> TrackFrames(const core::Sequence& seq,
                                        const core::TrackerOptions& options,
                                        std::shared_ptr<const core::Camera> camera,
-                                       const FrameSource& frames, bool progress);
+                                       const FrameSource& frames, bool progress,
+                                       const FrameMode& mode = FrameMode());
 
 // Converts trajectory points to MOTChallenge rows sorted by frame, then id
 // (ground coordinates only when `with_ground`).
@@ -65,7 +83,8 @@ std::vector<core::MotRow> PointsToRows(std::vector<core::TrackPoint> points, boo
 absl::StatusOr<OfflineRun> TrackSequence(const core::Sequence& seq,
                                          const core::TrackerOptions& options,
                                          std::shared_ptr<const core::Camera> camera,
-                                         bool use_images, bool progress);
+                                         bool use_images, bool progress,
+                                         const FrameMode& mode = FrameMode());
 
 }  // namespace moana::cli
 

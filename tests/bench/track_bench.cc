@@ -165,7 +165,7 @@ int main(int argc, char** argv) {
       o.frame_rate_hz = d.seq.info.frame_rate;
       moana::cli::FrameSource source;
       if (!d.frames.empty() && o.use_appearance) {
-        source = [&d](int f) -> absl::StatusOr<const cv::Mat*> { return &d.frames[f - 1]; };
+        source = [&d](int f, int) -> absl::StatusOr<const cv::Mat*> { return &d.frames[f - 1]; };
       } else {
         o.use_appearance = false;
       }
