@@ -1,7 +1,7 @@
 // moana-client: the user's tool for a MOANA tracking server.
 //
 //   moana-client replay SEQ_DIR --server ADDR [--stream-id ID] [--realtime]
-//                [--no-images] [--calib FILE|det|none] [--keep-open] [--quiet]
+//                [--no-images | --crops] [--calib FILE|det|none] [--keep-open] [--quiet]
 //                [--reconnect S]
 //                [connection flags] [tracker flags] -o RESULT.txt
 //   moana-client streams|status|metrics --server ADDR [connection flags]
@@ -34,8 +34,10 @@ using namespace moana;  // NOLINT: a small main
 void Usage() {
   std::fprintf(stderr,
                "usage: moana-client replay SEQ_DIR --server ADDR -o RESULT.txt [--stream-id ID]\n"
-               "                    [--realtime] [--no-images] [--calib FILE|det|none]\n"
+               "                    [--realtime] [--no-images | --crops] [--calib FILE|det|none]\n"
                "                    [--keep-open] [--quiet] [--reconnect S] [tracker flags]\n"
+               "         --crops: decode each frame here and send every detection's 64x64\n"
+               "         template patch instead of the frame (same result as moana track --crops)\n"
                "         --reconnect S: when the server restarts (or crashes) during the\n"
                "         replay, reconnect for up to S seconds and resume the stream after\n"
                "         the frame the server kept; the result is that of an unbroken run\n"
@@ -182,6 +184,10 @@ absl::Status Run(const std::string& command, common::Args& args) {
     replay.calib = args.GetString("calib", "");
     replay.realtime = args.GetBool("realtime");
     replay.send_images = !args.GetBool("no-images");
+    replay.send_crops = args.GetBool("crops");
+    if (replay.send_crops && !replay.send_images) {
+      return absl::InvalidArgumentError("--crops and --no-images: give one or the other");
+    }
     replay.close_at_end = !args.GetBool("keep-open");
     replay.progress = !args.GetBool("quiet");
     MOANA_ASSIGN_OR_RETURN(replay.reconnect_timeout_s, args.GetDouble("reconnect", 0));
@@ -205,11 +211,13 @@ absl::Status Run(const std::string& command, common::Args& args) {
     };
     std::fprintf(stderr,
                  "moana-client: %s %s: %lld frames (%lld rejected) in %.2f s (%.1f fps), "
-                 "reply p50 %.1f ms p99 %.1f ms; wrote %zu rows to %s\n",
+                 "reply p50 %.1f ms p99 %.1f ms, %.0f bytes per frame sent; wrote %zu rows to %s\n",
                  r.opened.resumed() ? "resumed" : "new", r.opened.stream_id().c_str(),
                  static_cast<long long>(r.frames_sent), static_cast<long long>(r.frames_rejected),
                  r.seconds, r.frames_sent / std::max(r.seconds, 1e-9), pct(0.5) * 1e3,
-                 pct(0.99) * 1e3, r.rows.size(), output.c_str());
+                 pct(0.99) * 1e3,
+                 static_cast<double>(r.frame_bytes_sent) / std::max<int64_t>(r.frames_sent, 1),
+                 r.rows.size(), output.c_str());
     if (r.reconnects > 0) {
       std::string after;
       for (int64_t f : r.resumed_after) absl::StrAppend(&after, after.empty() ? "" : ", ", f);
@@ -258,7 +266,7 @@ absl::Status Run(const std::string& command, common::Args& args) {
 int main(int argc, char** argv) {
   moana::common::Args args;
   absl::Status st = args.Parse(argc - 1, argv + 1,
-                               {"realtime", "no-images", "keep-open", "quiet", "hist", "help", "version"});
+                               {"realtime", "no-images", "crops", "keep-open", "quiet", "hist", "help", "version"});
   if (args.GetBool("version")) {
     std::printf("moana-client %s\n", MOANA_VERSION);
     return 0;

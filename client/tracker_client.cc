@@ -3,14 +3,18 @@
 #include <algorithm>
 #include <chrono>
 #include <fstream>
+#include <optional>
 #include <sstream>
 #include <thread>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "google/protobuf/util/json_util.h"
+#include "core/appearance/crops.h"
 #include "core/cli/track_command.h"
+#include "core/common/status_macros.h"
 #include "core/common/progress.h"
+#include "opencv2/imgcodecs.hpp"
 #include "proto/tracker_options_proto.h"
 
 namespace moana::client {
@@ -24,6 +28,33 @@ absl::StatusOr<std::string> ReadFile(const std::string& path) {
   std::ostringstream ss;
   ss << in.rdbuf();
   return ss.str();
+}
+
+// Crops mode: decodes the frame at `path` as `moana track --crops` does and
+// puts each detection's patch into its crop.
+absl::Status AddCrops(const core::FeatureExtractor& crop_maker, const std::string& path,
+                      v1::Frame* frame) {
+  cv::Mat image;
+  try {
+    image = cv::imread(path, cv::IMREAD_COLOR);
+  } catch (const cv::Exception& e) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": cannot decode: ", e.what()));
+  }
+  if (image.empty()) return absl::NotFoundError(absl::StrCat(path, ": missing or unreadable frame"));
+  std::vector<core::Detection> detections;
+  detections.reserve(frame->detections_size());
+  for (const v1::Detection& d : frame->detections()) {
+    detections.push_back({{d.box().left(), d.box().top(), d.box().width(), d.box().height()},
+                          d.score(), d.has_class_id() ? d.class_id() : -1});
+  }
+  absl::StatusOr<std::vector<cv::Mat>> crops = core::MakeCrops(crop_maker, image, detections);
+  if (!crops.ok()) {
+    return absl::Status(crops.status().code(), absl::StrCat(path, ": ", crops.status().message()));
+  }
+  for (int i = 0; i < frame->detections_size(); ++i) {
+    frame->mutable_detections(i)->set_crop(core::CropBytes((*crops)[i]));
+  }
+  return absl::OkStatus();
 }
 
 }  // namespace
@@ -361,6 +392,8 @@ absl::StatusOr<ReplayResult> ReplaySequence(TrackerClient& client, const core::S
   // The same choices as `moana track`, so the results can be compared.
   bool use_images = tracker.use_appearance && options.send_images && seq.has_images;
   if (!use_images) tracker.use_appearance = false;
+  std::optional<core::FeatureExtractor> crop_maker;
+  if (use_images && options.send_crops) crop_maker.emplace(tracker.appearance);
   std::string how;
   absl::StatusOr<std::shared_ptr<const core::Camera>> camera =
       cli::ChooseCamera(seq, options.calib, &how);
@@ -428,7 +461,9 @@ absl::StatusOr<ReplayResult> ReplaySequence(TrackerClient& client, const core::S
         if (r.class_id >= 0) d->set_class_id(r.class_id);
       }
     }
-    if (use_images) {
+    if (crop_maker) {
+      MOANA_RETURN_IF_ERROR(AddCrops(*crop_maker, core::FramePath(seq, f), &frame));
+    } else if (use_images) {
       absl::StatusOr<std::string> bytes = ReadFile(core::FramePath(seq, f));
       if (!bytes.ok()) {
         return absl::NotFoundError(absl::StrCat(core::FramePath(seq, f),
@@ -441,6 +476,7 @@ absl::StatusOr<ReplayResult> ReplaySequence(TrackerClient& client, const core::S
           start + std::chrono::duration_cast<Clock::duration>(
                       std::chrono::duration<double>((f - first) / seq.info.frame_rate)));
     }
+    const int64_t frame_bytes = static_cast<int64_t>(frame.ByteSizeLong());
     const auto t0 = Clock::now();
     absl::StatusOr<v1::FrameResult> reply = (*stream)->Send(frame);
     if (!reply.ok() && reconnect && absl::IsUnavailable(reply.status())) {
@@ -479,6 +515,7 @@ absl::StatusOr<ReplayResult> ReplaySequence(TrackerClient& client, const core::S
     }
     result.reply_latency_s.push_back(std::chrono::duration<double>(Clock::now() - t0).count());
     ++result.frames_sent;
+    result.frame_bytes_sent += frame_bytes;
     if (reply->has_error()) {
       ++result.frames_rejected;
       result.errors.push_back(reply->error().message());

@@ -146,6 +146,10 @@ struct ReplayOptions {
   std::string calib;
   bool realtime = false;     // pace frames at the sequence's frame rate
   bool send_images = true;   // false: motion-only, no image bytes sent
+  // Crops mode (with send_images): decode each frame here and send every
+  // detection's template patch (core::MakeCrops, Detection.crop) instead of
+  // the frame: the result equals `moana track --crops`.
+  bool send_crops = false;
   core::TrackerOptions tracker = core::TrackerOptions::Tuned();  // frame_rate_hz from the sequence
   bool progress = false;     // one-line progress on stderr
   bool close_at_end = true;  // CloseStream after the last frame
@@ -170,6 +174,7 @@ struct ReplayResult {
   v1::StreamOpened opened;
   int64_t frames_sent = 0;
   int64_t frames_rejected = 0;          // replies with an error
+  int64_t frame_bytes_sent = 0;         // serialized Frame messages, summed
   std::vector<std::string> errors;      // their messages
   std::vector<double> reply_latency_s;  // per frame: send to reply
   int reconnects = 0;                   // calls re-opened after UNAVAILABLE
@@ -182,7 +187,8 @@ struct ReplayResult {
 };
 
 // Streams the loaded sequence into the server (frames 1..seqLength, the
-// image files' bytes as they are on disk, timestamps (f - 1) / frameRate),
+// image files' bytes as they are on disk or, with send_crops, the crops of
+// the decoded frames, timestamps (f - 1) / frameRate),
 // and collects the returned points. Resumes after the server's last frame
 // when the stream id already has a session (or a stored one after a server
 // restart), and with reconnect_timeout_s across a server restart during the

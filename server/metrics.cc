@@ -17,7 +17,8 @@ namespace moana::server {
 
 Metrics::Metrics() : start_(Clock::now()) { second_of_.fill(-1); }
 
-void Metrics::RecordFrame(double step_seconds) {
+void Metrics::RecordFrame(double step_seconds, double decode_cpu_s, double track_cpu_s,
+                          bool reduced) {
   frames_.fetch_add(1, std::memory_order_relaxed);
   const int64_t sec =
       std::chrono::duration_cast<std::chrono::seconds>(Clock::now() - start_).count();
@@ -26,6 +27,9 @@ void Metrics::RecordFrame(double step_seconds) {
   while (b < kBuckets.size() && step_seconds > kBuckets[b]) ++b;
   ++bucket_counts_[b];
   latency_sum_s_ += step_seconds;
+  decode_cpu_s_ += decode_cpu_s;
+  track_cpu_s_ += track_cpu_s;
+  frames_reduced_ += reduced ? 1 : 0;
   const int slot = static_cast<int>(sec % kWindow);
   if (second_of_[slot] != sec) {
     second_of_[slot] = sec;
@@ -90,6 +94,16 @@ std::string Metrics::RenderPrometheus(int streams_open, int streams_attached) co
   absl::StrAppend(&out, "moana_step_latency_seconds_bucket{le=\"+Inf\"} ", cumulative, "\n",
                   absl::StrFormat("moana_step_latency_seconds_sum %.6f\n", latency_sum_s_),
                   "moana_step_latency_seconds_count ", cumulative, "\n");
+  absl::StrAppend(
+      &out, "# HELP moana_decode_cpu_seconds_total Worker CPU time decoding frames (or crops).\n",
+      "# TYPE moana_decode_cpu_seconds_total counter\n",
+      absl::StrFormat("moana_decode_cpu_seconds_total %.6f\n", decode_cpu_s_),
+      "# HELP moana_track_cpu_seconds_total Worker CPU time in the tracker's steps.\n",
+      "# TYPE moana_track_cpu_seconds_total counter\n",
+      absl::StrFormat("moana_track_cpu_seconds_total %.6f\n", track_cpu_s_),
+      "# HELP moana_frames_reduced_total Frames decoded at reduced scale (--reduced-decode).\n",
+      "# TYPE moana_frames_reduced_total counter\nmoana_frames_reduced_total ", frames_reduced_,
+      "\n");
   absl::StrAppend(&out, "# HELP moana_errors_total Rejected frames and failed RPCs by code.\n",
                   "# TYPE moana_errors_total counter\n");
   for (const auto& [code, n] : errors_) {

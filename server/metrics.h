@@ -6,6 +6,9 @@
 //   streams_open, streams_attached (gauges), streams_opened_total,
 //   frames_total, frames_per_second (gauge, over the last 10 s),
 //   step_latency_seconds (histogram: validation + decode + Step per frame),
+//   decode_cpu_seconds_total, track_cpu_seconds_total (the worker thread's
+//   CPU time in decoding, or wrapping crops, and in the tracker's Step),
+//   frames_reduced_total (frames decoded at reduced scale, --reduced-decode),
 //   errors_total{code="..."} (rejected frames and failed RPCs, by status code).
 //
 //   Metrics metrics;
@@ -33,7 +36,10 @@ class Metrics {
  public:
   Metrics();
   // A frame was tracked; `step_seconds` is the server time spent on it.
-  void RecordFrame(double step_seconds);
+  // `decode_cpu_s` and `track_cpu_s`: the thread CPU time of its decoding
+  // and of its tracker step; `reduced`: decoded at reduced scale.
+  void RecordFrame(double step_seconds, double decode_cpu_s = 0, double track_cpu_s = 0,
+                   bool reduced = false);
   void RecordError(absl::StatusCode code);
   void RecordStreamOpened() { streams_opened_.fetch_add(1, std::memory_order_relaxed); }
 
@@ -55,6 +61,9 @@ class Metrics {
   mutable std::mutex mu_;
   std::array<int64_t, kBuckets.size() + 1> bucket_counts_{};
   double latency_sum_s_ = 0;
+  double decode_cpu_s_ = 0;
+  double track_cpu_s_ = 0;
+  int64_t frames_reduced_ = 0;
   std::map<absl::StatusCode, int64_t> errors_;
   // Frames per whole second, a ring over the last kWindow seconds.
   static constexpr int kWindow = 10;

@@ -45,6 +45,10 @@ void Usage() {
                "  --tls-cert F --tls-key F [--tls-client-ca F] [--require-client-cert]\n"
                "  --max-streams N (64) --max-frame-bytes N (8 MiB) --max-detections N (1000)\n"
                "  --max-frame-pixels N (33554432: width x height a frame may declare)\n"
+               "  --reduced-decode F (1: off; 2, 4, 8: decode JPEG frames at 1/2.. 1/F where\n"
+               "                   every box still fills the appearance template; changes the\n"
+               "                   output, see BENCHMARKS.md)\n"
+               "  --reduced-decode-min-ratio R (1: a box at 1/f spans R x the template)\n"
                "  --idle-timeout S (300) --workers N (cores) --shutdown-deadline S (5)\n"
                "  --max-streams-per-site N (0: no limit but --max-streams): sessions one\n"
                "                         site may hold, so that it cannot take the others'\n"
@@ -99,6 +103,10 @@ absl::Status ApplyFlags(moana::common::Args& args, ServerOptions* o) {
   MOANA_ASSIGN_OR_RETURN(o->max_frame_bytes, args.GetInt("max-frame-bytes", o->max_frame_bytes));
   MOANA_ASSIGN_OR_RETURN(o->max_frame_pixels,
                          args.GetInt("max-frame-pixels", o->max_frame_pixels));
+  MOANA_ASSIGN_OR_RETURN(v, args.GetInt("reduced-decode", o->reduced_decode));
+  o->reduced_decode = static_cast<int>(std::clamp<int64_t>(v, INT32_MIN, INT32_MAX));
+  MOANA_ASSIGN_OR_RETURN(o->reduced_decode_min_ratio,
+                         args.GetDouble("reduced-decode-min-ratio", o->reduced_decode_min_ratio));
   MOANA_ASSIGN_OR_RETURN(v, args.GetInt("max-detections", o->max_detections));
   o->max_detections = static_cast<int>(v);
   MOANA_ASSIGN_OR_RETURN(o->idle_timeout_s, args.GetDouble("idle-timeout", o->idle_timeout_s));

@@ -48,6 +48,13 @@ absl::Status ServerOptions::Validate() const {
     return FieldError("max_frame_pixels",
                       absl::StrCat(max_frame_pixels, ": must be in [1, 2^32]"));
   }
+  if (reduced_decode != 1 && reduced_decode != 2 && reduced_decode != 4 && reduced_decode != 8) {
+    return FieldError("reduced_decode", absl::StrCat(reduced_decode, ": must be 1, 2, 4 or 8"));
+  }
+  if (!(reduced_decode_min_ratio > 0 && reduced_decode_min_ratio <= 16)) {
+    return FieldError("reduced_decode_min_ratio",
+                      absl::StrCat(reduced_decode_min_ratio, ": must be in (0, 16]"));
+  }
   if (max_detections < 1) {
     return FieldError("max_detections", absl::StrCat(max_detections, ": must be >= 1"));
   }
@@ -182,6 +189,12 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& source_
     } else if (key == "max_frame_pixels") {
       if (!get_int(&i)) return bad("an integer");
       o->max_frame_pixels = i;
+    } else if (key == "reduced_decode") {
+      if (!get_int(&i)) return bad("an integer");
+      o->reduced_decode = static_cast<int>(std::clamp<int64_t>(i, INT32_MIN, INT32_MAX));
+    } else if (key == "reduced_decode_min_ratio") {
+      if (!absl::SimpleAtod(value, &d)) return bad("a number");
+      o->reduced_decode_min_ratio = d;
     } else if (key == "max_detections") {
       if (!get_int(&i)) return bad("an integer");
       o->max_detections = static_cast<int>(i);

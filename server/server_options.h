@@ -75,6 +75,16 @@ struct ServerOptions {
   // decompression bomb) is refused without being decoded. Also the limit on
   // open.image_width x open.image_height.
   int64_t max_frame_pixels = int64_t{32} << 20;
+  // Reduced-scale decoding of full frames (not crops): a JPEG frame whose
+  // every box, at 1/f of its size, still spans reduced_decode_min_ratio x
+  // the appearance template is decoded at 1/f (libjpeg DCT scaling,
+  // cv::IMREAD_REDUCED_COLOR_f; f the largest power of two up to
+  // reduced_decode), and tracked as crops made from it (core::MakeCrops), so
+  // such a stream has no camera-motion estimate. Changes the output against
+  // full decoding (see BENCHMARKS.md, issue 14); 1 (the default): off.
+  // 1, 2, 4 or 8.
+  int reduced_decode = 1;
+  double reduced_decode_min_ratio = 1.0;  // (0, 16]
   double idle_timeout_s = 300;              // an unattached session is closed after this
   // With a database: a session detached for this long is released from
   // memory (and from max_streams and max_streams_per_site) after a final

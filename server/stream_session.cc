@@ -1,5 +1,6 @@
 #include "server/stream_session.h"
 
+#include <time.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -10,7 +11,9 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
+#include "core/appearance/crops.h"
 #include "core/common/logging.h"
+#include "core/common/status_macros.h"
 #include "core/tracker/tracker_options.h"
 #include "opencv2/imgcodecs.hpp"
 #include "server/convert.h"
@@ -22,6 +25,12 @@ namespace moana::server {
 namespace {
 
 using Clock = std::chrono::steady_clock;
+
+double ThreadCpuSeconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + ts.tv_nsec * 1e-9;
+}
 
 absl::Status CheckBoxField(int i, const char* field, double v, bool positive) {
   if (!std::isfinite(v) || (positive && !(v > 0))) {
@@ -83,13 +92,19 @@ absl::StatusOr<std::shared_ptr<const core::Camera>> ParseCalibrationText(const s
 
 StreamSession::StreamSession(StreamRecord record, std::unique_ptr<core::Tracker> tracker,
                              bool has_camera, int64_t max_frame_bytes, int max_detections,
-                             int64_t max_frame_pixels)
+                             int64_t max_frame_pixels, int reduced_decode,
+                             double reduced_decode_min_ratio)
     : record_(std::move(record)),
       has_camera_(has_camera),
       max_frame_bytes_(max_frame_bytes),
       max_frame_pixels_(max_frame_pixels),
       max_detections_(max_detections),
+      reduced_decode_(reduced_decode),
+      reduced_decode_min_ratio_(reduced_decode_min_ratio),
       tracker_(std::move(tracker)) {
+  if (reduced_decode_ > 1 && tracker_->options().use_appearance && record_.image_width > 0) {
+    crop_maker_.emplace(tracker_->options().appearance);
+  }
   stats_ = tracker_->Stats();
   camera_ = tracker_->camera_status();
 }
@@ -198,47 +213,13 @@ absl::Status StreamSession::ProcessFrame(const v1::Frame& frame, v1::FrameResult
     det.class_id = d.has_class_id() ? d.class_id() : -1;
     in.detections.push_back(det);
   }
+  const double cpu0 = ThreadCpuSeconds();
+  last_decode_factor_ = 1;
   cv::Mat image;
-  if (tracker_->options().use_appearance && !frame.image().empty()) {
-    // The declared size first: nothing is decoded that could not be used.
-    absl::StatusOr<ImageSize> declared = ReadImageSize(frame.image());
-    if (!declared.ok()) return reject(declared.status());
-    if (declared->width * declared->height > max_frame_pixels_) {
-      return reject(absl::ResourceExhaustedError(absl::StrCat(
-          "frame.image declares ", declared->width, "x", declared->height, " = ",
-          declared->width * declared->height, " pixels, over max_frame_pixels ",
-          max_frame_pixels_)));
-    }
-    if (record_.image_width > 0 &&
-        (declared->width != record_.image_width || declared->height != record_.image_height)) {
-      return reject(absl::InvalidArgumentError(absl::StrCat(
-          "frame.image declares ", declared->width, "x", declared->height,
-          ", not the stream's open.image_width x open.image_height ", record_.image_width, "x",
-          record_.image_height)));
-    }
-    absl::Status complete = CheckImageComplete(frame.image(), declared->jpeg);
-    if (!complete.ok()) return reject(complete);
-    try {
-      const cv::Mat raw(1, static_cast<int>(frame.image().size()), CV_8UC1,
-                        const_cast<char*>(frame.image().data()));
-      image = cv::imdecode(raw, cv::IMREAD_COLOR);
-    } catch (const cv::Exception& e) {
-      image.release();
-    }
-    if (image.empty()) {
-      return reject(absl::InvalidArgumentError(absl::StrCat(
-          "frame.image: ", frame.image().size(), " bytes are not a decodable JPEG or PNG image")));
-    }
-    if (record_.image_width > 0 &&
-        (image.cols != record_.image_width || image.rows != record_.image_height)) {
-      return reject(absl::InvalidArgumentError(absl::StrCat(
-          "frame.image: decoded size ", image.cols, "x", image.rows,
-          " differs from the stream's open.image_width x open.image_height ", record_.image_width,
-          "x", record_.image_height)));
-    }
-    in.image = &image;
-  }
+  if (absl::Status st = AppearanceInput(frame, &in, &image); !st.ok()) return reject(st);
+  const double cpu1 = ThreadCpuSeconds();
   absl::StatusOr<core::StepResult> r = tracker_->Step(in);
+  const double cpu2 = ThreadCpuSeconds();
   if (!r.ok()) {
     return reject(absl::Status(r.status().code(), absl::StrCat("frame ", frame.frame_index(),
                                                                ": ", r.status().message())));
@@ -258,6 +239,119 @@ absl::Status StreamSession::ProcessFrame(const v1::Frame& frame, v1::FrameResult
     camera_ = camera;
   }
   *step = std::move(*r);
+  last_decode_cpu_s_ = cpu1 - cpu0;
+  last_track_cpu_s_ = cpu2 - cpu1;
+  return absl::OkStatus();
+}
+
+absl::Status StreamSession::AppearanceInput(const v1::Frame& frame, core::FrameInput* in,
+                                            cv::Mat* image) {
+  bool any_crop = false;
+  for (const v1::Detection& d : frame.detections()) any_crop = any_crop || !d.crop().empty();
+  if (any_crop) return CropsInput(frame, in);
+  if (tracker_->options().use_appearance && !frame.image().empty()) {
+    return DecodeImage(frame, in, image);
+  }
+  return absl::OkStatus();
+}
+
+absl::Status StreamSession::CropsInput(const v1::Frame& frame, core::FrameInput* in) const {
+  if (!frame.image().empty()) {
+    return absl::InvalidArgumentError(
+        "frame.image and frame.detections[].crop: a frame carries its image or its "
+        "detections' crops, not both");
+  }
+  const core::AppearanceOptions& a = tracker_->options().appearance;
+  const size_t expected = static_cast<size_t>(a.template_width) * a.template_height * 3;
+  for (int i = 0; i < frame.detections_size(); ++i) {
+    const std::string& crop = frame.detections(i).crop();
+    if (crop.empty()) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "frame.detections[", i, "].crop is empty: in a frame with crops every detection "
+          "carries one"));
+    }
+    if (crop.size() != expected) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "frame.detections[", i, "].crop: ", crop.size(), " bytes, expected ", expected, " (",
+          a.template_width, "x", a.template_height,
+          " raw 8-bit BGR: the stream's appearance template)"));
+    }
+  }
+  if (record_.image_width <= 0) {
+    return absl::InvalidArgumentError(
+        "frame.detections[0].crop: crops need the stream's open.image_width x "
+        "open.image_height (0x0: unknown)");
+  }
+  if (!tracker_->options().use_appearance) return absl::OkStatus();
+  in->image_size = cv::Size(record_.image_width, record_.image_height);
+  in->crops.reserve(frame.detections_size());
+  for (const v1::Detection& d : frame.detections()) {
+    // A view of the request's bytes: nothing is copied; the tracker only reads.
+    in->crops.emplace_back(a.template_height, a.template_width, CV_8UC3,
+                           const_cast<char*>(d.crop().data()));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status StreamSession::DecodeImage(const v1::Frame& frame, core::FrameInput* in,
+                                        cv::Mat* image) {
+  // The declared size first: nothing is decoded that could not be used.
+  absl::StatusOr<ImageSize> declared = ReadImageSize(frame.image());
+  if (!declared.ok()) return declared.status();
+  if (declared->width * declared->height > max_frame_pixels_) {
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "frame.image declares ", declared->width, "x", declared->height, " = ",
+        declared->width * declared->height, " pixels, over max_frame_pixels ",
+        max_frame_pixels_));
+  }
+  if (record_.image_width > 0 &&
+      (declared->width != record_.image_width || declared->height != record_.image_height)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "frame.image declares ", declared->width, "x", declared->height,
+        ", not the stream's open.image_width x open.image_height ", record_.image_width, "x",
+        record_.image_height));
+  }
+  MOANA_RETURN_IF_ERROR(CheckImageComplete(frame.image(), declared->jpeg));
+  // Reduced decoding: JPEG only (PNG has no DCT scaling), and only with the
+  // stream's size known, so that the crops' frame size is the declared one.
+  const int factor = crop_maker_ && declared->jpeg
+                         ? core::ReducedDecodeFactor(in->detections,
+                                                     tracker_->options().appearance,
+                                                     reduced_decode_min_ratio_, reduced_decode_)
+                         : 1;
+  try {
+    const cv::Mat raw(1, static_cast<int>(frame.image().size()), CV_8UC1,
+                      const_cast<char*>(frame.image().data()));
+    *image = cv::imdecode(raw, core::ReducedDecodeFlag(factor));
+  } catch (const cv::Exception& e) {
+    image->release();
+  }
+  if (image->empty()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "frame.image: ", frame.image().size(), " bytes are not a decodable JPEG or PNG image"));
+  }
+  const int want_w = (record_.image_width + factor - 1) / factor;
+  const int want_h = (record_.image_height + factor - 1) / factor;
+  if (record_.image_width > 0 && (image->cols != want_w || image->rows != want_h)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "frame.image: decoded size ", image->cols, "x", image->rows,
+        factor > 1 ? absl::StrCat(" at 1/", factor) : std::string(),
+        " differs from the stream's open.image_width x open.image_height ", record_.image_width,
+        "x", record_.image_height));
+  }
+  last_decode_factor_ = factor;
+  if (!crop_maker_ || !declared->jpeg) {
+    in->image = image;
+    return absl::OkStatus();
+  }
+  absl::StatusOr<std::vector<cv::Mat>> crops =
+      core::MakeCrops(*crop_maker_, *image, in->detections, 1.0 / factor);
+  if (!crops.ok()) {
+    return absl::Status(crops.status().code(),
+                        absl::StrCat("frame.image: ", crops.status().message()));
+  }
+  in->crops = *std::move(crops);
+  in->image_size = cv::Size(record_.image_width, record_.image_height);
   return absl::OkStatus();
 }
 
@@ -478,7 +572,9 @@ absl::StatusOr<SessionRegistry::Attached> SessionRegistry::OpenAndAttach(
   if (is_restored) tracker = std::move(restored);
   auto session = std::make_shared<StreamSession>(record, std::move(*tracker), camera != nullptr,
                                                  options_.max_frame_bytes, options_.max_detections,
-                                                 options_.max_frame_pixels);
+                                                 options_.max_frame_pixels,
+                                                 options_.reduced_decode,
+                                                 options_.reduced_decode_min_ratio);
   session->last_frame_index_ = restored_frame;
   // The stored snapshot already covers everything up to it.
   session->last_snapshot_frame_ = restored_frame;

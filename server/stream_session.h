@@ -41,6 +41,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <set>
 #include <string>
 #include <vector>
@@ -61,7 +62,8 @@ class StreamSession {
  public:
   StreamSession(StreamRecord record, std::unique_ptr<core::Tracker> tracker, bool has_camera,
                 int64_t max_frame_bytes, int max_detections,
-                int64_t max_frame_pixels = int64_t{32} << 20);
+                int64_t max_frame_pixels = int64_t{32} << 20, int reduced_decode = 1,
+                double reduced_decode_min_ratio = 1.0);
 
   const StreamRecord& record() const { return record_; }
   const std::string& id() const { return record_.stream_id; }
@@ -76,12 +78,21 @@ class StreamSession {
   //   INVALID_ARGUMENT  frame_index not after the last processed one
   //                     ("frame.frame_index 3 already processed (last 5)"),
   //                     timestamp going backwards, bad box or score,
-  //                     undecodable image, image size differing from open's;
+  //                     undecodable image, image size differing from open's,
+  //                     crops missing, of the wrong size, beside an image,
+  //                     or in a stream without open's image size;
   //   RESOURCE_EXHAUSTED  image over max_frame_bytes, detections over
   //                     max_detections, the tracker's max_targets.
   // Only the attached call may call it, one frame at a time.
   absl::Status ProcessFrame(const v1::Frame& frame, v1::FrameResult* reply,
                             core::StepResult* step);
+  // This thread's CPU seconds in the last ProcessFrame that succeeded:
+  // decoding (image header checks and imdecode, or wrapping the crops) and
+  // the tracker's Step. Attached call only, after ProcessFrame.
+  double last_decode_cpu_s() const { return last_decode_cpu_s_; }
+  double last_track_cpu_s() const { return last_track_cpu_s_; }
+  // The reduced-decode factor of the last frame's image (1: full size or none).
+  int last_decode_factor() const { return last_decode_factor_; }
 
   int64_t last_frame_index() const;
   int64_t last_timestamp_us() const;
@@ -99,12 +110,26 @@ class StreamSession {
   friend class SessionRegistry;
   using Clock = std::chrono::steady_clock;
 
+  // The appearance input of `frame` into `in`: its detections' crops
+  // (wrapping the request's bytes, which must outlive `in`), or its image
+  // decoded into `image` (at reduced scale and made into crops where
+  // reduced_decode_ allows). Errors name the field, as ProcessFrame's.
+  absl::Status AppearanceInput(const v1::Frame& frame, core::FrameInput* in, cv::Mat* image);
+  absl::Status CropsInput(const v1::Frame& frame, core::FrameInput* in) const;
+  absl::Status DecodeImage(const v1::Frame& frame, core::FrameInput* in, cv::Mat* image);
+
   const StreamRecord record_;
   const bool has_camera_;
   const int64_t max_frame_bytes_;
   const int64_t max_frame_pixels_;
   const int max_detections_;
+  const int reduced_decode_;
+  const double reduced_decode_min_ratio_;
   std::unique_ptr<core::Tracker> tracker_;
+  std::optional<core::FeatureExtractor> crop_maker_;  // with reduced_decode_ > 1
+  double last_decode_cpu_s_ = 0;
+  double last_track_cpu_s_ = 0;
+  int last_decode_factor_ = 1;
 
   mutable std::mutex stats_mu_;  // guards the fields below it
   int64_t last_frame_index_ = 0;

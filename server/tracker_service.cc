@@ -253,7 +253,9 @@ class TrackReactor final : public grpc::ServerBidiReactor<v1::TrackRequest, v1::
       result->mutable_error()->set_message(std::string(st.message()));
       service_->metrics_->RecordError(st.code());
     } else {
-      service_->metrics_->RecordFrame(seconds);
+      service_->metrics_->RecordFrame(seconds, session->last_decode_cpu_s(),
+                                      session->last_track_cpu_s(),
+                                      session->last_decode_factor() > 1);
       step->stream_id = session->id();
       step->frame_index = frame.frame_index();
       step->timestamp_us = frame.timestamp_us();

@@ -1,12 +1,21 @@
 #include "server/worker_pool.h"
 
+#include <pthread.h>
+
 #include <utility>
 
 namespace moana::server {
 
 WorkerPool::WorkerPool(int threads) {
   if (threads < 1) threads = 1;
-  for (int i = 0; i < threads; ++i) threads_.emplace_back([this] { Run(); });
+  for (int i = 0; i < threads; ++i) {
+    threads_.emplace_back([this] {
+      // Named, so that load_bench can tell the tracking workers' CPU time
+      // (/proc/PID/task/TID/comm) from gRPC's and the store's.
+      pthread_setname_np(pthread_self(), "moana-worker");
+      Run();
+    });
+  }
 }
 
 WorkerPool::~WorkerPool() { Stop(); }

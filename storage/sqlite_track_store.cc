@@ -1,5 +1,7 @@
 #include "storage/sqlite_track_store.h"
 
+#include <pthread.h>
+
 #include <algorithm>
 #include <cmath>
 #include <condition_variable>
@@ -430,7 +432,12 @@ absl::Status SqliteTrackStore::Impl::Init() {
       next_retention_ = absl::Now() + options_.retention_interval;
     }
   }
-  writer_thread_ = std::thread([this] { WriterLoop(); });
+  writer_thread_ = std::thread([this] {
+    // Named, so that a profile or load_bench can tell the store's CPU time
+    // (/proc/PID/task/TID/comm) from the rest.
+    pthread_setname_np(pthread_self(), "moana-writer");
+    WriterLoop();
+  });
   return absl::OkStatus();
 }
 
