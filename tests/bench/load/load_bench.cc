@@ -1,14 +1,24 @@
 // Load benchmark of the tracking service: N concurrent replays of one
-// generated sequence against an in-process server on 127.0.0.1:0; prints
-// frames per second (total and per stream), reply latency p50/p99 and the
-// process's memory (VmRSS; client and server share the process).
+// generated sequence against an in-process server on 127.0.0.1:0, or against
+// a moana-server in another process (--server ADDR --server-pid PID); prints
+// frames per second (total and per stream), reply latency p50/p99, bytes
+// sent per frame, the server's CPU time per frame split into decode, track,
+// the rest of the tracking workers' time (validation, conversion), the
+// store's writer thread and the rest (gRPC, RPC handling), and the server's
+// memory (VmRSS, and its growth over the idle server per stream). In process
+// the client's CPU time and memory count as the server's.
 //
 //   load_bench [--streams 1,4,16,64] [--frames 100] [--width 768 --height 576]
-//              [--fps 25] [--fast] [--sync] [--no-images] [--workers N] [--dir DIR]
+//              [--fps 25] [--fast] [--sync] [--no-images | --crops] [--workers N]
+//              [--dir DIR] [--server HOST:PORT --server-pid PID]
 // --fast sends as fast as the server answers (throughput); the default paces
 // every stream at --fps (the service's real-time load), the streams' start
-// times spread over one frame period (--sync: all at once).
+// times spread over one frame period (--sync: all at once). --crops sends
+// each detection's 64x64 template patch instead of the frame (crops mode).
 #include <sys/utsname.h>
+#include <unistd.h>
+
+#include <dirent.h>
 
 #include <algorithm>
 #include <atomic>
@@ -19,6 +29,7 @@
 #include <thread>
 #include <vector>
 
+#include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
@@ -31,13 +42,60 @@ namespace {
 
 using namespace moana;  // NOLINT: a small main
 
-long VmRssKb() {
-  std::ifstream in("/proc/self/status");
+long VmRssKb(const std::string& pid) {
+  std::ifstream in("/proc/" + pid + "/status");
   std::string line;
   while (std::getline(in, line)) {
     if (line.rfind("VmRSS:", 0) == 0) return std::stol(line.substr(6));
   }
   return -1;
+}
+
+// CPU seconds (user + system) of a process, and of its live threads by
+// name: "moana-worker" (tracking), "moana-writer" (the store), the rest.
+struct CpuSample {
+  double total = 0, worker = 0, writer = 0;
+};
+
+double StatCpuSeconds(const std::string& stat_path) {
+  std::ifstream in(stat_path);
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const size_t close = text.rfind(')');
+  if (close == std::string::npos) return 0;
+  std::vector<std::string> f = absl::StrSplit(text.substr(close + 2), ' ');
+  // Fields after the name: state is [0]; utime [11], stime [12].
+  if (f.size() < 13) return 0;
+  return (std::stod(f[11]) + std::stod(f[12])) / static_cast<double>(sysconf(_SC_CLK_TCK));
+}
+
+CpuSample SampleCpu(const std::string& pid) {
+  CpuSample c;
+  c.total = StatCpuSeconds("/proc/" + pid + "/stat");
+  const std::string task_dir = "/proc/" + pid + "/task";
+  DIR* d = opendir(task_dir.c_str());
+  if (d == nullptr) return c;
+  while (dirent* e = readdir(d)) {
+    if (e->d_name[0] == '.') continue;
+    const std::string t = task_dir + "/" + e->d_name;
+    std::ifstream comm(t + "/comm");
+    std::string name;
+    std::getline(comm, name);
+    if (name == "moana-worker") c.worker += StatCpuSeconds(t + "/stat");
+    if (name == "moana-writer") c.writer += StatCpuSeconds(t + "/stat");
+  }
+  closedir(d);
+  return c;
+}
+
+// A counter's value in a Prometheus page (0 when absent).
+double Counter(const std::string& page, const std::string& name) {
+  for (absl::string_view line : absl::StrSplit(page, '\n')) {
+    if (absl::StartsWith(line, name + " ")) {
+      double v = 0;
+      if (absl::SimpleAtod(line.substr(name.size() + 1), &v)) return v;
+    }
+  }
+  return 0;
 }
 
 double Percentile(std::vector<double> v, double q) {
@@ -48,7 +106,7 @@ double Percentile(std::vector<double> v, double q) {
 
 int Main(int argc, char** argv) {
   common::Args args;
-  absl::Status st = args.Parse(argc - 1, argv + 1, {"fast", "no-images", "sync"});
+  absl::Status st = args.Parse(argc - 1, argv + 1, {"fast", "no-images", "sync", "crops"});
   if (!st.ok()) {
     std::fprintf(stderr, "load_bench: %s\n", std::string(st.message()).c_str());
     return 2;
@@ -61,6 +119,14 @@ int Main(int argc, char** argv) {
   const bool fast = args.GetBool("fast");
   const bool no_images = args.GetBool("no-images");
   const bool sync = args.GetBool("sync");
+  const bool crops = args.GetBool("crops");
+  const std::string external = args.GetString("server", "");
+  const std::string server_pid = args.GetString("server-pid", external.empty() ? "self" : "");
+  if (!external.empty() && server_pid.empty()) {
+    std::fprintf(stderr, "load_bench: --server needs --server-pid (CPU and memory are read "
+                         "from /proc/PID)\n");
+    return 2;
+  }
   absl::StatusOr<core::SynthOptions> synth = core::SynthPreset("pets");
   if (!synth.ok()) return 1;
   synth->name = "LOAD";
@@ -92,39 +158,53 @@ int Main(int argc, char** argv) {
   options.listen_address = "127.0.0.1:0";
   options.worker_threads = workers;
   options.max_streams = 1024;
-  absl::StatusOr<std::unique_ptr<server::MoanaServer>> srv =
-      server::MoanaServer::Start(options, std::make_shared<server::NullResultSink>());
-  if (!srv.ok()) {
-    std::fprintf(stderr, "load_bench: %s\n", std::string(srv.status().message()).c_str());
-    return 1;
-  }
+  std::unique_ptr<server::MoanaServer> srv;
   client::ClientOptions conn;
-  conn.address = absl::StrCat("127.0.0.1:", (*srv)->port());
+  if (external.empty()) {
+    absl::StatusOr<std::unique_ptr<server::MoanaServer>> started =
+        server::MoanaServer::Start(options, std::make_shared<server::NullResultSink>());
+    if (!started.ok()) {
+      std::fprintf(stderr, "load_bench: %s\n", std::string(started.status().message()).c_str());
+      return 1;
+    }
+    srv = *std::move(started);
+    conn.address = absl::StrCat("127.0.0.1:", srv->port());
+  } else {
+    conn.address = external;
+  }
   absl::StatusOr<std::unique_ptr<client::TrackerClient>> c = client::TrackerClient::Connect(conn);
   if (!c.ok()) return 1;
 
   utsname u{};
   uname(&u);
-  std::printf("load_bench: %s %dx%d, %d frames at %g fps, %s, %s; server workers %d; %u cores "
+  std::printf("load_bench: %s %dx%d, %d frames at %g fps, %s, %s; server %s; %u cores "
               "(%s %s)\n",
               dir.c_str(), seq->info.im_width, seq->info.im_height, seq->info.seq_length,
-              seq->info.frame_rate, no_images ? "motion-only" : "appearance (JPEG sent)",
+              seq->info.frame_rate,
+              no_images ? "motion-only" : (crops ? "appearance (crops sent)" : "appearance (JPEG sent)"),
               fast ? "as fast as possible"
                    : (sync ? "paced at the frame rate, synchronised starts"
                            : "paced at the frame rate, staggered starts"),
-              options.ResolvedWorkerThreads(), std::thread::hardware_concurrency(), u.sysname,
-              u.machine);
-  std::printf("%8s %12s %14s %10s %10s %10s %8s %10s\n", "streams", "total_fps", "fps/stream",
-              "p50_ms", "p99_ms", "max_ms", "errors", "VmRSS_MB");
+              external.empty()
+                  ? absl::StrCat("in process, workers ", options.ResolvedWorkerThreads()).c_str()
+                  : absl::StrCat(external, " pid ", server_pid).c_str(),
+              std::thread::hardware_concurrency(), u.sysname, u.machine);
+  const long idle_rss_kb = VmRssKb(server_pid);
+  std::printf("%8s %12s %14s %8s %8s %8s %6s %9s | %s %s %s %s %s %s | %8s %9s\n", "streams",
+              "total_fps", "fps/stream", "p50_ms", "p99_ms", "max_ms", "errors", "B/frame",
+              "cpu_ms/frame", "decode", "track", "worker_rest", "store", "rpc_rest", "VmRSS_MB",
+              "MB/stream");
   int run = 0;
   for (int n : ns) {
     std::vector<absl::StatusOr<client::ReplayResult>> results(n, absl::UnknownError("not run"));
     std::vector<std::thread> threads;
     long peak_rss = 0;
+    const CpuSample cpu0 = SampleCpu(server_pid);
+    absl::StatusOr<std::string> metrics0 = (*c)->GetMetrics();
     std::atomic<bool> done{false};
     std::thread sampler([&] {
       while (!done.load()) {
-        peak_rss = std::max(peak_rss, VmRssKb());
+        peak_rss = std::max(peak_rss, VmRssKb(server_pid));
         std::this_thread::sleep_for(std::chrono::milliseconds(50));
       }
     });
@@ -137,9 +217,10 @@ int Main(int argc, char** argv) {
           std::this_thread::sleep_for(std::chrono::duration<double>(i / (n * seq->info.frame_rate)));
         }
         client::ReplayOptions replay;
-        replay.stream_id = absl::StrCat("load-", run, "-", i);
+        replay.stream_id = absl::StrCat("load-", getpid(), "-", run, "-", i);
         replay.realtime = !fast;
         replay.send_images = !no_images;
+        replay.send_crops = crops;
         results[i] = client::ReplaySequence(**c, *seq, replay);
       });
     }
@@ -148,8 +229,19 @@ int Main(int argc, char** argv) {
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     done = true;
     sampler.join();
+    const CpuSample cpu1 = SampleCpu(server_pid);
+    absl::StatusOr<std::string> metrics1 = (*c)->GetMetrics();
+    auto counter_delta = [&](const std::string& name) {
+      return metrics0.ok() && metrics1.ok() ? Counter(*metrics1, name) - Counter(*metrics0, name)
+                                            : 0.0;
+    };
+    const double decode_s = counter_delta("moana_decode_cpu_seconds_total");
+    const double track_s = counter_delta("moana_track_cpu_seconds_total");
+    const double total_s = cpu1.total - cpu0.total;
+    const double worker_s = cpu1.worker - cpu0.worker;
+    const double writer_s = cpu1.writer - cpu0.writer;
     std::vector<double> lat;
-    int64_t frames = 0, errors = 0;
+    int64_t frames = 0, errors = 0, bytes = 0;
     double min_stream_fps = 1e300;
     for (const auto& r : results) {
       if (!r.ok()) {
@@ -159,18 +251,26 @@ int Main(int argc, char** argv) {
         continue;
       }
       frames += r->frames_sent;
+      bytes += r->frame_bytes_sent;
       errors += r->frames_rejected;
       lat.insert(lat.end(), r->reply_latency_s.begin(), r->reply_latency_s.end());
       min_stream_fps = std::min(min_stream_fps, r->frames_sent / std::max(r->seconds, 1e-9));
     }
-    std::printf("%8d %12.1f %8.1f (min %5.1f) %6.1f %10.1f %10.1f %8lld %10.1f\n", n,
-                frames / seconds, frames / seconds / n, min_stream_fps,
+    const double per_frame_ms = 1e3 / std::max<int64_t>(frames, 1);
+    std::printf("%8d %12.1f %6.1f (min %5.1f) %8.1f %8.1f %8.1f %6lld %9.0f | %12.3f %6.3f %5.3f "
+                "%11.3f %5.3f %8.3f | %8.1f %9.2f\n",
+                n, frames / seconds, frames / seconds / n, min_stream_fps,
                 Percentile(lat, 0.5) * 1e3, Percentile(lat, 0.99) * 1e3,
-                Percentile(lat, 1.0) * 1e3, static_cast<long long>(errors), peak_rss / 1024.0);
+                Percentile(lat, 1.0) * 1e3, static_cast<long long>(errors),
+                static_cast<double>(bytes) / std::max<int64_t>(frames, 1), total_s * per_frame_ms,
+                decode_s * per_frame_ms, track_s * per_frame_ms,
+                (worker_s - decode_s - track_s) * per_frame_ms, writer_s * per_frame_ms,
+                (total_s - worker_s - writer_s) * per_frame_ms, peak_rss / 1024.0,
+                (peak_rss - idle_rss_kb) / 1024.0 / n);
     std::fflush(stdout);
     ++run;
   }
-  (*srv)->Shutdown();
+  if (srv) srv->Shutdown();
   return 0;
 }
 
