@@ -461,7 +461,17 @@ absl::StatusOr<ReplayResult> ReplaySequence(TrackerClient& client, const core::S
         if (r.class_id >= 0) d->set_class_id(r.class_id);
       }
     }
-    if (crop_maker) {
+    if (crop_maker && options.precomputed_crops != nullptr) {
+      const std::vector<std::string>& crops = options.precomputed_crops->at(f - 1);
+      if (static_cast<int>(crops.size()) != frame.detections_size()) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            "precomputed_crops[", f - 1, "]: ", crops.size(), " crops for ",
+            frame.detections_size(), " detections"));
+      }
+      for (int i = 0; i < frame.detections_size(); ++i) {
+        frame.mutable_detections(i)->set_crop(crops[i]);
+      }
+    } else if (crop_maker) {
       MOANA_RETURN_IF_ERROR(AddCrops(*crop_maker, core::FramePath(seq, f), &frame));
     } else if (use_images) {
       absl::StatusOr<std::string> bytes = ReadFile(core::FramePath(seq, f));

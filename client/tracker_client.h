@@ -150,6 +150,11 @@ struct ReplayOptions {
   // detection's template patch (core::MakeCrops, Detection.crop) instead of
   // the frame: the result equals `moana track --crops`.
   bool send_crops = false;
+  // With send_crops: the crops to send, [frame - 1][detection] as
+  // core::CropBytes makes them, instead of decoding each frame again (a load
+  // generator replaying one sequence on many streams). Not owned; null: made
+  // per frame.
+  const std::vector<std::vector<std::string>>* precomputed_crops = nullptr;
   core::TrackerOptions tracker = core::TrackerOptions::Tuned();  // frame_rate_hz from the sequence
   bool progress = false;     // one-line progress on stderr
   bool close_at_end = true;  // CloseStream after the last frame

@@ -25,6 +25,7 @@
 #include <chrono>
 #include <cstdio>
 #include <fstream>
+#include <map>
 #include <string>
 #include <thread>
 #include <vector>
@@ -34,8 +35,10 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "client/tracker_client.h"
+#include "core/appearance/crops.h"
 #include "core/common/args.h"
 #include "core/synth/synth.h"
+#include "opencv2/imgcodecs.hpp"
 #include "server/moana_server.h"
 
 namespace {
@@ -190,6 +193,30 @@ int Main(int argc, char** argv) {
                   : absl::StrCat(external, " pid ", server_pid).c_str(),
               std::thread::hardware_concurrency(), u.sysname, u.machine);
   const long idle_rss_kb = VmRssKb(server_pid);
+  // Crops mode: each frame's crops made once (core::MakeCrops, as the
+  // replay would), so that the load generator does not decode every frame
+  // once per stream on the cores the server uses.
+  std::vector<std::vector<std::string>> crop_cache;
+  if (crops) {
+    const core::FeatureExtractor extractor(core::TrackerOptions::Tuned().appearance);
+    const std::map<int, std::vector<core::MotRow>> by_frame = core::GroupByFrame(seq->detections);
+    for (int f = 1; f <= seq->info.seq_length; ++f) {
+      std::vector<core::Detection> dets;
+      auto it = by_frame.find(f);
+      if (it != by_frame.end()) {
+        for (const core::MotRow& r : it->second) dets.push_back({r.box, r.conf, r.class_id});
+      }
+      const cv::Mat image = cv::imread(core::FramePath(*seq, f), cv::IMREAD_COLOR);
+      absl::StatusOr<std::vector<cv::Mat>> made = core::MakeCrops(extractor, image, dets);
+      if (!made.ok()) {
+        std::fprintf(stderr, "load_bench: %s\n", std::string(made.status().message()).c_str());
+        return 1;
+      }
+      std::vector<std::string> bytes;
+      for (const cv::Mat& m : *made) bytes.push_back(core::CropBytes(m));
+      crop_cache.push_back(std::move(bytes));
+    }
+  }
   std::printf("%8s %12s %14s %8s %8s %8s %6s %9s | %s %s %s %s %s %s | %8s %9s\n", "streams",
               "total_fps", "fps/stream", "p50_ms", "p99_ms", "max_ms", "errors", "B/frame",
               "cpu_ms/frame", "decode", "track", "worker_rest", "store", "rpc_rest", "VmRSS_MB",
@@ -221,6 +248,7 @@ int Main(int argc, char** argv) {
         replay.realtime = !fast;
         replay.send_images = !no_images;
         replay.send_crops = crops;
+        replay.precomputed_crops = crops ? &crop_cache : nullptr;
         results[i] = client::ReplaySequence(**c, *seq, replay);
       });
     }
