@@ -83,28 +83,21 @@ void BM_MakeCropsPerFrame(benchmark::State& state) {
 }
 BENCHMARK(BM_MakeCropsPerFrame)->Arg(1)->Arg(2)->Arg(4)->Unit(benchmark::kMicrosecond);
 
-void BM_ExtractFromFrame(benchmark::State& state) {
-  const Pets& pets = LoadPets();
-  if (!pets.ok) return state.SkipWithError("PETS09-S2L1 not found");
-  const FeatureExtractor extractor{AppearanceOptions()};
-  const cv::Mat frame = Decode(pets.jpegs[0], 1);
-  const Box box = pets.dets[0][0].box;
-  for (auto _ : state) benchmark::DoNotOptimize(extractor.Extract(frame, box, {}));
-}
-BENCHMARK(BM_ExtractFromFrame)->Unit(benchmark::kMicrosecond);
-
-void BM_ExtractFromCrop(benchmark::State& state) {
+// One box's observation from the frame (arg 0) or from its crop (arg 1).
+void BM_Extract(benchmark::State& state) {
   const Pets& pets = LoadPets();
   if (!pets.ok) return state.SkipWithError("PETS09-S2L1 not found");
   const FeatureExtractor extractor{AppearanceOptions()};
   const cv::Mat frame = Decode(pets.jpegs[0], 1);
   const Box box = pets.dets[0][0].box;
   const cv::Mat crop = *extractor.MakeTemplate(frame, box);
+  const bool from_crop = state.range(0) == 1;
   for (auto _ : state) {
-    benchmark::DoNotOptimize(extractor.ExtractFromTemplate(crop, frame.size(), box, {}));
+    benchmark::DoNotOptimize(from_crop ? extractor.ExtractFromTemplate(crop, frame.size(), box, {})
+                                       : extractor.Extract(frame, box, {}));
   }
 }
-BENCHMARK(BM_ExtractFromCrop)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Extract)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
 
 void PrintWireBytes() {
   const Pets& pets = LoadPets();

@@ -9,6 +9,7 @@
 
 #include "core/appearance/appearance_kernels.h"
 #include "opencv2/imgproc.hpp"
+#include "tests/testing/images.h"
 #include "tests/testing/status_matchers.h"
 
 namespace moana::core {
@@ -24,12 +25,7 @@ const Box kBox{100, 40, 80, 160};
 
 // Smooth random content (so that noisy copies still match) with a seed.
 cv::Mat SmoothImage(uint64_t seed) {
-  cv::RNG rng(seed);
-  cv::Mat small(12, 16, CV_8UC3);
-  rng.fill(small, cv::RNG::UNIFORM, 0, 256);
-  cv::Mat big;
-  cv::resize(small, big, cv::Size(kImgW, kImgH), 0, 0, cv::INTER_CUBIC);
-  return big;
+  return testing::SmoothRandomImage(seed, cv::Size(kImgW, kImgH), cv::Size(16, 12));
 }
 
 cv::Mat NoiseImage(uint64_t seed) {

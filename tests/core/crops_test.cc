@@ -13,7 +13,7 @@
 #include "core/appearance/appearance_model.h"
 #include "core/common/random.h"
 #include "core/tracker/tracker.h"
-#include "opencv2/imgproc.hpp"
+#include "tests/testing/images.h"
 #include "tests/testing/status_matchers.h"
 
 namespace moana::core {
@@ -25,12 +25,7 @@ using ::testing::HasSubstr;
 constexpr int kImgW = 320, kImgH = 240;
 
 cv::Mat TexturedImage(uint64_t seed) {
-  cv::RNG rng(seed);
-  cv::Mat small(30, 40, CV_8UC3);
-  rng.fill(small, cv::RNG::UNIFORM, 0, 256);
-  cv::Mat big;
-  cv::resize(small, big, cv::Size(kImgW, kImgH), 0, 0, cv::INTER_CUBIC);
-  return big;
+  return testing::SmoothRandomImage(seed, cv::Size(kImgW, kImgH), cv::Size(40, 30));
 }
 
 // What a model learns from one observation, as bytes: equal bytes mean the

@@ -18,13 +18,9 @@ namespace {
 
 using ::testing::HasSubstr;
 
-class CropsModeTest : public ::testing::Test {
+class CropsModeTest : public CiDbTest {
  protected:
-  void SetUp() override {
-    absl::StatusOr<core::Sequence> seq = LoadCiSequence();
-    ASSERT_TRUE(seq.ok()) << seq.status();
-    seq_ = *std::move(seq);
-  }
+  CropsModeTest() : CiDbTest("crops") {}
 
   // What `moana track SEQ [--crops] [--reduced-decode F ...]` writes.
   std::string Offline(const cli::FrameMode& mode, const std::string& name,
@@ -43,23 +39,35 @@ class CropsModeTest : public ::testing::Test {
   }
 
   std::string WriteRows(const std::vector<core::MotRow>& rows, const std::string& name) {
-    const std::string path = TestDir("crops") + "/" + name;
-    EXPECT_OK(core::WriteMotFile(path, rows));
-    return ReadAll(path);
+    return ResultFileBytes(rows, "crops", name);
   }
 
-  core::Sequence seq_;
+  // Replays the sequence into a fresh in-process server with `options`;
+  // the server's metrics page after it into `metrics`.
+  absl::StatusOr<client::ReplayResult> Replay(const server::ServerOptions& options,
+                                              const client::ReplayOptions& replay,
+                                              std::string* metrics) {
+    absl::StatusOr<TestServer> t = StartServer(options);
+    if (!t.ok()) return t.status();
+    absl::StatusOr<std::unique_ptr<client::TrackerClient>> c = t->Client();
+    if (!c.ok()) return c.status();
+    absl::StatusOr<client::ReplayResult> r = client::ReplaySequence(**c, seq_, replay);
+    absl::StatusOr<std::string> page = (*c)->GetMetrics();
+    if (page.ok()) *metrics = *page;
+    if (r.ok()) {
+      EXPECT_EQ(r->frames_sent, seq_.info.seq_length);
+      EXPECT_EQ(r->frames_rejected, 0) << (r->errors.empty() ? "" : r->errors[0]);
+    }
+    return r;
+  }
 };
 
 TEST_F(CropsModeTest, CropsReplayIsByteIdenticalToOfflineCrops) {
-  ASSERT_OK_AND_ASSIGN(TestServer t, StartServer());
-  ASSERT_OK_AND_ASSIGN(auto c, t.Client());
   client::ReplayOptions replay;
   replay.stream_id = "ci-crops";
   replay.send_crops = true;
-  ASSERT_OK_AND_ASSIGN(client::ReplayResult r, client::ReplaySequence(*c, seq_, replay));
-  EXPECT_EQ(r.frames_sent, seq_.info.seq_length);
-  EXPECT_EQ(r.frames_rejected, 0) << (r.errors.empty() ? "" : r.errors[0]);
+  std::string metrics;
+  ASSERT_OK_AND_ASSIGN(client::ReplayResult r, Replay(TestOptions(), replay, &metrics));
   ASSERT_FALSE(r.rows.empty());
   cli::FrameMode crops;
   crops.crops = true;
@@ -72,7 +80,6 @@ TEST_F(CropsModeTest, CropsReplayIsByteIdenticalToOfflineCrops) {
   EXPECT_GE(r.frame_bytes_sent, crop_bytes);
   EXPECT_LT(r.frame_bytes_sent, crop_bytes + 100 * static_cast<int64_t>(seq_.detections.size()) +
                                     100 * seq_.info.seq_length);
-  ASSERT_OK_AND_ASSIGN(std::string metrics, c->GetMetrics());
   EXPECT_THAT(metrics, HasSubstr("moana_decode_cpu_seconds_total"));
 }
 
@@ -99,12 +106,10 @@ TEST_F(CropsModeTest, ReducedDecodeOnTheServerEqualsOfflineReducedDecode) {
   server::ServerOptions options = TestOptions();
   options.reduced_decode = 2;
   options.reduced_decode_min_ratio = 0.1;
-  ASSERT_OK_AND_ASSIGN(TestServer t, StartServer(options));
-  ASSERT_OK_AND_ASSIGN(auto c, t.Client());
   client::ReplayOptions replay;
   replay.stream_id = "ci-reduced";
-  ASSERT_OK_AND_ASSIGN(client::ReplayResult r, client::ReplaySequence(*c, seq_, replay));
-  EXPECT_EQ(r.frames_rejected, 0) << (r.errors.empty() ? "" : r.errors[0]);
+  std::string metrics;
+  ASSERT_OK_AND_ASSIGN(client::ReplayResult r, Replay(options, replay, &metrics));
   cli::FrameMode reduced;
   reduced.reduced_decode_max_factor = 2;
   reduced.reduced_decode_min_ratio = 0.1;
@@ -115,7 +120,6 @@ TEST_F(CropsModeTest, ReducedDecodeOnTheServerEqualsOfflineReducedDecode) {
   // Both decoded the same frames at 1/2: most of them, not all.
   EXPECT_GT(frames_reduced, seq_.info.seq_length / 2);
   EXPECT_LT(frames_reduced, seq_.info.seq_length);
-  ASSERT_OK_AND_ASSIGN(std::string metrics, c->GetMetrics());
   EXPECT_THAT(metrics, HasSubstr(absl::StrCat("moana_frames_reduced_total ", frames_reduced, "\n")));
 }
 

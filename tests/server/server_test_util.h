@@ -8,6 +8,7 @@
 #include <memory>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "client/tracker_client.h"
@@ -99,6 +100,14 @@ inline absl::StatusOr<core::Sequence> LoadCiSequence() {
   absl::StatusOr<std::string> dir = CiSequenceDir();
   if (!dir.ok()) return dir.status();
   return core::LoadSequence(*dir);
+}
+
+// `rows` as `moana track` writes them to TestDir(area)/name, as bytes.
+inline std::string ResultFileBytes(const std::vector<core::MotRow>& rows, const std::string& area,
+                                   const std::string& name) {
+  const std::string path = TestDir(area) + "/" + name;
+  EXPECT_TRUE(core::WriteMotFile(path, rows).ok()) << path;
+  return ReadAll(path);
 }
 
 // What `moana track SEQ -o OUT [--no-images]` writes, as bytes.
