@@ -37,6 +37,21 @@ TEST(ServerOptionsTest, ValidateNamesTheField) {
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("tracker_defaults")));
 }
 
+TEST(ServerOptionsTest, ReducedDecodeIsReadAndValidated) {
+  ServerOptions o;
+  ASSERT_OK(ApplyConfigText("reduced_decode = 4\nreduced_decode_min_ratio = 0.5\n", "r.conf", &o));
+  EXPECT_EQ(o.reduced_decode, 4);
+  EXPECT_DOUBLE_EQ(o.reduced_decode_min_ratio, 0.5);
+  EXPECT_OK(o.Validate());
+  o.reduced_decode = 3;
+  EXPECT_THAT(o.Validate(), StatusIs(absl::StatusCode::kInvalidArgument,
+                                     HasSubstr("reduced_decode: 3: must be 1, 2, 4 or 8")));
+  o.reduced_decode = 2;
+  o.reduced_decode_min_ratio = 0;
+  EXPECT_THAT(o.Validate(), StatusIs(absl::StatusCode::kInvalidArgument,
+                                     HasSubstr("reduced_decode_min_ratio")));
+}
+
 TEST(ServerOptionsTest, ConfigTextSetsEveryKey) {
   ServerOptions o;
   ASSERT_OK(ApplyConfigText(
