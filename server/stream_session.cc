@@ -263,6 +263,14 @@ absl::Status StreamSession::CropsInput(const v1::Frame& frame, core::FrameInput*
   }
   const core::AppearanceOptions& a = tracker_->options().appearance;
   const size_t expected = static_cast<size_t>(a.template_width) * a.template_height * 3;
+  // The crops count against the frame's byte limit as an image would (the
+  // gRPC message limit is set from it).
+  const int64_t total = static_cast<int64_t>(expected) * frame.detections_size();
+  if (total > max_frame_bytes_) {
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "frame.detections[].crop: ", frame.detections_size(), " crops of ", expected,
+        " bytes exceed max_frame_bytes ", max_frame_bytes_));
+  }
   for (int i = 0; i < frame.detections_size(); ++i) {
     const std::string& crop = frame.detections(i).crop();
     if (crop.empty()) {

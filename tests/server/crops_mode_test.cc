@@ -124,7 +124,9 @@ TEST_F(CropsModeTest, ReducedDecodeOnTheServerEqualsOfflineReducedDecode) {
 }
 
 TEST_F(CropsModeTest, BadCropsGetErrorsNamingTheDetectionAndTheStreamGoesOn) {
-  ASSERT_OK_AND_ASSIGN(TestServer t, StartServer());
+  server::ServerOptions options = TestOptions();
+  options.max_frame_bytes = 200 * 1024;  // 16 crops
+  ASSERT_OK_AND_ASSIGN(TestServer t, StartServer(options));
   ASSERT_OK_AND_ASSIGN(auto c, t.Client());
   ASSERT_OK_AND_ASSIGN(std::unique_ptr<client::TrackStream> s,
                        c->OpenStream(SequenceOpen(seq_, "bad-crops")));
@@ -163,6 +165,15 @@ TEST_F(CropsModeTest, BadCropsGetErrorsNamingTheDetectionAndTheStreamGoesOn) {
   f = crops_frame(next);
   f.set_image(ReadAll(core::FramePath(seq_, 1)));
   expect_error(f, "frame.image and frame.detections[].crop");
+  f = crops_frame(next);
+  while (f.detections_size() < 20) *f.add_detections() = f.detections(0);
+  {
+    ASSERT_OK_AND_ASSIGN(v1::FrameResult r, s->Send(f));
+    ASSERT_TRUE(r.has_error());
+    EXPECT_EQ(r.error().code(), static_cast<int>(absl::StatusCode::kResourceExhausted));
+    EXPECT_THAT(r.error().message(),
+                HasSubstr("20 crops of 12288 bytes exceed max_frame_bytes 204800"));
+  }
   expect_ok();
 
   // A stream whose image size is unknown cannot place the crops.
@@ -175,7 +186,7 @@ TEST_F(CropsModeTest, BadCropsGetErrorsNamingTheDetectionAndTheStreamGoesOn) {
   EXPECT_THAT(r.error().message(), HasSubstr("crops need the stream's open.image_width"));
   ASSERT_OK_AND_ASSIGN(v1::StreamInfo info, c->DescribeStream("bad-crops"));
   EXPECT_EQ(info.frames(), 2);
-  EXPECT_EQ(info.frame_errors(), 3);
+  EXPECT_EQ(info.frame_errors(), 4);
 }
 
 }  // namespace
