@@ -9,6 +9,7 @@
 // Needs ../shared/data/PETS09-S2L1 (MOANA_DATA_DIR); skips without it.
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <fstream>
 #include <map>
@@ -111,6 +112,28 @@ void PrintWireBytes() {
   std::printf("PETS09-S2L1, %zu frames: image bytes per frame: JPEG %.0f, raw 64x64 crops %.0f "
               "(%.2f detections per frame)\n",
               pets.jpegs.size(), jpeg / n, crops / n, crops / n / (64 * 64 * 3));
+  // What encoded crops would weigh (not a protocol format; the figure for
+  // choosing one), over the first 100 frames.
+  const FeatureExtractor extractor{AppearanceOptions()};
+  double png = 0, jpeg90 = 0, jpeg75 = 0;
+  const size_t frames = std::min<size_t>(100, pets.jpegs.size());
+  for (size_t f = 0; f < frames; ++f) {
+    const cv::Mat frame = Decode(pets.jpegs[f], 1);
+    const std::vector<cv::Mat> made = *MakeCrops(extractor, frame, pets.dets[f]);
+    for (const cv::Mat& crop : made) {
+      std::vector<uchar> out;
+      cv::imencode(".png", crop, out);
+      png += static_cast<double>(out.size());
+      cv::imencode(".jpg", crop, out, {cv::IMWRITE_JPEG_QUALITY, 90});
+      jpeg90 += static_cast<double>(out.size());
+      cv::imencode(".jpg", crop, out, {cv::IMWRITE_JPEG_QUALITY, 75});
+      jpeg75 += static_cast<double>(out.size());
+    }
+  }
+  const double m = static_cast<double>(frames);
+  std::printf("encoded crops, bytes per frame (frames 1-%zu): PNG %.0f, JPEG q90 %.0f, JPEG q75 "
+              "%.0f\n",
+              frames, png / m, jpeg90 / m, jpeg75 / m);
 }
 
 }  // namespace
