@@ -163,6 +163,11 @@ class MoanaTracker final : public Tracker {
     appearance_options_ = options_.appearance;
     appearance_options_.samples = options_.SamplesPerCell();
     if (options_.use_appearance) extractor_.emplace(appearance_options_);
+    if (camera_ == nullptr && options_.self_calibrate) {
+      calibrator_.emplace(OnlineCalibrator::Params{
+          options_.self_calibration_s, options_.freeze_calibration,
+          options_.assumed_person_height_m, options_.image_width, options_.image_height});
+    }
   }
 
   absl::StatusOr<StepResult> Step(const FrameInput& frame) override;
@@ -173,11 +178,15 @@ class MoanaTracker final : public Tracker {
     s.moving = motion_.has_value() && motion_->moving();
     return s;
   }
+  SelfCalibrationStatus self_calibration() const override {
+    return calibrator_ ? calibrator_->status() : SelfCalibrationStatus{};
+  }
   const TrackerOptions& options() const override { return options_; }
   std::string Snapshot() const override;
   int64_t last_frame_index() const override { return started_ ? last_frame_ : 0; }
   absl::Status LoadSnapshot(absl::string_view bytes);
   absl::Status LoadVersion3State(SnapshotReader& r);
+  absl::Status LoadVersion4State(SnapshotReader& r);
 
  private:
   absl::Status ValidateFrame(const FrameInput& frame) const;
@@ -186,6 +195,20 @@ class MoanaTracker final : public Tracker {
   void RescaleTargets(double ratio);
   void CheckCamera(const FrameInput& frame);
   void DropCamera(const FrameInput& frame, const std::string& reason);
+  // The target's predicted foot point in the image (px) and its image
+  // velocity (px/s), from its state in the current mode (2D or camera).
+  std::pair<Eigen::Vector2d, Eigen::Vector2d> ImageMotion(const Target& t) const;
+  // Online self-calibration: calibrates when due (before this frame's
+  // prediction) and, on success, switches to the new camera.
+  void MaybeSelfCalibrate(const FrameInput& frame, StepResult& result);
+  // Collects this frame's poles with the track ids of its outcomes.
+  void CollectPoles(const FrameInput& frame, const StepResult& result);
+  // Makes `camera` the stream's camera (checked as any camera) and gives
+  // every target a ground state in it, keeping its id: position from its
+  // predicted foot point, velocity from its image motion, sizes from its last
+  // box. A target the camera cannot measure is deleted (kDeleted event).
+  void AdoptCamera(const FrameInput& frame, std::shared_ptr<const Camera> camera,
+                   StepResult& result);
   // The camera motion of this frame (nullopt without frames or estimator);
   // fails, with the state unchanged, on a frame the estimator refuses.
   absl::StatusOr<std::optional<FrameMotion>> EstimateCameraMotion(const FrameInput& frame);
@@ -225,6 +248,9 @@ class MoanaTracker final : public Tracker {
   CameraCheck camera_check_;
   CameraStatus camera_status_;
   std::optional<CameraMotionEstimator> motion_;
+  // Online self-calibration (created without a camera, self_calibrate on).
+  std::optional<OnlineCalibrator> calibrator_;
+  bool self_camera_ = false;  // camera_ came from calibrator_
 };
 
 absl::Status MoanaTracker::ValidateFrame(const FrameInput& frame) const {
@@ -344,9 +370,41 @@ void MoanaTracker::WarpTargets(const Eigen::Matrix<double, 2, 3>& affine) {
   }
 }
 
+std::pair<Eigen::Vector2d, Eigen::Vector2d> MoanaTracker::ImageMotion(const Target& t) const {
+  constexpr double kStepS = 0.1;
+  const KalmanState& x = t.kf.state();
+  Eigen::Vector2d foot(t.last_box.foot_x(), t.last_box.foot_y());
+  Eigen::Vector2d velocity = Eigen::Vector2d::Zero();
+  if (camera_ == nullptr) {
+    // 2D: the state is the foot point in pixels x pixel_scale_.
+    if (pixel_scale_ > 0) {
+      foot = x.head<2>() / pixel_scale_;
+      velocity = x.segment<2>(2) / pixel_scale_;
+    }
+    return {foot, velocity};
+  }
+  const std::optional<Eigen::Vector2d> now = camera_->Project({x(0), x(1), 0});
+  const std::optional<Eigen::Vector2d> soon =
+      camera_->Project({x(0) + kStepS * x(2), x(1) + kStepS * x(3), 0});
+  if (now && soon && now->allFinite() && soon->allFinite()) {
+    foot = *now;
+    velocity = (*soon - *now) / kStepS;
+  }
+  return {foot, velocity};
+}
+
 void MoanaTracker::DropCamera(const FrameInput& frame, const std::string& reason) {
+  if (self_camera_ && calibrator_) {
+    calibrator_->Reject(absl::StrCat("the self-calibrated camera was dropped at frame ",
+                                     frame.frame_index, ": ", reason),
+                        /*final=*/motion_.has_value() && motion_->moving());
+  }
+  self_camera_ = false;
+  // Each target's image motion as the camera sees it, before it goes.
+  std::vector<std::pair<Eigen::Vector2d, Eigen::Vector2d>> image;
+  image.reserve(targets_.size());
+  for (const Target& t : targets_) image.push_back(ImageMotion(t));
   camera_status_ = {CameraState::kDropped, reason, frame.frame_index};
-  const std::shared_ptr<const Camera> camera = std::move(camera_);
   camera_.reset();
   pixel_scale_ = 0;
   SetPixelScale(frame);
@@ -357,18 +415,9 @@ void MoanaTracker::DropCamera(const FrameInput& frame, const std::string& reason
   // it was), and forget the sizes learnt in metres.
   properties_ = PropertyModel(options_.properties);
   const double wd = kDepth2dM * options_.eta_d + options_.c_d;
-  constexpr double kStepS = 0.1;
-  for (Target& t : targets_) {
-    const KalmanState& x = t.kf.state();
-    Eigen::Vector2d foot(t.last_box.foot_x(), t.last_box.foot_y());
-    Eigen::Vector2d velocity = Eigen::Vector2d::Zero();
-    const std::optional<Eigen::Vector2d> now = camera->Project({x(0), x(1), 0});
-    const std::optional<Eigen::Vector2d> soon =
-        camera->Project({x(0) + kStepS * x(2), x(1) + kStepS * x(3), 0});
-    if (now && soon && now->allFinite() && soon->allFinite()) {
-      foot = *now;
-      velocity = (*soon - *now) / kStepS;
-    }
+  for (size_t i = 0; i < targets_.size(); ++i) {
+    Target& t = targets_[i];
+    const auto& [foot, velocity] = image[i];
     KalmanMeasurement z;
     z << foot.x() * pixel_scale_, foot.y() * pixel_scale_, t.last_box.width * pixel_scale_,
         t.last_box.height * pixel_scale_;
@@ -380,6 +429,97 @@ void MoanaTracker::DropCamera(const FrameInput& frame, const std::string& reason
     t.output_kf = t.kf;
     t.last_ground = z.head<2>();
   }
+}
+
+void MoanaTracker::MaybeSelfCalibrate(const FrameInput& frame, StepResult& result) {
+  if (!calibrator_ || !calibrator_->Due(frame.timestamp_s)) return;
+  if (motion_.has_value() && motion_->moving()) {
+    calibrator_->Reject("the camera moves: no single calibration holds; tracking in 2D with "
+                        "camera-motion compensation",
+                        /*final=*/true);
+    return;
+  }
+  std::unique_ptr<Camera> camera = calibrator_->Calibrate(frame.frame_index, frame.timestamp_s);
+  MOANA_LOG(INFO) << "frame " << frame.frame_index << ": " << calibrator_->status().reason;
+  if (camera == nullptr) return;
+  // The camera its text describes (what a snapshot restores), so that a
+  // restored tracker computes with the very same numbers.
+  absl::StatusOr<std::unique_ptr<Camera>> reread =
+      ParseCamera(calibrator_->status().camera, "self-calibration");
+  if (reread.ok()) camera = *std::move(reread);
+  AdoptCamera(frame, std::shared_ptr<const Camera>(std::move(camera)), result);
+}
+
+void MoanaTracker::CollectPoles(const FrameInput& frame, const StepResult& result) {
+  if (!calibrator_ || !calibrator_->active()) return;
+  std::vector<int64_t> ids;
+  ids.reserve(result.detections.size());
+  for (const DetectionOutcome& o : result.detections) ids.push_back(o.track_id);
+  calibrator_->Add(frame.frame_index, frame.timestamp_s, frame.image, frame.detections, ids);
+}
+
+void MoanaTracker::AdoptCamera(const FrameInput& frame, std::shared_ptr<const Camera> camera,
+                               StepResult& result) {
+  constexpr double kStepS = 0.1;
+  // Faster than this (m/s) is a foot point near the horizon, not a walk.
+  constexpr double kMaxSpeedMps = 4.0;
+  std::vector<std::pair<Eigen::Vector2d, Eigen::Vector2d>> image;
+  image.reserve(targets_.size());
+  for (const Target& t : targets_) image.push_back(ImageMotion(t));
+  camera_ = std::move(camera);
+  self_camera_ = true;
+  camera_check_ = CameraCheck(options_.camera_check);
+  camera_status_ = {options_.check_camera ? CameraState::kChecking : CameraState::kInUse,
+                    calibrator_ ? calibrator_->status().reason : "", 0};
+  // Sizes learnt in pseudo-metres mean nothing in metres.
+  properties_ = PropertyModel(options_.properties);
+  std::vector<bool> keep(targets_.size(), true);
+  for (size_t i = 0; i < targets_.size(); ++i) {
+    Target& t = targets_[i];
+    // The last box moved to the predicted foot point.
+    auto measure_at = [&](const Eigen::Vector2d& foot) {
+      Box b = t.last_box;
+      b.left += foot.x() - b.foot_x();
+      b.top += foot.y() - b.foot_y();
+      return MeasureBox(*camera_, b);
+    };
+    absl::StatusOr<BoxGeometry> g = measure_at(image[i].first);
+    if (!g.ok() || !(g->height_m > 0)) g = MeasureBox(*camera_, t.last_box);
+    if (!g.ok() || !(g->height_m > 0) || !g->foot_m.allFinite()) {
+      keep[i] = false;
+      if (t.id > 0) {
+        result.events.push_back(
+            GalleryEvent(TrackEventType::kDeleted, t, frame.frame_index, frame.timestamp_s));
+      }
+      continue;
+    }
+    const absl::StatusOr<BoxGeometry> soon = measure_at(image[i].first + kStepS * image[i].second);
+    Eigen::Vector2d velocity = Eigen::Vector2d::Zero();
+    if (soon.ok() && soon->foot_m.allFinite()) velocity = (soon->foot_m - g->foot_m) / kStepS;
+    if (velocity.norm() > kMaxSpeedMps) velocity *= kMaxSpeedMps / velocity.norm();
+    KalmanMeasurement z;
+    z << g->foot_m.x(), g->foot_m.y(), g->width_m, g->height_m;
+    const double wd = g->depth_m * options_.eta_d + options_.c_d;
+    t.kf = GroundKalmanFilter(options_.kalman);
+    t.kf.Initialize(z, t.kf.IsotropicNoise(options_.position_sigma_m * wd));
+    KalmanState x = t.kf.state();
+    x.segment<2>(2) = velocity;
+    t.kf.set_state(x, t.kf.covariance());
+    t.output_kf = t.kf;
+    const absl::StatusOr<BoxGeometry> last = MeasureBox(*camera_, t.last_box);
+    t.last_ground = last.ok() ? last->foot_m : g->foot_m;
+    for (TrackPoint& p : t.pending) {
+      const absl::StatusOr<BoxGeometry> pg = MeasureBox(*camera_, p.box);
+      p.ground_m = pg.ok() ? pg->foot_m : g->foot_m;
+    }
+  }
+  size_t w = 0;
+  for (size_t i = 0; i < targets_.size(); ++i) {
+    if (!keep[i]) continue;
+    if (w != i) targets_[w] = std::move(targets_[i]);
+    ++w;
+  }
+  targets_.resize(w);
 }
 
 void MoanaTracker::SetPixelScale(const FrameInput& frame) {
@@ -667,6 +807,7 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
   StepResult result;
   const int num_obs = static_cast<int>(frame.detections.size());
   result.detections.assign(num_obs, DetectionOutcome{});
+  MaybeSelfCalibrate(frame, result);
   for (Target& t : targets_) {
     t.kf.Predict(dt);
     if (options_.camera_noise_output) t.output_kf.Predict(dt);
@@ -920,6 +1061,7 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
     }
   }
   targets_.resize(w);
+  CollectPoles(frame, result);
   return result;
 }
 
@@ -1004,8 +1146,9 @@ class SnapshotReader {
 
 constexpr char kSnapshotMagic[4] = {'M', 'O', 'T', 'S'};
 // Version 2 added each target's output filter (camera_noise_output);
-// version 3 the score gate, the camera check and the rejection counters.
-constexpr uint32_t kSnapshotVersion = 3;
+// version 3 the score gate, the camera check and the rejection counters;
+// version 4 the online self-calibration (its poles, schedule and camera).
+constexpr uint32_t kSnapshotVersion = 4;
 
 void PutPoint(SnapshotWriter& w, const TrackPoint& p) {
   w.Put(p.track_id);
@@ -1091,6 +1234,10 @@ std::string MoanaTracker::Snapshot() const {
   for (double h : scale_heights_) w.Put(h);
   w.Put<uint8_t>(motion_.has_value());
   if (motion_) w.PutBytes(motion_->Serialize());
+  // Version 4.
+  w.Put<uint8_t>(calibrator_.has_value());
+  if (calibrator_) w.PutBytes(calibrator_->Save());
+  w.Put<uint8_t>(self_camera_);
   return w.Take();
 }
 
@@ -1115,8 +1262,9 @@ absl::Status MoanaTracker::LoadVersion3State(SnapshotReader& r) {
     return bad("truncated or bad camera status");
   }
   camera_status_.state = static_cast<CameraState>(state);
+  // A self-calibrating stream's camera comes from the snapshot (version 4).
   if ((camera_status_.state == CameraState::kNone) != (camera_ == nullptr) &&
-      camera_status_.state != CameraState::kDropped) {
+      camera_status_.state != CameraState::kDropped && !calibrator_.has_value()) {
     return bad("taken with a camera and restored without one, or the other way round");
   }
   if (camera_status_.state == CameraState::kDropped) camera_.reset();
@@ -1153,6 +1301,33 @@ absl::Status MoanaTracker::LoadVersion3State(SnapshotReader& r) {
         CameraMotionEstimator::Deserialize(blob, options_.camera_motion);
     if (!m.ok()) return m.status();
     motion_ = *std::move(m);
+  }
+  return absl::OkStatus();
+}
+
+absl::Status MoanaTracker::LoadVersion4State(SnapshotReader& r) {
+  auto bad = [](const char* what) {
+    return absl::InvalidArgumentError(absl::StrCat("tracker snapshot: ", what));
+  };
+  uint8_t has_calibrator = 0, self_camera = 0;
+  if (!r.Get(has_calibrator) || (has_calibrator != 0) != calibrator_.has_value()) {
+    return bad("taken with other self-calibration options (self_calibrate, or a camera)");
+  }
+  if (has_calibrator) {
+    std::string blob;
+    if (!r.GetBytes(blob)) return bad("truncated self-calibration");
+    MOANA_RETURN_IF_ERROR(calibrator_->Load(blob));
+  }
+  if (!r.Get(self_camera)) return bad("truncated self-calibration");
+  self_camera_ = self_camera != 0;
+  if (self_camera_) {
+    if (!calibrator_ || calibrator_->status().state != SelfCalibrationState::kAdopted) {
+      return bad("a self-calibrated camera without its calibration");
+    }
+    absl::StatusOr<std::unique_ptr<Camera>> camera =
+        ParseCamera(calibrator_->status().camera, "tracker snapshot self-calibration");
+    if (!camera.ok()) return camera.status();
+    camera_ = std::shared_ptr<const Camera>(*std::move(camera));
   }
   return absl::OkStatus();
 }
@@ -1240,6 +1415,12 @@ absl::Status MoanaTracker::LoadSnapshot(absl::string_view bytes) {
   }
   if (version >= 3) {
     MOANA_RETURN_IF_ERROR(LoadVersion3State(r));
+    if (version >= 4) MOANA_RETURN_IF_ERROR(LoadVersion4State(r));
+    const bool metric = camera_status_.state == CameraState::kChecking ||
+                        camera_status_.state == CameraState::kInUse;
+    if (metric != (camera_ != nullptr)) {
+      return bad("its camera state does not match the camera it was restored with");
+    }
   } else if (camera_ != nullptr) {
     camera_status_.state = CameraState::kInUse;  // taken before cameras were checked
   }

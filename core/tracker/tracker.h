@@ -40,6 +40,7 @@
 #include "core/geometry/camera_check.h"
 #include "core/motion/camera_motion.h"
 #include "core/tracker/kalman_filter.h"
+#include "core/tracker/online_calibration.h"
 #include "core/tracker/property_model.h"
 #include "opencv2/core.hpp"
 
@@ -114,6 +115,23 @@ struct TrackerOptions {
   // camera_motion.probe_every frames.
   bool compensate_camera_motion = true;
   CameraMotionOptions camera_motion;
+  // Online self-calibration (OnlineCalibrator) of a tracker created without
+  // a camera: it tracks in 2D while people's poles are collected from the
+  // frames and detections (with their 2D track ids) for self_calibration_s
+  // seconds, then calibrates the camera, checks it like any camera
+  // (check_camera) and goes on on the ground plane; targets keep their ids.
+  // A refusal (the data cannot determine a camera) keeps the stream in 2D,
+  // with the reason in self_calibration(). freeze_calibration false refines
+  // the camera at 2, 4 and 8 times the warm-up; true keeps the first.
+  // No effect on a tracker created with a camera.
+  bool self_calibrate = false;
+  double self_calibration_s = 30;
+  bool freeze_calibration = true;
+  // The stream's image size (set by the caller from the stream; 0: unknown,
+  // taken from the first frame's image). Self-calibration needs it: the
+  // principal point is the image centre.
+  int image_width = 0;
+  int image_height = 0;
   // Ground-position measurement noise at w_D = 1 (m); scales with w_D. Used
   // when pixel_noise_frac is 0 or there is no camera.
   double position_sigma_m = 0.15;
@@ -309,13 +327,20 @@ class Tracker {
   // (kChecking, kInUse) or 2D pseudo-metres (kNone, kDropped; after a drop,
   // the points before it were metres).
   virtual CameraStatus camera_status() const = 0;
+  // What the online self-calibration has done (state kOff for a tracker
+  // created with a camera or with self_calibrate off): the adopted camera's
+  // text and parameters with their SDs, or why it was refused.
+  virtual SelfCalibrationStatus self_calibration() const = 0;
   virtual const TrackerOptions& options() const = 0;
 
   // The whole state (targets with their Kalman states and appearance models,
   // the property model, the ID counter, the random generator, the last frame
-  // and time) in a versioned binary form ("MOTS", version 2; version 1, from
-  // before the output filter, is still read). A tracker restored from it with
-  // the same options and camera continues exactly as this one would.
+  // and time, the online self-calibration's poles and camera) in a versioned
+  // binary form ("MOTS", version 4; versions 1 to 3 are still read). A
+  // tracker restored from it with the same options and camera (null for a
+  // self-calibrating stream: its camera is in the snapshot) continues as this
+  // one would (exactly, but for the pole collector's background model, which
+  // learns again: see online_calibration.h).
   virtual std::string Snapshot() const = 0;
   // The frame index of the last frame processed (0 before the first).
   virtual int64_t last_frame_index() const = 0;

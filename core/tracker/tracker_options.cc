@@ -346,6 +346,26 @@ std::vector<OptionField> BuildTable() {
       Num<CMo<&CM::min_inliers>>("camera_motion.min_inliers", "camera-motion-min-inliers",
                                  "fewest inliers of an estimate (<= probe features)",
                                  Closed(3, 10000), 12),
+      // Online self-calibration of a stream without a camera (issue 10).
+      // Default off: see BENCHMARKS.md, "Online self-calibration in the
+      // service (issue 10)", for the figures behind it.
+      Word<Top<&O::self_calibrate>>("self_calibrate", "self-calibrate",
+                                    "without a camera: calibrate one online from the first "
+                                    "self_calibration_s seconds and track in 3D",
+                                    kOnOff, false),
+      Num<Top<&O::self_calibration_s>>("self_calibration_s", "self-calibration-s",
+                                       "warm-up of the online self-calibration (s)",
+                                       OpenClosed(0, 86400), 30.0),
+      Word<Top<&O::freeze_calibration>>("freeze_calibration", "freeze-calibration",
+                                        "keep the first self-calibrated camera (off: refine "
+                                        "it at 2, 4, 8 x the warm-up)",
+                                        kOnOff, true),
+      // The stream's image size, from the stream (seqinfo.ini, OpenStream).
+      Make<Top<&O::image_width>>("image_width", "", "image width of the stream (px; 0: unknown)",
+                                 Closed(0, 1000000), {}, 0, 0, OptionOrigin::kStream),
+      Make<Top<&O::image_height>>("image_height", "",
+                                  "image height of the stream (px; 0: unknown)",
+                                  Closed(0, 1000000), {}, 0, 0, OptionOrigin::kStream),
       // Noise models. Tuned (BENCHMARKS.md: tau_P in {1.3, 1.5, 1.7} x tau_s
       // in {0.08, 0.12} x pixel noise in {0.03, 0.05, 0.08}): the camera
       // noise model at 0.05 shaping the gate and the written ground
