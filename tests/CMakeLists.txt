@@ -24,10 +24,10 @@ foreach(_file ${_core_tests})
   # Each test links what its area needs: the tracker core always, the
   # instruments and the offline tool only where the test is about them.
   set(_libs moana::core opencv::imgcodecs)
-  if(_name MATCHES "^(eval|mot_io|golden|cli|track_command)")
+  if(_name MATCHES "^(eval|mot_io|golden|cli|track_command|calibrate_command)")
     list(APPEND _libs moana::eval moana::cli)
   endif()
-  if(_name MATCHES "^(synth|golden|cli|track_command)")
+  if(_name MATCHES "^(synth|golden|cli|track_command|calibrate_command)")
     list(APPEND _libs moana::synth)
   endif()
   moana_add_test(${_file} ${_libs})

@@ -1,5 +1,5 @@
-# The offline tool: moana track | eval | synth.
-add_library(moana_cli STATIC track_command.cc)
+# The offline tool: moana track | eval | synth | calibrate.
+add_library(moana_cli STATIC track_command.cc calibrate_command.cc)
 target_link_libraries(moana_cli PUBLIC moana::core opencv::imgcodecs)
 add_library(moana::cli ALIAS moana_cli)
 add_executable(moana moana_main.cc)

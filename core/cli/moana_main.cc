@@ -3,6 +3,7 @@
 #include <cstring>
 #include <string>
 
+#include "core/cli/calibrate_command.h"
 #include "core/cli/track_command.h"
 #include "core/eval/eval_command.h"
 #include "core/synth/synth_command.h"
@@ -16,6 +17,7 @@ void Usage() {
                "  track SEQ_DIR -o RESULT.txt [options]   track a MOTChallenge sequence offline\n"
                "  eval GT_DIR RESULT [--ground] [--json]  score a result (CLEAR MOT, IDF1, HOTA)\n"
                "  synth OUT_DIR --preset NAME             render a synthetic sequence\n"
+               "  calibrate SEQ_DIR -o CAMERA.txt         self-calibrate the camera (moana-camera v1)\n"
                "run 'moana <command> --help' for its options\n");
 }
 
@@ -36,6 +38,7 @@ int main(int argc, char** argv) {
   if (command == "track") return moana::cli::RunTrackCommand(sub_argc, sub_argv);
   if (command == "eval") return moana::core::eval::RunEvalCommand(sub_argc, sub_argv);
   if (command == "synth") return moana::core::RunSynthCommand(sub_argc, sub_argv);
+  if (command == "calibrate") return moana::cli::RunCalibrateCommand(sub_argc, sub_argv);
   std::fprintf(stderr, "moana: unknown command '%s'\n", command.c_str());
   Usage();
   return 2;

@@ -133,6 +133,10 @@ absl::StatusOr<std::shared_ptr<const core::Camera>> ChooseCamera(const core::Seq
     *how = "none (2D mode, --calib none)";
     return std::shared_ptr<const core::Camera>();
   }
+  if (calib_flag == "online") {
+    *how = "none: self-calibrated online by the tracker (--calib online)";
+    return std::shared_ptr<const core::Camera>();
+  }
   std::string path = calib_flag;
   if (path.empty()) {
     const fs::path dir = fs::path(seq.dir) / "calib";
@@ -208,6 +212,17 @@ absl::StatusOr<std::shared_ptr<const core::Camera>> ChooseCamera(const core::Seq
   return std::shared_ptr<const core::Camera>();
 }
 
+absl::StatusOr<core::Sequence> LoadSequenceWithDetections(const std::string& dir,
+                                                          const std::string& det_file) {
+  MOANA_ASSIGN_OR_RETURN(core::Sequence seq, core::LoadSequence(dir));
+  if (!det_file.empty()) {
+    MOANA_ASSIGN_OR_RETURN(seq.detections, core::ReadMotFile(det_file,
+                                                             core::MotFileKind::kDetections,
+                                                             seq.info.seq_length));
+  }
+  return seq;
+}
+
 std::vector<core::MotRow> PointsToRows(std::vector<core::TrackPoint> points, bool with_ground) {
   std::sort(points.begin(), points.end(), [](const core::TrackPoint& a, const core::TrackPoint& b) {
     return a.frame_index != b.frame_index ? a.frame_index < b.frame_index : a.track_id < b.track_id;
@@ -238,7 +253,9 @@ absl::StatusOr<OfflineRun> TrackFrames(const core::Sequence& seq,
                          core::Tracker::Create(options, camera));
   const std::map<int, std::vector<core::MotRow>> by_frame = core::GroupByFrame(seq.detections);
   OfflineRun run;
-  std::vector<core::TrackPoint> points;
+  // Points of the steps tracked in 2D, and of those tracked with a camera
+  // (all of them but the 2D warm-up of an online self-calibration).
+  std::vector<core::TrackPoint> points, points_2d;
   common::Progress bar(absl::StrCat("track ", seq.info.name), seq.info.seq_length, progress);
   for (int f = 1; f <= seq.info.seq_length; ++f) {
     core::FrameInput in;
@@ -264,7 +281,10 @@ absl::StatusOr<OfflineRun> TrackFrames(const core::Sequence& seq,
       return absl::Status(r.status().code(),
                           absl::StrCat(seq.dir, " frame ", f, ": ", r.status().message()));
     }
-    points.insert(points.end(), r->points.begin(), r->points.end());
+    const core::CameraState state = tracker->camera_status().state;
+    std::vector<core::TrackPoint>& to =
+        state == core::CameraState::kNone ? points_2d : points;
+    to.insert(to.end(), r->points.begin(), r->points.end());
     const core::TrackerStats s = tracker->Stats();
     run.peak_targets =
         std::max(run.peak_targets, s.active_targets + s.lost_targets + s.tentative_targets);
@@ -273,6 +293,7 @@ absl::StatusOr<OfflineRun> TrackFrames(const core::Sequence& seq,
   }
   run.stats = tracker->Stats();
   run.camera = tracker->camera_status();
+  run.self_calibration = tracker->self_calibration();
   tracker->Finish();
   bar.Finish();
   run.frames = seq.info.seq_length;
@@ -280,6 +301,15 @@ absl::StatusOr<OfflineRun> TrackFrames(const core::Sequence& seq,
   const bool metric = run.camera.state == core::CameraState::kInUse ||
                       run.camera.state == core::CameraState::kChecking;
   run.rows = PointsToRows(std::move(points), metric);
+  if (!points_2d.empty()) {
+    // The 2D warm-up has no ground columns.
+    std::vector<core::MotRow> rows_2d = PointsToRows(std::move(points_2d), false);
+    run.rows.insert(run.rows.end(), rows_2d.begin(), rows_2d.end());
+    std::stable_sort(run.rows.begin(), run.rows.end(),
+                     [](const core::MotRow& a, const core::MotRow& b) {
+                       return a.frame != b.frame ? a.frame < b.frame : a.id < b.id;
+                     });
+  }
   return run;
 }
 
@@ -311,10 +341,13 @@ int RunTrackCommand(int argc, const char* const* argv) {
   absl::Status st = args.Parse(argc, argv, {"hist", "no-images", "quiet", "help"});
   if (args.GetBool("help") || (st.ok() && args.positionals().size() != 1)) {
     std::fprintf(stderr,
-                 "usage: moana track SEQ_DIR -o RESULT.txt [--calib FILE|det|self|none] [--det FILE] [options]\n"
+                 "usage: moana track SEQ_DIR -o RESULT.txt [--calib FILE|det|self|online|none] [--det FILE] [options]\n"
                  "  --calib          camera: a file; det (fit to det.txt world columns); self\n"
-                 "                   (self-calibrate from detections); none (2D). Default: the\n"
-                 "                   file in SEQ/calib/, else det, else self, else none\n"
+                 "                   (self-calibrate from detections before tracking); online\n"
+                 "                   (no camera: the tracker self-calibrates after\n"
+                 "                   --self-calibration-s, as a service stream does); none (2D,\n"
+                 "                   no self-calibration). Default: the file in SEQ/calib/, else\n"
+                 "                   det, else self, else none\n"
                  "  --det FILE       detections to track instead of SEQ_DIR/det/det.txt\n"
                  "  --no-images      motion-only from det.txt alone (automatic without img1/)\n"
                  "  --quiet          no progress display\n%s",
@@ -335,21 +368,17 @@ int RunTrackCommand(int argc, const char* const* argv) {
   }
   if (st.ok() && output.empty()) st = absl::InvalidArgumentError("missing -o RESULT.txt");
   absl::StatusOr<core::Sequence> seq =
-      st.ok() ? core::LoadSequence(args.positionals()[0]) : absl::StatusOr<core::Sequence>(st);
-  if (seq.ok() && !det_file.empty()) {
-    absl::StatusOr<std::vector<core::MotRow>> dets =
-        core::ReadMotFile(det_file, core::MotFileKind::kDetections, seq->info.seq_length);
-    if (dets.ok()) {
-      seq->detections = *std::move(dets);
-    } else {
-      seq = dets.status();
-    }
-  }
+      st.ok() ? LoadSequenceWithDetections(args.positionals()[0], det_file)
+              : absl::StatusOr<core::Sequence>(st);
   if (!seq.ok()) {
     std::fprintf(stderr, "moana track: %s\n", std::string(seq.status().message()).c_str());
     return 2;
   }
   options.frame_rate_hz = seq->info.frame_rate;
+  options.image_width = seq->info.im_width;
+  options.image_height = seq->info.im_height;
+  if (calib == "none") options.self_calibrate = false;
+  if (calib == "online") options.self_calibrate = true;
   std::string how;
   absl::StatusOr<std::shared_ptr<const core::Camera>> camera = ChooseCamera(*seq, calib, &how);
   if (!camera.ok()) {
@@ -384,6 +413,13 @@ int RunTrackCommand(int argc, const char* const* argv) {
                  run->camera.reason.c_str());
   } else if (!run->camera.reason.empty()) {
     std::fprintf(stderr, "moana track: %s\n", run->camera.reason.c_str());
+  }
+  const core::SelfCalibrationStatus& cal = run->self_calibration;
+  if (cal.state != core::SelfCalibrationState::kOff) {
+    std::fprintf(stderr, "moana track: online self-calibration %s: %s\n",
+                 core::SelfCalibrationStateName(cal.state),
+                 cal.reason.empty() ? "no attempt yet (the sequence is shorter than the warm-up)"
+                                    : cal.reason.c_str());
   }
   if (run->camera.moving) {
     std::fprintf(stderr,

@@ -29,11 +29,17 @@ std::string TrackerFlagsHelp();
 // Chooses the camera of a sequence: --calib FILE, else SEQ/calib/<one file>,
 // else a ground homography fitted to det.txt's world columns, else
 // self-calibration from confident detections, else none (2D). `calib_flag`
-// may also be "det", "self" or "none" to force one.
+// may also be "det", "self" or "none" to force one, or "online" for none
+// (the caller turns TrackerOptions::self_calibrate on).
 // `how` says which.
 absl::StatusOr<std::shared_ptr<const core::Camera>> ChooseCamera(const core::Sequence& seq,
                                                                  const std::string& calib_flag,
                                                                  std::string* how);
+
+// LoadSequence(dir), with the detections of `det_file` (--det) instead of
+// det/det.txt when it is not empty. Errors name the file.
+absl::StatusOr<core::Sequence> LoadSequenceWithDetections(const std::string& dir,
+                                                          const std::string& det_file);
 
 struct OfflineRun {
   std::vector<core::MotRow> rows;  // sorted by frame, then track id
@@ -44,6 +50,7 @@ struct OfflineRun {
   int64_t peak_targets = 0;        // most live targets (active + lost + tentative)
   size_t peak_appearance_bytes = 0;
   core::CameraStatus camera;       // what became of the camera (checked, dropped, ...)
+  core::SelfCalibrationStatus self_calibration;  // the online self-calibration's
 };
 
 // Gives the decoded frame `f` (1-based), or null for none (motion-only), or

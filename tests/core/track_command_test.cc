@@ -8,6 +8,8 @@
 
 #include <cmath>
 #include <filesystem>
+#include <map>
+#include <set>
 #include <string>
 #include <tuple>
 #include <vector>
@@ -52,6 +54,18 @@ Ci RenderCi(int seed) {
   auto gt = core::ReadMotFile(ci.seq.ground_truth_path, core::MotFileKind::kGroundTruth);
   EXPECT_OK(gt.status());
   ci.gt = *gt;
+  return ci;
+}
+
+// A rendered sequence and its ground truth (no camera chosen).
+Ci LoadRendered(const std::string& dir) {
+  Ci ci;
+  auto seq = core::LoadSequence(dir);
+  EXPECT_OK(seq.status());
+  if (seq.ok()) ci.seq = *seq;
+  auto gt = core::ReadMotFile(ci.seq.ground_truth_path, core::MotFileKind::kGroundTruth);
+  EXPECT_OK(gt.status());
+  if (gt.ok()) ci.gt = *gt;
   return ci;
 }
 
@@ -226,13 +240,7 @@ TEST(TrackCommandTest, APanningCameraIsDetectedAndCompensated) {
     options->pan_sweep_period_s = 4;
     ASSERT_OK(testing::RenderOnce(*options, dir));
   }
-  Ci pan;
-  auto seq = core::LoadSequence(dir);
-  ASSERT_OK(seq.status());
-  pan.seq = *seq;
-  auto gt = core::ReadMotFile(pan.seq.ground_truth_path, core::MotFileKind::kGroundTruth);
-  ASSERT_OK(gt.status());
-  pan.gt = *gt;
+  const Ci pan = LoadRendered(dir);
   auto idf1 = [&](const OfflineRun& run) {
     core::eval::EvalOptions e;
     e.seq_length = pan.seq.info.seq_length;
@@ -267,6 +275,106 @@ TEST(TrackCommandTest, AStaticCameraIsNeverFoundMoving) {
     EXPECT_FALSE(on.camera.moving) << seed;
     EXPECT_EQ(on.camera.state, core::CameraState::kInUse) << seed;
     EXPECT_EQ(Tracks(on), Tracks(TrackCi(ci, ci.camera, off))) << seed;
+  }
+}
+
+}  // namespace
+}  // namespace moana::cli
+
+namespace moana::cli {
+namespace {
+
+// Identity switches in frames [first, last] of `rows` against `gt`: each
+// ground-truth box is matched to the result box of highest IoU (>= 0.5); a
+// switch is a ground-truth person whose matched id differs from the one it
+// had when last matched.
+int SwitchesIn(const std::vector<core::MotRow>& gt, const std::vector<core::MotRow>& rows,
+               int first, int last) {
+  std::map<int, int> last_id;  // gt id -> result id
+  int switches = 0;
+  for (int f = first; f <= last; ++f) {
+    for (const core::MotRow& g : gt) {
+      if (g.frame != f) continue;
+      double best = 0.5;
+      int id = 0;
+      for (const core::MotRow& r : rows) {
+        if (r.frame == f && core::Iou(g.box, r.box) >= best) {
+          best = core::Iou(g.box, r.box);
+          id = r.id;
+        }
+      }
+      if (id == 0) continue;
+      auto it = last_id.find(g.id);
+      if (it != last_id.end() && it->second != id) ++switches;
+      last_id[g.id] = id;
+    }
+  }
+  return switches;
+}
+
+std::set<int> IdsAt(const std::vector<core::MotRow>& rows, int frame) {
+  std::set<int> ids;
+  for (const core::MotRow& r : rows) {
+    if (r.frame == frame) ids.insert(r.id);
+  }
+  return ids;
+}
+
+TEST(TrackCommandTest, OnlineSelfCalibrationSwitchesToMetresWithoutBreakingIdentities) {
+  // A generated sequence whose calibration file is not given to the tracker.
+  const std::string dir = std::string(MOANA_TEST_TMPDIR) + "/track_command/crossing";
+  auto options = core::SynthPreset("crossing");
+  ASSERT_OK(options.status());
+  ASSERT_OK(testing::RenderOnce(*options, dir));
+  const Ci seq = LoadRendered(dir);
+  core::TrackerOptions online = core::TrackerOptions::Tuned();
+  online.self_calibrate = true;
+  online.self_calibration_s = 8;
+  online.image_width = seq.seq.info.im_width;
+  online.image_height = seq.seq.info.im_height;
+  core::TrackerOptions two_d = online;
+  two_d.self_calibrate = false;
+  const OfflineRun a = TrackCi(seq, nullptr, online);
+  const OfflineRun b = TrackCi(seq, nullptr, two_d);
+  ASSERT_EQ(a.self_calibration.state, core::SelfCalibrationState::kAdopted)
+      << a.self_calibration.reason;
+  EXPECT_EQ(a.camera.state, core::CameraState::kInUse) << a.camera.reason;
+  const int s = static_cast<int>(a.self_calibration.frame_index);
+  EXPECT_EQ(s, 81);  // 8 s at 10 fps
+  // Up to the switch both runs are the same 2D tracker (points written after
+  // it can reach back by a re-identified gap, at most max_lost_s = 3 s).
+  const int early = s - 40;
+  std::vector<core::MotRow> before_a, before_b;
+  for (const core::MotRow& r : a.rows) {
+    if (r.frame < early) before_a.push_back(r);
+  }
+  for (const core::MotRow& r : b.rows) {
+    if (r.frame < early) before_b.push_back(r);
+  }
+  ASSERT_EQ(before_a.size(), before_b.size());
+  for (size_t i = 0; i < before_a.size(); ++i) {
+    EXPECT_EQ(before_a[i].id, before_b[i].id);
+    EXPECT_EQ(before_a[i].box.left, before_b[i].box.left);
+  }
+  // Around the switch: no identity switch that the 2D run does not have, and
+  // every track of the frame before it goes on.
+  const int with_switch = SwitchesIn(seq.gt, a.rows, s - 5, s + 10);
+  const int without = SwitchesIn(seq.gt, b.rows, s - 5, s + 10);
+  std::printf("identity switches in frames %d-%d: %d online, %d in 2D\n", s - 5, s + 10,
+              with_switch, without);
+  EXPECT_LE(with_switch, without);
+  const std::set<int> ids_before = IdsAt(a.rows, s - 1);
+  const std::set<int> ids_after = IdsAt(a.rows, s + 1);
+  ASSERT_FALSE(ids_before.empty());
+  for (int id : ids_before) {
+    EXPECT_TRUE(ids_after.count(id) > 0 || IdsAt(b.rows, s + 1).count(id) == 0)
+        << "track " << id << " ends at the switch";
+  }
+  // Metres from the switch on: rows after it have ground columns, the 2D
+  // warm-up has none.
+  for (const core::MotRow& r : a.rows) {
+    if (r.frame < early) EXPECT_FALSE(r.world_x.has_value()) << "frame " << r.frame;
+    if (r.frame > s + 5) EXPECT_TRUE(r.world_x.has_value()) << "frame " << r.frame;
   }
 }
 
