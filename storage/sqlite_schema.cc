@@ -66,7 +66,13 @@ CREATE TABLE snapshots(
   blob BLOB NOT NULL);
 )sql";
 
-constexpr const char* const kAll[] = {kV1};
+// Version 2: each stream's online self-calibration (what it calibrated, or
+// why it refused), as core::SelfCalibrationText; '' when it has none.
+constexpr const char kV2[] = R"sql(
+ALTER TABLE streams ADD COLUMN self_calibration TEXT NOT NULL DEFAULT '';
+)sql";
+
+constexpr const char* const kAll[] = {kV1, kV2};
 
 }  // namespace
 

@@ -170,7 +170,7 @@ TrackInfo ReadTrack(const Statement& s, absl::string_view stream_id) {
 
 StreamInfo ReadStream(const Statement& s) {
   // Columns: stream_id, site, camera_id, calibration, options, frame_rate_hz,
-  // image_width, image_height, opened_at_us, closed_at_us.
+  // image_width, image_height, opened_at_us, closed_at_us, self_calibration.
   StreamInfo info;
   info.stream_id = s.ColumnText(0);
   info.site = s.ColumnText(1);
@@ -182,16 +182,25 @@ StreamInfo ReadStream(const Statement& s) {
   info.image_height = static_cast<int32_t>(s.ColumnInt64(7));
   info.opened_at_us = s.ColumnInt64(8);
   if (!s.ColumnIsNull(9)) info.closed_at_us = s.ColumnInt64(9);
+  info.self_calibration = s.ColumnText(10);
   return info;
 }
 
 constexpr const char kStreamColumns[] =
     "stream_id, site, camera_id, calibration, options, frame_rate_hz, image_width, "
-    "image_height, opened_at_us, closed_at_us";
+    "image_height, opened_at_us, closed_at_us, self_calibration";
 
 // One queued write.
 struct Op {
-  enum class Kind { kOpenStream, kCloseStream, kPoints, kTrackState, kGallery, kSnapshot };
+  enum class Kind {
+    kOpenStream,
+    kCloseStream,
+    kPoints,
+    kTrackState,
+    kGallery,
+    kSnapshot,
+    kSelfCalibration,
+  };
   Kind kind = Kind::kPoints;
   Ticket ticket = 0;
   std::string stream_id;
@@ -202,6 +211,7 @@ struct Op {
   int64_t timestamp_us = 0;
   GalleryEntry gallery;
   SnapshotRecord snapshot;
+  std::string text;  // kSelfCalibration
 };
 
 struct Failure {
@@ -904,13 +914,14 @@ absl::Status SqliteTrackStore::Impl::ApplyOp(
       MOANA_ASSIGN_OR_RETURN(
           Statement * s,
           db.Cached("INSERT INTO streams(stream_id, site, camera_id, calibration, options, "
-                    "frame_rate_hz, image_width, image_height, opened_at_us, closed_at_us) "
-                    "VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, NULL) "
+                    "frame_rate_hz, image_width, image_height, opened_at_us, closed_at_us, "
+                    "self_calibration) VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, NULL, ?10) "
                     "ON CONFLICT(stream_id) DO UPDATE SET site = excluded.site, "
                     "camera_id = excluded.camera_id, calibration = excluded.calibration, "
                     "options = excluded.options, frame_rate_hz = excluded.frame_rate_hz, "
                     "image_width = excluded.image_width, image_height = excluded.image_height, "
-                    "opened_at_us = excluded.opened_at_us, closed_at_us = NULL"));
+                    "opened_at_us = excluded.opened_at_us, closed_at_us = NULL, "
+                    "self_calibration = excluded.self_calibration"));
       s->BindText(1, i.stream_id);
       s->BindText(2, i.site);
       s->BindText(3, i.camera_id);
@@ -920,6 +931,7 @@ absl::Status SqliteTrackStore::Impl::ApplyOp(
       s->BindInt64(7, i.image_width);
       s->BindInt64(8, i.image_height);
       s->BindInt64(9, i.opened_at_us);
+      s->BindText(10, i.self_calibration);
       MOANA_RETURN_IF_ERROR(s->Run());
       MOANA_ASSIGN_OR_RETURN(Statement * k,
                              db.Cached("SELECT stream_key FROM streams WHERE stream_id = ?1"));
@@ -1015,6 +1027,14 @@ absl::Status SqliteTrackStore::Impl::ApplyOp(
       s->BindInt64(2, op.snapshot.last_frame_index);
       s->BindInt64(3, op.snapshot.created_at_us);
       s->BindBlob(4, op.snapshot.blob);
+      return s->Run();
+    }
+    case Op::Kind::kSelfCalibration: {
+      MOANA_ASSIGN_OR_RETURN(
+          Statement * s,
+          db.Cached("UPDATE streams SET self_calibration = ?2 WHERE stream_key = ?1"));
+      s->BindInt64(1, key);
+      s->BindText(2, op.text);
       return s->Run();
     }
   }
@@ -1568,6 +1588,21 @@ absl::StatusOr<Ticket> SqliteTrackStore::PutSnapshot(absl::string_view stream_id
   op.kind = Op::Kind::kSnapshot;
   op.stream_id = std::string(stream_id);
   op.snapshot = snapshot;
+  return impl_->Enqueue(std::move(op), 0);
+}
+
+absl::StatusOr<Ticket> SqliteTrackStore::PutSelfCalibration(absl::string_view stream_id,
+                                                            absl::string_view text) {
+  MOANA_RETURN_IF_ERROR(CheckStreamId(stream_id, "stream_id"));
+  constexpr size_t kMaxTextBytes = 1 << 20;
+  if (text.size() > kMaxTextBytes) {
+    return absl::InvalidArgumentError(absl::StrCat("self_calibration text is ", text.size(),
+                                                   " bytes (at most ", kMaxTextBytes, ")"));
+  }
+  Op op;
+  op.kind = Op::Kind::kSelfCalibration;
+  op.stream_id = std::string(stream_id);
+  op.text = std::string(text);
   return impl_->Enqueue(std::move(op), 0);
 }
 

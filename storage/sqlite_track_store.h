@@ -57,7 +57,7 @@
 namespace moana::storage {
 
 // The schema version this build writes (PRAGMA user_version).
-inline constexpr int kSchemaVersion = 1;
+inline constexpr int kSchemaVersion = 2;
 // PRAGMA application_id of our files ("MOAN").
 inline constexpr int32_t kApplicationId = 0x4D4F414E;
 
@@ -139,6 +139,8 @@ class SqliteTrackStore : public TrackStore {
                                           TrackState state, int64_t timestamp_us) override;
   absl::StatusOr<Ticket> PutGallery(absl::string_view stream_id,
                                     const GalleryEntry& entry) override;
+  absl::StatusOr<Ticket> PutSelfCalibration(absl::string_view stream_id,
+                                            absl::string_view text) override;
   absl::StatusOr<Ticket> PutSnapshot(absl::string_view stream_id,
                                      const SnapshotRecord& snapshot) override;
   absl::Status WaitDurable(Ticket ticket, absl::Time deadline) override;

@@ -62,6 +62,10 @@ struct StreamInfo {
   std::string site;         // site the camera belongs to (may be empty)
   std::string camera_id;
   std::string calibration;  // calibration text as given by the client (may be empty)
+  // The stream's online self-calibration as the tracker reports it
+  // (core::SelfCalibrationText; opaque here), empty when it has none.
+  // OpenStream stores it; PutSelfCalibration replaces it.
+  std::string self_calibration;
   std::string options;      // serialized stream/tracker options (opaque bytes)
   double frame_rate_hz = 0;  // >= 0 (0: unknown)
   int32_t image_width = 0;   // >= 0 pixels (0: unknown)
@@ -212,6 +216,10 @@ class TrackStore {
   /// Stores one gallery entry of a track.
   virtual absl::StatusOr<Ticket> PutGallery(absl::string_view stream_id,
                                             const GalleryEntry& entry) = 0;
+
+  /// Replaces the stream's self-calibration text (StreamInfo::self_calibration).
+  virtual absl::StatusOr<Ticket> PutSelfCalibration(absl::string_view stream_id,
+                                                    absl::string_view text) = 0;
 
   /// Stores a snapshot of the stream's tracker unless a newer one is stored.
   virtual absl::StatusOr<Ticket> PutSnapshot(absl::string_view stream_id,

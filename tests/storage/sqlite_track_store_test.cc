@@ -14,6 +14,7 @@
 #include "absl/strings/str_cat.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "storage/sqlite_schema.h"
 #include "tests/testing/status_matchers.h"
 
 namespace moana::storage {
@@ -588,6 +589,42 @@ TEST_F(SqliteTrackStoreFileTest, RefusesNewerSchemaVersion) {
               StatusIs(absl::StatusCode::kFailedPrecondition,
                        ::testing::AllOf(HasSubstr(o.path), HasSubstr("newer"),
                                         HasSubstr(absl::StrCat("version ", kSchemaVersion + 1)))));
+}
+
+TEST_F(SqliteTrackStoreFileTest, MigratesAVersionOneDatabaseAndStoresTheSelfCalibration) {
+  SqliteTrackStoreOptions o;
+  o.path = dir_ + "/v1.db";
+  // A database as the version-1 build left it, with one stream.
+  RawExec(o.path, absl::StrCat(
+                      internal::Migrations()[0], "PRAGMA application_id = ", kApplicationId,
+                      "; PRAGMA user_version = 1; INSERT INTO streams(stream_id, site, "
+                      "camera_id, calibration, options, frame_rate_hz, image_width, "
+                      "image_height, opened_at_us) VALUES('old', 's', 'c', '', '', 7, 768, "
+                      "576, 1000);"));
+  auto store = OpenOrDie(o);
+  ASSERT_NE(store, nullptr);
+  ASSERT_OK_AND_ASSIGN(StreamInfo old, store->GetStream("old"));
+  EXPECT_EQ(old.image_width, 768);
+  EXPECT_EQ(old.self_calibration, "");
+  ASSERT_OK(store->PutSelfCalibration("old", "moana-self-calibration v1\nstate adopted\n").status());
+  StreamInfo fresh = Stream("fresh");
+  fresh.self_calibration = "collecting";
+  ASSERT_OK(store->OpenStream(fresh).status());
+  ASSERT_OK(store->Flush(Deadline()));
+  ASSERT_OK_AND_ASSIGN(old, store->GetStream("old"));
+  EXPECT_EQ(old.self_calibration, "moana-self-calibration v1\nstate adopted\n");
+  ASSERT_OK_AND_ASSIGN(StreamInfo stored, store->GetStream("fresh"));
+  EXPECT_EQ(stored.self_calibration, "collecting");
+  // A later write replaces it; a re-open writes what the open carries.
+  ASSERT_OK(store->PutSelfCalibration("fresh", "refused").status());
+  ASSERT_OK(store->Flush(Deadline()));
+  ASSERT_OK_AND_ASSIGN(stored, store->GetStream("fresh"));
+  EXPECT_EQ(stored.self_calibration, "refused");
+  EXPECT_THAT(store->PutSelfCalibration("nope", "x"),
+              StatusIs(absl::StatusCode::kNotFound, ::testing::_));
+  EXPECT_THAT(store->PutSelfCalibration("fresh", std::string((1 << 20) + 1, 'x')),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("self_calibration")));
+  ASSERT_OK(store->Close(Deadline()));
 }
 
 TEST_F(SqliteTrackStoreFileTest, RefusesForeignDatabases) {
