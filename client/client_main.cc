@@ -1,7 +1,7 @@
 // moana-client: the user's tool for a MOANA tracking server.
 //
 //   moana-client replay SEQ_DIR --server ADDR [--stream-id ID] [--realtime]
-//                [--no-images] [--calib FILE|det|none] [--keep-open] [--quiet]
+//                [--no-images] [--calib FILE|det|self|online|none] [--keep-open] [--quiet]
 //                [--reconnect S]
 //                [connection flags] [tracker flags] -o RESULT.txt
 //   moana-client streams|status|metrics --server ADDR [connection flags]
@@ -14,6 +14,7 @@
 // Connection flags: --token T, --tls-ca FILE [--tls-cert FILE --tls-key FILE]
 // [--tls-server-name NAME].
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <string>
 
@@ -34,7 +35,7 @@ using namespace moana;  // NOLINT: a small main
 void Usage() {
   std::fprintf(stderr,
                "usage: moana-client replay SEQ_DIR --server ADDR -o RESULT.txt [--stream-id ID]\n"
-               "                    [--realtime] [--no-images] [--calib FILE|det|none]\n"
+               "                    [--realtime] [--no-images] [--calib FILE|det|self|online|none]\n"
                "                    [--keep-open] [--quiet] [--reconnect S] [tracker flags]\n"
                "         --reconnect S: when the server restarts (or crashes) during the\n"
                "         replay, reconnect for up to S seconds and resume the stream after\n"
@@ -55,6 +56,28 @@ void Usage() {
                cli::TrackerFlagsHelp().c_str());
 }
 
+// "12.3 +- 0.4", or "12.3" when the SD was not computed (NaN).
+std::string WithSd(double value, double sd, int digits) {
+  std::string out = absl::StrFormat("%.*f", digits, value);
+  if (std::isfinite(sd)) absl::StrAppend(&out, absl::StrFormat(" +- %.*f", digits, sd));
+  return out;
+}
+
+void PrintSelfCalibration(const v1::SelfCalibration& c) {
+  std::printf("  self-calibration %s (attempt %d, frame %lld, %lld poles, %d with lean)\n",
+              c.state().c_str(), c.attempts(), static_cast<long long>(c.frame_index()),
+              static_cast<long long>(c.poles()), c.lean_poles());
+  if (c.state() == "adopted") {
+    std::printf("    focal %s px%s, tilt %s deg, roll %s deg, height %s m\n",
+                WithSd(c.focal_px(), c.focal_sd_px(), 1).c_str(),
+                c.focal_from_prior() ? " (from the prior)" : "",
+                WithSd(c.tilt_deg(), c.tilt_sd_deg(), 2).c_str(),
+                WithSd(c.roll_deg(), c.roll_sd_deg(), 2).c_str(),
+                WithSd(c.camera_height_m(), c.camera_height_sd_m(), 3).c_str());
+  }
+  if (!c.reason().empty()) std::printf("    %s\n", c.reason().c_str());
+}
+
 void PrintStream(const v1::StreamInfo& s) {
   const std::string camera =
       s.camera_state().empty() ? (s.has_camera() ? "3d" : "2d")
@@ -72,6 +95,7 @@ void PrintStream(const v1::StreamInfo& s) {
     std::printf("  camera dropped at frame %lld: %s\n",
                 static_cast<long long>(s.camera_dropped_at_frame()), s.camera_note().c_str());
   }
+  if (s.has_self_calibration()) PrintSelfCalibration(s.self_calibration());
   if (!s.warning().empty()) std::printf("  WARNING: %s\n", s.warning().c_str());
 }
 

@@ -359,6 +359,8 @@ absl::StatusOr<ReplayResult> ReplaySequence(TrackerClient& client, const core::S
   core::TrackerOptions tracker = options.tracker;
   tracker.frame_rate_hz = seq.info.frame_rate;
   // The same choices as `moana track`, so the results can be compared.
+  if (options.calib == "online") tracker.self_calibrate = true;
+  if (options.calib == "none") tracker.self_calibrate = false;
   bool use_images = tracker.use_appearance && options.send_images && seq.has_images;
   if (!use_images) tracker.use_appearance = false;
   std::string how;

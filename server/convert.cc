@@ -39,6 +39,25 @@ v1::TrackEventType EventTypeToProto(core::TrackEventType t) {
 
 }  // namespace
 
+void SelfCalibrationToProto(const core::SelfCalibrationStatus& s, v1::SelfCalibration* out) {
+  out->set_state(core::SelfCalibrationStateName(s.state));
+  out->set_attempts(s.attempts);
+  out->set_frame_index(s.frame_index);
+  out->set_poles(s.poles);
+  out->set_lean_poles(s.lean_poles);
+  out->set_focal_px(s.focal_px);
+  out->set_focal_sd_px(s.focal_sd_px);
+  out->set_tilt_deg(s.tilt_deg);
+  out->set_tilt_sd_deg(s.tilt_sd_deg);
+  out->set_roll_deg(s.roll_deg);
+  out->set_roll_sd_deg(s.roll_sd_deg);
+  out->set_camera_height_m(s.camera_height_m);
+  out->set_camera_height_sd_m(s.camera_height_sd_m);
+  out->set_focal_from_prior(s.focal_from_prior);
+  out->set_camera(s.camera);
+  out->set_reason(s.reason);
+}
+
 v1::TrackEvent EventToProto(const core::TrackEvent& e) {
   v1::TrackEvent out;
   out.set_type(EventTypeToProto(e.type));

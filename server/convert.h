@@ -29,6 +29,8 @@ int64_t TimestampMicros(double timestamp_s);
 void StepToProto(const core::StepResult& step, int64_t frame_index, bool has_camera,
                  v1::FrameResult* out);
 v1::TrackEvent EventToProto(const core::TrackEvent& event);
+// The stream's online self-calibration as StreamInfo.self_calibration.
+void SelfCalibrationToProto(const core::SelfCalibrationStatus& status, v1::SelfCalibration* out);
 
 }  // namespace moana::server
 

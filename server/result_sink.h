@@ -35,6 +35,9 @@ struct StreamRecord {
   int image_width = 0;
   int image_height = 0;
   std::string calibration;  // as the client sent it (empty: 2D)
+  // The tracker's online self-calibration at open (core::SelfCalibrationText;
+  // empty when it has none): a restored stream's, or "collecting".
+  std::string self_calibration;
   core::TrackerOptions options;
   int64_t opened_unix_us = 0;
   int64_t closed_unix_us = 0;  // 0 until closed
@@ -48,6 +51,9 @@ struct StepRecord {
   int64_t frame_index = 0;
   int64_t timestamp_us = 0;
   core::StepResult result;  // on close also carries the final kDeleted events
+  // core::SelfCalibrationText when the stream's self-calibration changed at
+  // this step (adopted, refused, dropped); empty otherwise.
+  std::string self_calibration;
 };
 
 class ResultSink {

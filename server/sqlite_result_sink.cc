@@ -17,6 +17,7 @@ storage::StreamInfo ToStoreStream(const StreamRecord& s) {
   info.site = s.site;
   info.camera_id = s.camera_id;
   info.calibration = s.calibration;
+  info.self_calibration = s.self_calibration;
   // Every field of the options (core::TrackerOptionsText), so that a resume
   // with any different value is refused.
   info.options = core::TrackerOptionsText(s.options);
@@ -102,6 +103,14 @@ void SqliteResultSink::WriteStep(const StepRecord& step) {
     absl::StatusOr<storage::Ticket> t = store_->AppendPoints(step.stream_id, points);
     if (!t.ok()) Refused(absl::StrCat("AppendPoints (frame ", step.frame_index, ")"),
                          step.stream_id, t.status(), n);
+  }
+  if (!step.self_calibration.empty()) {
+    absl::StatusOr<storage::Ticket> t =
+        store_->PutSelfCalibration(step.stream_id, step.self_calibration);
+    if (!t.ok()) {
+      Refused(absl::StrCat("PutSelfCalibration (frame ", step.frame_index, ")"), step.stream_id,
+              t.status(), 0);
+    }
   }
   for (const core::TrackEvent& e : step.result.events) {
     absl::StatusOr<storage::Ticket> t =

@@ -92,6 +92,18 @@ StreamSession::StreamSession(StreamRecord record, std::unique_ptr<core::Tracker>
       tracker_(std::move(tracker)) {
   stats_ = tracker_->Stats();
   camera_ = tracker_->camera_status();
+  self_calibration_ = reported_self_calibration_ = tracker_->self_calibration();
+}
+
+std::string StreamSession::TakeSelfCalibrationChange() {
+  const core::SelfCalibrationStatus now = tracker_->self_calibration();
+  const core::SelfCalibrationStatus& before = reported_self_calibration_;
+  if (now.state == before.state && now.attempts == before.attempts &&
+      now.reason == before.reason) {
+    return "";
+  }
+  reported_self_calibration_ = now;
+  return core::SelfCalibrationText(now);
 }
 
 std::string StreamSession::camera_state() const {
@@ -256,6 +268,7 @@ absl::Status StreamSession::ProcessFrame(const v1::Frame& frame, v1::FrameResult
     ++frames_;
     stats_ = tracker_->Stats();
     camera_ = camera;
+    self_calibration_ = tracker_->self_calibration();
   }
   *step = std::move(*r);
   return absl::OkStatus();
@@ -288,6 +301,9 @@ v1::StreamInfo StreamSession::Info() const {
   info.set_rejected_geometry(stats_.rejected_geometry);
   info.set_rejected_duplicate(stats_.rejected_duplicate);
   info.set_warning(core::QuietStreamWarning(stats_));
+  if (self_calibration_.state != core::SelfCalibrationState::kOff) {
+    SelfCalibrationToProto(self_calibration_, info.mutable_self_calibration());
+  }
   return info;
 }
 
@@ -453,6 +469,8 @@ absl::StatusOr<SessionRegistry::Attached> SessionRegistry::OpenAndAttach(
   absl::Status st = ApplyProtoTrackerOptions(open.options(), &record.options);
   if (!st.ok()) return st;
   record.options.frame_rate_hz = open.frame_rate_hz();
+  record.options.image_width = open.image_width();
+  record.options.image_height = open.image_height();
   // With a store, lost and deleted targets' models go to the galleries.
   record.options.export_galleries = store_ != nullptr;
   st = record.options.Validate();
@@ -476,6 +494,10 @@ absl::StatusOr<SessionRegistry::Attached> SessionRegistry::OpenAndAttach(
   if (!restored.ok()) return restored.status();
   const bool is_restored = *restored != nullptr;
   if (is_restored) tracker = std::move(restored);
+  const core::SelfCalibrationStatus self_calibration = (*tracker)->self_calibration();
+  if (self_calibration.state != core::SelfCalibrationState::kOff) {
+    record.self_calibration = core::SelfCalibrationText(self_calibration);
+  }
   auto session = std::make_shared<StreamSession>(record, std::move(*tracker), camera != nullptr,
                                                  options_.max_frame_bytes, options_.max_detections,
                                                  options_.max_frame_pixels);
@@ -605,6 +627,11 @@ absl::StatusOr<v1::StreamInfo> SessionRegistry::CloseStored(const std::string& s
   info.set_image_height(stored->image_height);
   info.set_has_camera(!stored->calibration.empty());
   info.set_opened_unix_us(stored->opened_at_us);
+  if (!stored->self_calibration.empty()) {
+    absl::StatusOr<core::SelfCalibrationStatus> cal =
+        core::ParseSelfCalibrationText(stored->self_calibration);
+    if (cal.ok()) SelfCalibrationToProto(*cal, info.mutable_self_calibration());
+  }
   return info;
 }
 

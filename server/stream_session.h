@@ -94,6 +94,10 @@ class StreamSession {
   std::string Snapshot(int64_t* last_frame_index);
   // A snapshot for ListStreams / DescribeStream. Thread-safe.
   v1::StreamInfo Info() const;
+  // core::SelfCalibrationText of the tracker's self-calibration when it
+  // changed (state, attempt or reason) since the session was created or
+  // last asked; empty otherwise. Attached call only, after ProcessFrame.
+  std::string TakeSelfCalibrationChange();
 
  private:
   friend class SessionRegistry;
@@ -116,6 +120,8 @@ class StreamSession {
   int64_t last_snapshot_frame_ = 0;  // frame of the newest stored snapshot (0: none)
   core::TrackerStats stats_;
   core::CameraStatus camera_;
+  core::SelfCalibrationStatus self_calibration_;
+  core::SelfCalibrationStatus reported_self_calibration_;  // attached call only
 
   // Guarded by the registry's mutex.
   bool attached_ = false;

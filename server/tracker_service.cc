@@ -257,6 +257,7 @@ class TrackReactor final : public grpc::ServerBidiReactor<v1::TrackRequest, v1::
       step->stream_id = session->id();
       step->frame_index = frame.frame_index();
       step->timestamp_us = frame.timestamp_us();
+      step->self_calibration = session->TakeSelfCalibrationChange();
       *tracked = true;
     }
     result->set_step_seconds(seconds);

@@ -14,6 +14,7 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "nlohmann/json.hpp"
+#include "core/tracker/online_calibration.h"
 #include "server/http/embedded_files.h"
 #include "server/http/track_math.h"
 #include "storage/quoted_input.h"
@@ -265,6 +266,37 @@ void ToViewSpace(bool has_ground, storage::PointRecord* p) {
   p->ground_y_m = p->box.foot_y();
 }
 
+// A number, or null when not finite (NaN: not computed).
+json FiniteOrNull(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
+
+// The stream's online self-calibration (null when it has none): its state,
+// the parameters with their SDs, and the camera ("moana-camera v1" text, a
+// 3x4 projection from ground metres to pixels), with which the viewer can put
+// a 2D stream's image foot points on the ground in metres.
+json SelfCalibrationJson(const std::string& text) {
+  if (text.empty()) return nullptr;
+  absl::StatusOr<core::SelfCalibrationStatus> s = core::ParseSelfCalibrationText(text);
+  if (!s.ok()) return {{"state", "unreadable"}, {"reason", std::string(s.status().message())}};
+  json j;
+  j["state"] = core::SelfCalibrationStateName(s->state);
+  j["attempts"] = s->attempts;
+  j["frame_index"] = s->frame_index;
+  j["poles"] = s->poles;
+  j["lean_poles"] = s->lean_poles;
+  j["focal_px"] = FiniteOrNull(s->focal_px);
+  j["focal_sd_px"] = FiniteOrNull(s->focal_sd_px);
+  j["tilt_deg"] = FiniteOrNull(s->tilt_deg);
+  j["tilt_sd_deg"] = FiniteOrNull(s->tilt_sd_deg);
+  j["roll_deg"] = FiniteOrNull(s->roll_deg);
+  j["roll_sd_deg"] = FiniteOrNull(s->roll_sd_deg);
+  j["camera_height_m"] = FiniteOrNull(s->camera_height_m);
+  j["camera_height_sd_m"] = FiniteOrNull(s->camera_height_sd_m);
+  j["focal_from_prior"] = s->focal_from_prior;
+  j["camera"] = s->camera.empty() ? json(nullptr) : json(s->camera);
+  j["reason"] = s->reason;
+  return j;
+}
+
 json StreamJson(const storage::StreamInfo& s) {
   json j;
   j["id"] = s.stream_id;
@@ -279,6 +311,7 @@ json StreamJson(const storage::StreamInfo& s) {
   else j["closed_ms"] = nullptr;
   j["url"] = absl::StrCat("/api/v1/streams/", s.stream_id);
   j["tracks_url"] = absl::StrCat("/api/v1/tracks?stream=", UrlEncode(s.stream_id));
+  j["self_calibration"] = SelfCalibrationJson(s.self_calibration);
   return j;
 }
 

@@ -15,6 +15,7 @@
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
+#include "core/tracker/online_calibration.h"
 #include "tests/server/server_test_util.h"
 #include "tests/testing/status_matchers.h"
 
@@ -543,6 +544,52 @@ TEST(HttpCorsTest, OnlyAllowedOriginsGetCorsHeaders) {
   ASSERT_TRUE(tracks);
   EXPECT_EQ(tracks->status, 503);
   EXPECT_THAT(tracks->body, HasSubstr("--db"));
+}
+
+}  // namespace
+}  // namespace moana::testing
+
+namespace moana::testing {
+namespace {
+
+// A stream's online self-calibration is in its JSON, the camera included, so
+// that a viewer can put its image foot points on the ground in metres.
+TEST(HttpSelfCalibrationTest, StreamJsonCarriesTheSelfCalibration) {
+  const std::string db = absl::StrCat(TestDir("http"), "/selfcal.db");
+  for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(db + suffix);
+  server::ServerOptions options = TestOptions();
+  options.db_path = db;
+  options.http_listen_address = "127.0.0.1:0";
+  ASSERT_OK_AND_ASSIGN(std::unique_ptr<server::MoanaServer> s,
+                       server::MoanaServer::Start(options));
+  core::SelfCalibrationStatus cal;
+  cal.state = core::SelfCalibrationState::kAdopted;
+  cal.frame_index = 211;
+  cal.focal_px = 927;
+  cal.camera_height_m = 8.06;
+  cal.camera = "moana-camera v1\n...";
+  storage::StreamInfo with, without;
+  with.stream_id = "selfcal";
+  with.self_calibration = core::SelfCalibrationText(cal);
+  without.stream_id = "plain";
+  ASSERT_OK(s->store()->OpenStream(with).status());
+  ASSERT_OK(s->store()->OpenStream(without).status());
+  ASSERT_OK(s->store()->Flush(absl::Now() + absl::Seconds(10)));
+  httplib::Client c("127.0.0.1", s->http_port());
+  httplib::Result one = c.Get("/api/v1/streams/selfcal");
+  ASSERT_TRUE(one) << "no response";
+  ASSERT_EQ(one->status, 200) << one->body;
+  const nlohmann::json j = nlohmann::json::parse(one->body);
+  const nlohmann::json& sc = j["self_calibration"];
+  EXPECT_EQ(sc["state"], "adopted");
+  EXPECT_EQ(sc["frame_index"], 211);
+  EXPECT_EQ(sc["focal_px"], 927);
+  EXPECT_TRUE(sc["focal_sd_px"].is_null()) << "not computed: null, not NaN";
+  EXPECT_EQ(sc["camera_height_m"], 8.06);
+  EXPECT_EQ(sc["camera"], "moana-camera v1\n...");
+  httplib::Result other = c.Get("/api/v1/streams/plain");
+  ASSERT_TRUE(other);
+  EXPECT_TRUE(nlohmann::json::parse(other->body)["self_calibration"].is_null());
 }
 
 }  // namespace
