@@ -219,6 +219,49 @@ TEST(OnlineCalibrationTest, SwitchesToMetresAfterTheWarmUpKeepingEveryId) {
   EXPECT_NEAR(d.norm() * kRate, std::hypot(Walkers()[0].vx, Walkers()[0].vy), 0.3);
 }
 
+// A target lost across the switch is predicted on in metres with the
+// velocity it had in 2D: person A walks sideways at 1 m/s, unseen in frames
+// 46-60 (the switch is at 51); at 61 A is back where it walked to and
+// another person B appears where A was last seen. A keeps its id only if
+// its ground state carried its velocity over (a standing prediction would
+// give A's id to B).
+TEST(OnlineCalibrationTest, ALostTargetKeepsMovingThroughTheSwitch) {
+  const std::unique_ptr<Camera> truth = LookingAlongY(700, 30, 6);
+  const std::vector<Walker> slow = {
+      {-4, 20, 0.1, 0}, {0.5, 19, 0.1, 0}, {4, 18, -0.1, 0}, {-2, 13, 0.1, 0}};
+  const Walker a = {-3.5, 7.5, 1.0, 0};
+  auto tracker = Tracker::Create(SelfCalibrating(5.0), nullptr);
+  ASSERT_THAT(tracker, IsOk());
+  int64_t id_of_a = 0, id_at_61 = -1, id_of_b = -1;
+  for (int f = 1; f <= 75; ++f) {
+    FrameInput in;
+    in.frame_index = f;
+    in.timestamp_s = (f - 1) / kRate;
+    for (const Walker& w : slow) {
+      const Eigen::Vector2d p = WalkerAt(w, f);
+      in.detections.push_back({PersonBox(*truth, p.x(), p.y()), 10.0, -1});
+    }
+    const Eigen::Vector2d pa = WalkerAt(a, f);
+    if (f <= 45 || f >= 61) in.detections.push_back({PersonBox(*truth, pa.x(), pa.y()), 10.0, -1});
+    if (f >= 61) {
+      const Eigen::Vector2d last = WalkerAt(a, 45);
+      in.detections.push_back({PersonBox(*truth, last.x(), last.y()), 10.0, -1});
+    }
+    absl::StatusOr<StepResult> r = (*tracker)->Step(in);
+    ASSERT_THAT(r, IsOk());
+    if (f == 45) id_of_a = r->detections[4].track_id;
+    if (f == 61) {
+      id_at_61 = r->detections[4].track_id;
+      id_of_b = r->detections[5].track_id;
+    }
+  }
+  ASSERT_EQ((*tracker)->self_calibration().state, SelfCalibrationState::kAdopted);
+  EXPECT_EQ((*tracker)->self_calibration().frame_index, 51);
+  ASSERT_GT(id_of_a, 0);
+  EXPECT_EQ(id_at_61, id_of_a) << "A came back with another id";
+  EXPECT_NE(id_of_b, id_of_a) << "B took A's id";
+}
+
 TEST(OnlineCalibrationTest, SnapshotsDuringTheWarmUpAndAfterTheSwitchContinueIdentically) {
   const std::unique_ptr<Camera> truth = LookingAlongY(700, 30, 6);
   const TrackerOptions options = SelfCalibrating(5.0);
