@@ -287,6 +287,35 @@ TEST(OnlineCalibrationTest, SnapshotsDuringTheWarmUpAndAfterTheSwitchContinueIde
   }
 }
 
+TEST(OnlineCalibrationTest, WithoutFreezeTheCameraIsRefinedAtTwiceAndFourTimesTheWarmUp) {
+  const std::unique_ptr<Camera> truth = LookingAlongY(700, 30, 6);
+  TrackerOptions options = SelfCalibrating(2.0);
+  options.freeze_calibration = false;
+  auto tracker = Tracker::Create(options, nullptr);
+  ASSERT_THAT(tracker, IsOk());
+  Outputs run;
+  StepAll(**tracker, *truth, 1, 60, run);
+  EXPECT_EQ(run.switch_frame, 21);
+  // Attempts at 2 s (frame 21), 4 s (41); the next is due at 8 s.
+  const SelfCalibrationStatus cal = (*tracker)->self_calibration();
+  EXPECT_EQ(cal.state, SelfCalibrationState::kAdopted) << cal.reason;
+  EXPECT_EQ(cal.attempts, 2);
+  EXPECT_EQ(cal.frame_index, 41);
+  EXPECT_EQ((*tracker)->camera_status().state, CameraState::kInUse);
+  for (size_t k = 0; k < Walkers().size(); ++k) {
+    std::set<int64_t> ids;
+    for (size_t f = 5; f < run.ids.size(); ++f) ids.insert(run.ids[f][k]);
+    EXPECT_EQ(ids.size(), 1u) << "walker " << k;
+  }
+  // Frozen (the default): one attempt only.
+  auto frozen = Tracker::Create(SelfCalibrating(2.0), nullptr);
+  ASSERT_THAT(frozen, IsOk());
+  Outputs once;
+  StepAll(**frozen, *truth, 1, 60, once);
+  EXPECT_EQ((*frozen)->self_calibration().attempts, 1);
+  EXPECT_EQ((*frozen)->self_calibration().frame_index, 21);
+}
+
 TEST(OnlineCalibrationTest, PeopleAtOneDepthAreRefusedAndTheStreamStaysTwoDimensional) {
   const std::unique_ptr<Camera> truth = LookingAlongY(700, 30, 6);
   auto tracker = Tracker::Create(SelfCalibrating(3.0), nullptr);
