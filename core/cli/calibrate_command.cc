@@ -66,17 +66,10 @@ absl::StatusOr<CalibrateRun> CalibrateSequence(const core::Sequence& seq, double
     }
     const cv::Mat* frame_image = nullptr;
     if (use_frames) {
-      const std::string path = core::FramePath(seq, f);
-      try {
-        image = cv::imread(path, cv::IMREAD_COLOR);
-      } catch (const cv::Exception& e) {
-        return absl::InvalidArgumentError(absl::StrCat(path, ": cannot decode: ", e.what()));
-      }
-      if (image.empty()) {
-        return absl::NotFoundError(absl::StrCat(path, ": missing or unreadable frame ", f));
-      }
+      MOANA_RETURN_IF_ERROR(ReadFrame(seq, f, &image));
       if (image.cols != w || image.rows != h) {
-        return absl::InvalidArgumentError(absl::StrCat(path, ": ", image.cols, "x", image.rows,
+        return absl::InvalidArgumentError(absl::StrCat(core::FramePath(seq, f), ": ", image.cols,
+                                                       "x", image.rows,
                                                        ", not seqinfo.ini's ", w, "x", h));
       }
       frame_image = &image;

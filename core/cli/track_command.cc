@@ -212,6 +212,19 @@ absl::StatusOr<std::shared_ptr<const core::Camera>> ChooseCamera(const core::Seq
   return std::shared_ptr<const core::Camera>();
 }
 
+absl::Status ReadFrame(const core::Sequence& seq, int frame, cv::Mat* image) {
+  const std::string path = core::FramePath(seq, frame);
+  try {
+    *image = cv::imread(path, cv::IMREAD_COLOR);
+  } catch (const cv::Exception& e) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": cannot decode: ", e.what()));
+  }
+  if (image->empty()) {
+    return absl::NotFoundError(absl::StrCat(path, ": missing or unreadable frame ", frame));
+  }
+  return absl::OkStatus();
+}
+
 absl::StatusOr<core::Sequence> LoadSequenceWithDetections(const std::string& dir,
                                                           const std::string& det_file) {
   MOANA_ASSIGN_OR_RETURN(core::Sequence seq, core::LoadSequence(dir));
@@ -321,15 +334,7 @@ absl::StatusOr<OfflineRun> TrackSequence(const core::Sequence& seq,
   FrameSource source;
   if (use_images) {
     source = [&seq, &image](int f) -> absl::StatusOr<const cv::Mat*> {
-      const std::string path = core::FramePath(seq, f);
-      try {
-        image = cv::imread(path, cv::IMREAD_COLOR);
-      } catch (const cv::Exception& e) {
-        return absl::InvalidArgumentError(absl::StrCat(path, ": cannot decode: ", e.what()));
-      }
-      if (image.empty()) {
-        return absl::NotFoundError(absl::StrCat(path, ": missing or unreadable frame ", f));
-      }
+      MOANA_RETURN_IF_ERROR(ReadFrame(seq, f, &image));
       return &image;
     };
   }

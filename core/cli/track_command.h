@@ -41,6 +41,11 @@ absl::StatusOr<std::shared_ptr<const core::Camera>> ChooseCamera(const core::Seq
 absl::StatusOr<core::Sequence> LoadSequenceWithDetections(const std::string& dir,
                                                           const std::string& det_file);
 
+// Reads frame `frame` (1-based) of `seq` from img1/ into `image` (BGR).
+// NOT_FOUND for a missing frame, INVALID_ARGUMENT for one that cannot be
+// decoded, naming the file.
+absl::Status ReadFrame(const core::Sequence& seq, int frame, cv::Mat* image);
+
 struct OfflineRun {
   std::vector<core::MotRow> rows;  // sorted by frame, then track id
   double track_seconds = 0;        // tracker only

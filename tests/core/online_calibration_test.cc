@@ -16,6 +16,7 @@
 #include "core/geometry/camera.h"
 #include "core/geometry/self_calibration.h"
 #include "core/tracker/tracker.h"
+#include "tests/testing/cameras.h"
 #include "tests/testing/status_matchers.h"
 
 namespace moana::core {
@@ -39,15 +40,7 @@ std::unique_ptr<Camera> LookingAlongY(double f, double tilt_deg, double height) 
   return std::move(cam).value();
 }
 
-// The box of a 1.7 m x 0.5 m person standing at ground point (x, y).
-Box PersonBox(const Camera& cam, double x, double y) {
-  const Eigen::Vector2d foot = *cam.Project({x, y, 0});
-  const Eigen::Vector2d head = *cam.Project({x, y, 1.7});
-  const Eigen::Vector2d side = *cam.Project({x + 0.25, y, 0});
-  const double h = foot.y() - head.y();
-  const double w = 2 * (side.x() - foot.x());
-  return {foot.x() - w / 2, foot.y() - h, w, h};
-}
+using ::moana::testing::PersonBox;
 
 // People walking at several depths (so that pole pairs give the horizon),
 // never overlapping in the image nor touching its border in 100 frames: any

@@ -9,6 +9,7 @@
 
 #include "Eigen/Geometry"
 
+#include "tests/testing/cameras.h"
 #include "tests/testing/status_matchers.h"
 
 namespace moana::core {
@@ -44,15 +45,7 @@ std::shared_ptr<const Camera> LookingAlongY(double f, double tilt_deg, double he
 // A camera 6 m above the ground, looking along +Y, tilted down by 30 degrees.
 std::shared_ptr<const Camera> TestCamera() { return LookingAlongY(700, 30, 6); }
 
-// The box of a 1.7 m x 0.5 m person standing at ground point (x, y).
-Box PersonBox(const Camera& cam, double x, double y) {
-  const Eigen::Vector2d foot = *cam.Project({x, y, 0});
-  const Eigen::Vector2d head = *cam.Project({x, y, 1.7});
-  const Eigen::Vector2d side = *cam.Project({x + 0.25, y, 0});
-  const double h = foot.y() - head.y();
-  const double w = 2 * (side.x() - foot.x());
-  return {foot.x() - w / 2, foot.y() - h, w, h};
-}
+using ::moana::testing::PersonBox;
 
 struct Walker {
   double x0, y0, vx, vy;

@@ -1,4 +1,4 @@
-// Test cameras that are wrong on purpose.
+// Test cameras that are wrong on purpose, and the boxes a camera sees.
 #ifndef MOANA_TESTS_TESTING_CAMERAS_H_
 #define MOANA_TESTS_TESTING_CAMERAS_H_
 
@@ -28,6 +28,17 @@ inline absl::StatusOr<std::unique_ptr<core::Camera>> ScaledWorldCamera(const cor
   }
   p.leftCols<3>() *= scale;
   return core::MakeProjectionCamera(p, camera.image_width(), camera.image_height());
+}
+
+// The box of a 1.7 m x 0.5 m person standing at ground point (x, y) as
+// `camera` sees it (the camera must see the point).
+inline core::Box PersonBox(const core::Camera& camera, double x, double y) {
+  const Eigen::Vector2d foot = *camera.Project({x, y, 0});
+  const Eigen::Vector2d head = *camera.Project({x, y, 1.7});
+  const Eigen::Vector2d side = *camera.Project({x + 0.25, y, 0});
+  const double h = foot.y() - head.y();
+  const double w = 2 * (side.x() - foot.x());
+  return {foot.x() - w / 2, foot.y() - h, w, h};
 }
 
 }  // namespace moana::testing
