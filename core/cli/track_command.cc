@@ -3,6 +3,7 @@
 #include <sys/stat.h>
 
 #include <algorithm>
+#include <limits>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -13,6 +14,7 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "core/appearance/crops.h"
+#include "core/cli/calibrate_command.h"
 #include "core/common/logging.h"
 #include "core/common/progress.h"
 #include "core/common/status_macros.h"
@@ -176,34 +178,65 @@ absl::StatusOr<std::shared_ptr<const core::Camera>> ChooseCamera(const core::Seq
     return absl::InvalidArgumentError(
         absl::StrCat("--calib det: ", seq.dir, "/det/det.txt has no world columns"));
   }
-  // Self-calibration (paper section III, refs [28], [29]) from the confident
-  // detections of the first 30 seconds: people as vertical poles of an
-  // average height. The world frame is then the camera's own (origin below
-  // it), not the benchmark's.
-  // "Confident" is the upper half of those detections' own scores: no
-  // detector's scale is assumed.
-  std::vector<core::Box> poles;
-  const double horizon_s = 30.0;
-  std::vector<const core::MotRow*> early;
-  for (const core::MotRow& r : seq.detections) {
-    if ((r.frame - 1) / seq.info.frame_rate <= horizon_s) early.push_back(&r);
+  // Self-calibration (paper section III, refs [28], [29]) from the first 30
+  // seconds, as `moana calibrate` does it: people as vertical poles of an
+  // average height, their lean from the frames' foreground (which fixes the
+  // focal length), the confident half of the boxes by their own scores (no
+  // detector's scale assumed). The world frame is then the camera's own
+  // (origin below it), not the benchmark's. Frames that cannot be read make
+  // it fall back to the boxes alone.
+  constexpr double kSelfCalibrationS = 30.0;
+  absl::StatusOr<CalibrateRun> self =
+      CalibrateSequence(seq, kSelfCalibrationS, seq.has_images, 1.7, /*progress=*/false);
+  if (!self.ok() && seq.has_images &&
+      self.status().code() != absl::StatusCode::kFailedPrecondition) {
+    self = CalibrateSequence(seq, kSelfCalibrationS, false, 1.7, /*progress=*/false);
   }
-  if (!early.empty()) {
-    std::vector<double> scores;
-    for (const core::MotRow* r : early) scores.push_back(r->conf);
-    std::nth_element(scores.begin(), scores.begin() + scores.size() / 2, scores.end());
-    const double median = scores[scores.size() / 2];
-    for (const core::MotRow* r : early) {
-      if (r->conf >= median) poles.push_back(r->box);
-    }
-  }
-  core::SelfCalibrationOptions self_options;
-  absl::StatusOr<std::unique_ptr<core::Camera>> self =
-      core::SelfCalibrate(poles, seq.info.im_width, seq.info.im_height, self_options);
   if (self.ok()) {
-    *how = absl::StrCat("self-calibrated from ", poles.size(), " confident detections (",
-                        (*self)->Describe(), "; world frame is the camera's own)");
-    return std::shared_ptr<const core::Camera>(*std::move(self));
+    const core::SelfCalibrationResult& r = self->result;
+    *how = absl::StrCat("self-calibrated from ", self->poles, " poles of ", self->frames,
+                        " frames (", r.camera->Describe(),
+                        r.focal_from_prior ? "; focal length from the prior" : "",
+                        "; world frame is the camera's own)");
+    return std::shared_ptr<const core::Camera>(std::move(self->result.camera));
+  }
+  // Refused: the data does not determine a metric camera (a camera at head
+  // height, one depth only, ...). By default the tracker still gets the
+  // camera that best explains the boxes under the field-of-view prior, as a
+  // perspective model for association only: on such scenes it tracks better
+  // than the 2D mode (TUD-Stadtmitte/FRCNN: MOTA 76.9 against 73.6,
+  // BENCHMARKS.md section 9). Its ground coordinates are not metres, and
+  // the message says so; the camera check still applies.
+  if (path.empty() && self.status().code() == absl::StatusCode::kFailedPrecondition) {
+    std::vector<core::Box> boxes;
+    std::vector<double> scores;
+    for (const core::MotRow& r : seq.detections) {
+      if ((r.frame - 1) / seq.info.frame_rate <= kSelfCalibrationS) scores.push_back(r.conf);
+    }
+    if (!scores.empty()) {
+      std::nth_element(scores.begin(), scores.begin() + scores.size() / 2, scores.end());
+      const double median = scores[scores.size() / 2];
+      for (const core::MotRow& r : seq.detections) {
+        if ((r.frame - 1) / seq.info.frame_rate <= kSelfCalibrationS && r.conf >= median) {
+          boxes.push_back(r.box);
+        }
+      }
+    }
+    core::SelfCalibrationOptions perspective;
+    perspective.min_depth_spread = 0;
+    perspective.min_height_over_person = 0;
+    perspective.max_tilt_deg = 90;
+    perspective.max_relative_sd = std::numeric_limits<double>::infinity();
+    perspective.bootstrap_runs = 0;
+    absl::StatusOr<std::unique_ptr<core::Camera>> model =
+        core::SelfCalibrate(boxes, seq.info.im_width, seq.info.im_height, perspective);
+    if (model.ok()) {
+      *how = absl::StrCat("self-calibration refused (", self.status().message(),
+                          "); tracking with a perspective model fitted to ", boxes.size(),
+                          " boxes instead (", (*model)->Describe(),
+                          "; focal length from the prior; its ground coordinates are NOT metres)");
+      return std::shared_ptr<const core::Camera>(*std::move(model));
+    }
   }
   if (path == "self") {
     return absl::Status(self.status().code(),
