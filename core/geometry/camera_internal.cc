@@ -69,10 +69,11 @@ absl::StatusOr<MoanaCameraText> ParseMoanaCameraText(const std::string& text,
       }
       const auto w = ParseNumber(words[1]);
       const auto h = ParseNumber(words[2]);
-      if (!w || !h || *w < 0 || *h < 0 || *w != std::floor(*w) || *h != std::floor(*h)) {
+      if (!w || !h || *w < 0 || *h < 0 || *w != std::floor(*w) || *h != std::floor(*h) ||
+          *w > kMaxImageSide || *h > kMaxImageSide) {
         return absl::InvalidArgumentError(absl::StrCat(
-            source_name, ":", line_no, ": image_size needs two non-negative integers, got '", line,
-            "'"));
+            source_name, ":", line_no, ": image_size needs two integers in [0, ",
+            kMaxImageSide, "], got '", line, "'"));
       }
       out.width = static_cast<int>(*w);
       out.height = static_cast<int>(*h);

@@ -16,6 +16,10 @@ namespace moana::core::geometry_internal {
 // "%.10g".
 std::string FormatNumber(double v);
 
+// The largest image width or height a camera file may declare (pixels): an
+// int holds it, and no camera of ours is near it.
+inline constexpr double kMaxImageSide = 1 << 20;
+
 // A strict, whole-string, finite number; nullopt otherwise.
 std::optional<double> ParseNumber(const std::string& s);
 

@@ -190,9 +190,11 @@ absl::StatusOr<TsaiParameters> ParsePetsTsaiXml(const std::string& xml,
     }
     MOANA_ASSIGN_OR_RETURN(*f.target, Attribute(*element, f.element, f.attribute, source_name));
   }
-  if (width < 0 || height < 0 || width != std::floor(width) || height != std::floor(height)) {
+  if (width < 0 || height < 0 || width != std::floor(width) || height != std::floor(height) ||
+      width > geometry_internal::kMaxImageSide || height > geometry_internal::kMaxImageSide) {
     return absl::InvalidArgumentError(
-        absl::StrCat(source_name, ": <Geometry> width/height must be non-negative integers"));
+        absl::StrCat(source_name, ": <Geometry> width/height must be integers in [0, ",
+                     geometry_internal::kMaxImageSide, "]"));
   }
   p.width = static_cast<int>(width);
   p.height = static_cast<int>(height);
