@@ -883,9 +883,15 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
         Target& t = targets_[lost[l]];
         const int j = entering[m[l]];
         taken[m[l]] = true;
-        // Linear interpolation of the gap (frames strictly between).
-        if (options_.interpolate_gaps) {
-          const int64_t f0 = t.last_frame, f1 = frame.frame_index;
+        // Linear interpolation of the gap (frames strictly between). Frame
+        // numbers are the client's: a jump far beyond the frames the gap's
+        // time holds at the stream's rate gets no interpolated points, which
+        // would otherwise be millions in one step.
+        const int64_t f0 = t.last_frame, f1 = frame.frame_index;
+        const double fill_bound =
+            2 * std::ceil((frame.timestamp_s - t.last_t) * options_.frame_rate_hz) + 1;
+        if (options_.interpolate_gaps &&
+            static_cast<double>(f1) - static_cast<double>(f0) - 1 <= fill_bound) {
           for (int64_t f = f0 + 1; f < f1; ++f) {
             const double r = static_cast<double>(f - f0) / static_cast<double>(f1 - f0);
             const Box& b0 = t.last_box;
