@@ -1275,8 +1275,14 @@ absl::Status MoanaTracker::LoadSnapshot(absl::string_view bytes) {
   }
   if (version >= 3) {
     MOANA_RETURN_IF_ERROR(LoadVersion3State(r));
-  } else if (camera_ != nullptr) {
-    camera_status_.state = CameraState::kInUse;  // taken before cameras were checked
+  } else {
+    if (camera_ != nullptr) camera_status_.state = CameraState::kInUse;  // taken before cameras were checked
+    // Versions 1 and 2 were taken when a 2D scale came from the first
+    // frame's boxes alone: once set it is final (taken again from the next
+    // boxes, it would rescale every ground coordinate in mid-stream).
+    if (camera_ == nullptr && pixel_scale_ != 0) {
+      scale_heights_.assign(kScaleBoxes, options_.assumed_person_height_m / pixel_scale_);
+    }
   }
   if (!r.done()) return bad("trailing bytes");
   return absl::OkStatus();
