@@ -36,7 +36,10 @@ absl::StatusCode CodeFor(int rc, int sys_errno) {
       if (sys_errno == ENOENT || sys_errno == ENOTDIR) return absl::StatusCode::kNotFound;
       return absl::StatusCode::kUnavailable;
     case SQLITE_IOERR:
-      if (sys_errno == ENOSPC) return absl::StatusCode::kResourceExhausted;
+      // A full disk, a file-size limit (RLIMIT_FSIZE) or a disk quota.
+      if (sys_errno == ENOSPC || sys_errno == EFBIG || sys_errno == EDQUOT) {
+        return absl::StatusCode::kResourceExhausted;
+      }
       return absl::StatusCode::kUnavailable;
     default:
       return absl::StatusCode::kInternal;
@@ -188,7 +191,16 @@ absl::Status Connection::Error(int rc, absl::string_view what) const {
     absl::StrAppend(&message, " (", detail, ")");
   }
   absl::StrAppend(&message, " [sqlite code ", rc, "]");
+  if ((rc & 0xff) == SQLITE_IOERR && sys != 0) absl::StrAppend(&message, ": ", std::strerror(sys));
   return absl::Status(CodeFor(rc, sys), message);
+}
+
+absl::StatusOr<bool> Connection::FileHasMoved() {
+  if (path_ == ":memory:") return false;
+  int moved = 0;
+  const int rc = sqlite3_file_control(db_, "main", SQLITE_FCNTL_HAS_MOVED, &moved);
+  if (rc != SQLITE_OK) return Error(rc, "checking that the file is still in place");
+  return moved != 0;
 }
 
 }  // namespace moana::storage::internal

@@ -118,12 +118,18 @@ class Connection {
 
   // Rows changed by the last statement.
   int64_t Changes() const;
+  // Whether the file at path() is no longer the one this connection has
+  // open (deleted, renamed, or replaced by another file): SQLite's
+  // SQLITE_FCNTL_HAS_MOVED. false for ":memory:".
+  absl::StatusOr<bool> FileHasMoved();
 
   // A status for the SQLite result code `rc` of `what`, with the
   // connection's current error message and the path. Codes: SQLITE_FULL ->
   // RESOURCE_EXHAUSTED; NOTADB, CORRUPT -> DATA_LOSS; READONLY, PERM, AUTH ->
   // PERMISSION_DENIED; BUSY, LOCKED -> UNAVAILABLE; CANTOPEN -> by errno;
-  // CONSTRAINT, MISMATCH, RANGE -> INVALID_ARGUMENT; the rest -> INTERNAL.
+  // CONSTRAINT, MISMATCH, RANGE -> INVALID_ARGUMENT; IOERR -> by errno
+  // (ENOSPC, EFBIG, EDQUOT: RESOURCE_EXHAUSTED, else UNAVAILABLE); the rest
+  // -> INTERNAL. The message ends with the system error, when there is one.
   absl::Status Error(int rc, absl::string_view what) const;
 
   const std::string& path() const { return path_; }

@@ -7,6 +7,7 @@
 #include <condition_variable>
 #include <cstring>
 #include <deque>
+#include <filesystem>
 #include <limits>
 #include <mutex>
 #include <thread>
@@ -206,6 +207,9 @@ struct Op {
   SnapshotRecord snapshot;
 };
 
+// RecordErrorLocked logs at most one error this often.
+constexpr absl::Duration kErrorLogInterval = absl::Seconds(10);
+
 struct Failure {
   Ticket lo = 0;  // inclusive range of tickets
   Ticket hi = 0;
@@ -331,6 +335,18 @@ class SqliteTrackStore::Impl {
   // Writer thread.
   void WriterLoop();
   void CommitBatch(std::vector<Op>& batch);
+  // OK while the file at options_.path is the database the writer has
+  // open. Once it is not (deleted, or replaced by another file, while the
+  // server runs; SQLite would go on writing to the unlinked file, and a
+  // restart would find nothing), saves what was committed (SaveOpenCopy) and
+  // fails for good with DATA_LOSS saying where it went.
+  absl::Status CheckFileInPlace();
+  // VACUUM INTO `path` from the open database. `at_old_path`: `path` is
+  // options_.path, whose WAL and shared-memory files (the old database's)
+  // are removed first.
+  absl::Status SaveOpenCopy(const std::string& path, bool at_old_path);
+  // Records that `op`'s points (if it has any) were not stored.
+  void NoteLostPoints(const Op& op);
   absl::Status ApplyBatch(std::vector<Op>& batch,
                           std::vector<std::pair<Ticket, absl::Status>>* op_errors,
                           absl::flat_hash_map<std::string, int64_t>* frames, int64_t* points);
@@ -362,6 +378,16 @@ class SqliteTrackStore::Impl {
 
   // Writer-thread state.
   absl::flat_hash_map<std::string, int64_t> stream_keys_;
+  // Writer thread only. Per stream, the first frame whose points could not
+  // be stored (their write failed): a snapshot of that frame or a later one
+  // is not stored, because a resume from it would skip the lost points; a
+  // resume from an older snapshot tracks and writes them again. Cleared when
+  // the stream's close is committed (it then starts afresh).
+  absl::flat_hash_map<std::string, int64_t> lost_from_frame_;
+  // Writer thread only. Not OK once the file at options_.path is no longer
+  // the database the writer has open (CheckFileInPlace): every later batch
+  // fails with it.
+  absl::Status file_moved_;
   struct RetentionWork {
     int table = 0;  // 0 points, 1 galleries, 2 tracks
     int64_t stream_key = 0;
@@ -392,6 +418,8 @@ class SqliteTrackStore::Impl {
   absl::flat_hash_map<std::string, int64_t> durable_frame_ ABSL_GUARDED_BY(mu_);
   std::deque<Failure> failures_ ABSL_GUARDED_BY(mu_);
   StoreHealth health_ ABSL_GUARDED_BY(mu_);
+  absl::Time last_error_logged_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
+  int64_t errors_not_logged_ ABSL_GUARDED_BY(mu_) = 0;
   bool retention_requested_ ABSL_GUARDED_BY(mu_) = false;
   bool retention_active_ ABSL_GUARDED_BY(mu_) = false;
   int64_t retention_passes_started_ ABSL_GUARDED_BY(mu_) = 0;
@@ -537,6 +565,7 @@ absl::StatusOr<Ticket> SqliteTrackStore::Impl::Enqueue(Op op, size_t weight) {
   if (!accepting_) {
     return absl::UnavailableError(absl::StrCat(options_.path, ": the track store is closed"));
   }
+  if (!health_.writer_status.ok()) return health_.writer_status;
   if (op.kind != Op::Kind::kOpenStream && !known_streams_.contains(op.stream_id)) {
     return absl::NotFoundError(absl::StrCat("stream_id ", QuoteInput(op.stream_id),
                                             " is not open in the track store"));
@@ -663,7 +692,18 @@ absl::Status SqliteTrackStore::Impl::Close(absl::Time deadline) {
 void SqliteTrackStore::Impl::RecordErrorLocked(const absl::Status& s) {
   health_.last_error = s;
   health_.last_error_time = absl::Now();
-  MOANA_LOG(ERROR) << "track store: " << s.ToString();
+  // At most one line per kErrorLogInterval: a full disk fails every write,
+  // and the log is often on the same disk.
+  if (health_.last_error_time - last_error_logged_ < kErrorLogInterval) {
+    ++errors_not_logged_;
+    return;
+  }
+  last_error_logged_ = health_.last_error_time;
+  MOANA_LOG(ERROR) << "track store: " << s.ToString()
+                   << (errors_not_logged_ > 0
+                           ? absl::StrCat(" (", errors_not_logged_, " more errors not logged)")
+                           : std::string());
+  errors_not_logged_ = 0;
 }
 
 absl::StatusOr<int64_t> SqliteTrackStore::Impl::DurableFrameIndex(
@@ -775,8 +815,8 @@ void SqliteTrackStore::Impl::CommitBatch(std::vector<Op>& batch) {
   std::vector<std::pair<Ticket, absl::Status>> op_errors;
   absl::flat_hash_map<std::string, int64_t> frames;
   int64_t points = 0;
-  absl::Status status;
-  for (int attempt = 1; attempt <= options_.max_batch_attempts; ++attempt) {
+  absl::Status status = CheckFileInPlace();
+  for (int attempt = 1; file_moved_.ok() && attempt <= options_.max_batch_attempts; ++attempt) {
     op_errors.clear();
     frames.clear();
     points = 0;
@@ -803,9 +843,15 @@ void SqliteTrackStore::Impl::CommitBatch(std::vector<Op>& batch) {
       RecordErrorLocked(s);
       failures_.push_back({ticket, ticket, s});
     }
+    for (const Op& op : batch) {
+      if (op.kind == Op::Kind::kCloseStream) lost_from_frame_.erase(op.stream_id);
+    }
   } else {
     int64_t batch_points = 0;
-    for (const Op& op : batch) batch_points += static_cast<int64_t>(op.points.size());
+    for (const Op& op : batch) {
+      batch_points += static_cast<int64_t>(op.points.size());
+      NoteLostPoints(op);
+    }
     health_.failed_items += static_cast<int64_t>(batch.size());
     health_.failed_points += batch_points;
     RecordErrorLocked(status);
@@ -814,6 +860,67 @@ void SqliteTrackStore::Impl::CommitBatch(std::vector<Op>& batch) {
   while (failures_.size() > kMaxFailuresKept) failures_.pop_front();
   durable_through_ = hi;
   durable_cv_.SignalAll();
+}
+
+void SqliteTrackStore::Impl::NoteLostPoints(const Op& op) {
+  if (op.kind != Op::Kind::kPoints || op.points.empty()) return;
+  int64_t first = op.points.front().frame_index;
+  for (const PointRecord& p : op.points) first = std::min(first, p.frame_index);
+  auto [it, inserted] = lost_from_frame_.emplace(op.stream_id, first);
+  if (!inserted) it->second = std::min(it->second, first);
+}
+
+absl::Status SqliteTrackStore::Impl::CheckFileInPlace() {
+  if (memory_ || !file_moved_.ok()) return file_moved_;
+  absl::StatusOr<bool> moved;
+  {
+    auto lock = LockWriterDb();
+    moved = writer_->FileHasMoved();
+  }
+  // When the check itself fails, the batch tries and reports its own error.
+  if (!moved.ok() || !*moved) return absl::OkStatus();
+  std::error_code ec;
+  const bool taken = std::filesystem::exists(options_.path, ec) || ec;
+  const std::string saved_to =
+      taken ? absl::StrCat(options_.path, ".recovered-", absl::ToUnixSeconds(absl::Now()))
+            : options_.path;
+  const absl::Status saved = SaveOpenCopy(saved_to, /*at_old_path=*/!taken);
+  file_moved_ = absl::DataLossError(absl::StrCat(
+      options_.path, ": the database file was deleted or replaced while the store had it open; ",
+      saved.ok() ? absl::StrCat("what was committed is saved in ", saved_to,
+                                taken ? " (the file now at the path was left alone)"
+                                      : " (the restarted server opens it)")
+                 : absl::StrCat("what was committed could not be saved (", saved.message(), ")"),
+      "; writes from now on are not stored: restart the server"));
+  absl::MutexLock l(&mu_);
+  health_.writer_status = file_moved_;
+  RecordErrorLocked(file_moved_);
+  return file_moved_;
+}
+
+absl::Status SqliteTrackStore::Impl::SaveOpenCopy(const std::string& path, bool at_old_path) {
+  auto lock = LockWriterDb();
+  // Written aside and renamed into place, so that no half-written file is
+  // ever at `path`.
+  const std::string aside = absl::StrCat(path, ".saving");
+  std::error_code ec;
+  std::filesystem::remove(aside, ec);
+  (void)writer_->Execute("PRAGMA wal_checkpoint(TRUNCATE)");
+  MOANA_ASSIGN_OR_RETURN(Statement * s, writer_->Cached("VACUUM INTO ?1"));
+  s->BindText(1, aside);
+  MOANA_RETURN_IF_ERROR(s->Run());
+  if (at_old_path) {
+    // The WAL and shared-memory files at the path are the old database's
+    // (this connection keeps its own open): SQLite would replay that WAL
+    // into the copy.
+    std::filesystem::remove(absl::StrCat(path, "-wal"), ec);
+    std::filesystem::remove(absl::StrCat(path, "-shm"), ec);
+  }
+  std::filesystem::rename(aside, path, ec);
+  if (ec) {
+    return absl::InternalError(absl::StrCat("renaming ", aside, " to ", path, ": ", ec.message()));
+  }
+  return absl::OkStatus();
 }
 
 absl::Status SqliteTrackStore::Impl::ApplyBatch(
@@ -901,6 +1008,7 @@ absl::Status SqliteTrackStore::Impl::ApplyOp(
           op.ticket, absl::FailedPreconditionError(absl::StrCat(
                          options_.path, ": stream ", QuoteInput(op.stream_id),
                          " was never stored (its OpenStream failed); write dropped")));
+      NoteLostPoints(op);
       return absl::OkStatus();
     }
     key = it->second;
@@ -1011,6 +1119,16 @@ absl::Status SqliteTrackStore::Impl::ApplyOp(
       return s->Run();
     }
     case Op::Kind::kSnapshot: {
+      if (auto lost = lost_from_frame_.find(op.stream_id);
+          lost != lost_from_frame_.end() && op.snapshot.last_frame_index >= lost->second) {
+        op_errors->emplace_back(
+            op.ticket,
+            absl::FailedPreconditionError(absl::StrCat(
+                options_.path, ": snapshot of stream ", QuoteInput(op.stream_id), " at frame ",
+                op.snapshot.last_frame_index, " not stored: points of frame ", lost->second,
+                " could not be stored, and a resume from this snapshot would skip them")));
+        return absl::OkStatus();
+      }
       MOANA_ASSIGN_OR_RETURN(
           Statement * s,
           db.Cached("INSERT INTO snapshots(stream, last_frame_index, created_at_us, blob) "
