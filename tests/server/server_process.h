@@ -16,6 +16,7 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <functional>
 #include <random>
 #include <string>
 #include <thread>
@@ -72,6 +73,11 @@ class ServerProcess {
 
   const std::string& binary() const { return binary_; }
   bool running() const { return pid_ > 0; }
+  pid_t pid() const { return pid_; }
+
+  // Run in the child between fork and exec by the next Starts (resource
+  // limits, signal dispositions; only async-signal-safe calls). Null: none.
+  void SetChildSetup(std::function<void()> setup) { child_setup_ = std::move(setup); }
 
   // Starts `moana-server --listen 127.0.0.1:<port> <args>` and returns its
   // port, read from its startup line ("listening on port N"); -1 on failure
@@ -94,6 +100,7 @@ class ServerProcess {
         dup2(fileno(out), STDOUT_FILENO);
         dup2(fileno(out), STDERR_FILENO);
       }
+      if (child_setup_) child_setup_();
       std::vector<char*> argv;
       for (const std::string& a : argv_s) argv.push_back(const_cast<char*>(a.c_str()));
       argv.push_back(nullptr);
@@ -162,6 +169,7 @@ class ServerProcess {
   const std::string dir_;
   std::string log_;
   pid_t pid_ = -1;
+  std::function<void()> child_setup_;
 };
 
 // Every *.log file of `dir` (the servers' and clients' output), for a failed
