@@ -15,6 +15,10 @@ endif()
 option(MOANA_BUILD_TESTS "Build the unit and integration tests" ON)
 option(MOANA_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 option(MOANA_WERROR "Treat warnings as errors" OFF)
+# The libFuzzer binaries of tests/fuzz (clang only): every library is then
+# compiled for coverage with AddressSanitizer and UBSan. Use a build folder of
+# its own (tests/fuzz/README.md); the replay tests are built either way.
+option(MOANA_FUZZ "Build the libFuzzer targets of tests/fuzz (clang)" OFF)
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(MoanaDependencies)
@@ -30,6 +34,13 @@ add_library(moana::version ALIAS moana_version)
 add_compile_options(-Wall -Wextra -Wpedantic -Wno-unused-parameter)
 if(MOANA_WERROR)
   add_compile_options(-Werror)
+endif()
+if(MOANA_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "MOANA_FUZZ needs clang (libFuzzer): configure with CXX=clang++")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
 endif()
 
 add_subdirectory(core)

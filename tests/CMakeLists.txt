@@ -52,6 +52,9 @@ foreach(_file ${_server_tests})
   endif()
 endforeach()
 
+# Fuzz targets and their deterministic replay tests (tests/fuzz/README.md).
+add_subdirectory(fuzz)
+
 # Operating a site (tests/deploy/*_test.sh, each given the build and source
 # dirs): the online backup of a database while the real server writes to it.
 if(TARGET moana-server)
