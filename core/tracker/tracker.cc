@@ -98,6 +98,7 @@ namespace {
 
 constexpr double kMinDistanceM = 0.05;  // keeps 1/distance finite
 constexpr double kDepth2dM = 10.0;      // the depth every observation has in 2D mode
+constexpr int kMaxInterpolatedFrames = 10000;  // one re-identified gap, at most
 constexpr int kScaleBoxes = 5;          // 2D mode: boxes the pixel scale is taken from
 constexpr double kSimilarityFloor = 1e-3;
 
@@ -884,12 +885,14 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
         const int j = entering[m[l]];
         taken[m[l]] = true;
         // Linear interpolation of the gap (frames strictly between). Frame
-        // numbers are the client's: a jump far beyond the frames the gap's
-        // time holds at the stream's rate gets no interpolated points, which
+        // numbers and times are the client's: a gap of more frames than its
+        // time (at most max_lost_s) holds at the stream's rate, or of more
+        // than kMaxInterpolatedFrames, gets no interpolated points, which
         // would otherwise be millions in one step.
         const int64_t f0 = t.last_frame, f1 = frame.frame_index;
-        const double fill_bound =
-            2 * std::ceil((frame.timestamp_s - t.last_t) * options_.frame_rate_hz) + 1;
+        const double gap_s = std::min(frame.timestamp_s - t.last_t, options_.max_lost_s);
+        const double fill_bound = std::min(2 * std::ceil(gap_s * options_.frame_rate_hz) + 1,
+                                           static_cast<double>(kMaxInterpolatedFrames));
         if (options_.interpolate_gaps &&
             static_cast<double>(f1) - static_cast<double>(f0) - 1 <= fill_bound) {
           for (int64_t f = f0 + 1; f < f1; ++f) {

@@ -27,9 +27,10 @@ TrackerOptions GapOptions() {
 }
 
 // One person walking left to right; absent (occluded) in frames 21..25 of
-// the time line, back at time step 26. `index_of(step)` numbers the frames.
-template <typename IndexOf>
-std::vector<StepResult> WalkAndReturn(IndexOf index_of) {
+// the time line, back at time step 26. `index_of(step)` numbers the frames,
+// `time_of(step)` gives their times (s).
+template <typename IndexOf, typename TimeOf>
+std::vector<StepResult> WalkAndReturn(IndexOf index_of, TimeOf time_of) {
   std::vector<StepResult> out;
   absl::StatusOr<std::unique_ptr<Tracker>> t = Tracker::Create(GapOptions(), nullptr);
   EXPECT_THAT(t, IsOk());
@@ -37,7 +38,7 @@ std::vector<StepResult> WalkAndReturn(IndexOf index_of) {
   for (int step = 1; step <= 30; ++step) {
     FrameInput in;
     in.frame_index = index_of(step);
-    in.timestamp_s = (step - 1) * 0.1;
+    in.timestamp_s = time_of(step);
     if (step <= 20 || step >= 26) in.detections.push_back({{50.0 + 6 * step, 60, 30, 80}, 50, -1});
     // A second, still person keeps the score gate and the scale busy.
     in.detections.push_back({{400, 60, 30, 80}, 50, -1});
@@ -48,6 +49,8 @@ std::vector<StepResult> WalkAndReturn(IndexOf index_of) {
   return out;
 }
 
+double Steady(int step) { return (step - 1) * 0.1; }
+
 size_t InterpolatedPoints(const std::vector<StepResult>& steps) {
   size_t n = 0;
   for (const StepResult& s : steps) {
@@ -57,7 +60,7 @@ size_t InterpolatedPoints(const std::vector<StepResult>& steps) {
 }
 
 TEST(TrackerFrameGapTest, ConsecutiveFramesFillTheGap) {
-  const std::vector<StepResult> steps = WalkAndReturn([](int step) { return step; });
+  const std::vector<StepResult> steps = WalkAndReturn([](int step) { return step; }, Steady);
   // The 5 frames of the gap, once the walker is re-identified.
   EXPECT_EQ(InterpolatedPoints(steps), 5u);
 }
@@ -65,12 +68,23 @@ TEST(TrackerFrameGapTest, ConsecutiveFramesFillTheGap) {
 TEST(TrackerFrameGapTest, AFrameIndexJumpWithinHalfASecondGivesNoMillionPoints) {
   constexpr int64_t kJump = 3'000'000;
   const std::vector<StepResult> steps =
-      WalkAndReturn([](int step) { return step <= 25 ? step : step + kJump; });
+      WalkAndReturn([](int step) { return step <= 25 ? step : step + kJump; }, Steady);
   // 0.6 s at 10 Hz: a handful of frames, not the 3 million indices skipped.
   EXPECT_LE(InterpolatedPoints(steps), 20u);
   size_t points = 0;
   for (const StepResult& s : steps) points += s.points.size();
   EXPECT_LT(points, 200u);
+}
+
+// The time may jump too (timestamps need only increase): a target lost for
+// longer than max_lost_s is no longer waiting, so the gap's time counts as
+// max_lost_s at most.
+TEST(TrackerFrameGapTest, AFrameIndexAndTimeJumpGivesNoMillionPoints) {
+  constexpr int64_t kJump = 3'000'000;
+  const std::vector<StepResult> steps =
+      WalkAndReturn([](int step) { return step <= 25 ? step : step + kJump; },
+                    [](int step) { return step <= 25 ? Steady(step) : Steady(step) + 2e5; });
+  EXPECT_LE(InterpolatedPoints(steps), 100u);
 }
 
 }  // namespace
