@@ -46,3 +46,6 @@ moana_fuzz_target(snapshot LIBS moana::core)
 moana_fuzz_target(tracker_options LIBS moana::core)
 moana_fuzz_target(store_query LIBS moana::storage)
 moana_fuzz_target(http_api LIBS moana::http)
+# A Track call's frames through the session (server/stream_session.h). The
+# libFuzzer binary needs the whole server library built with clang.
+moana_fuzz_target(track_request LIBS moana::server)

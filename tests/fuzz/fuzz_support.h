@@ -89,6 +89,13 @@ class Input {
     pos_ += n;
     return out;
   }
+  // The next `n` bytes (fewer at the end).
+  std::string Take(size_t n) {
+    n = std::min(n, size_ - pos_);
+    std::string out(reinterpret_cast<const char*>(data_ + pos_), n);
+    pos_ += n;
+    return out;
+  }
   std::string Rest() {
     std::string out(reinterpret_cast<const char*>(data_ + pos_), size_ - pos_);
     pos_ = size_;
