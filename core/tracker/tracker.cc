@@ -653,7 +653,9 @@ void MoanaTracker::Observe(Target& t, const FrameInput& frame, int j, std::vecto
     t.kf.Update(z, r);
     if (options_.camera_noise_output) t.output_kf.Update(z, camera_noise);
   }
-  ++t.hits;
+  // Saturating: a target followed for 2^31 frames (years of a 24/7 stream,
+  // or a damaged snapshot) must not overflow.
+  if (t.hits < std::numeric_limits<int>::max()) ++t.hits;
   if (kalman_mode && options_.property_model && t.hits > 2) {
     properties_.Learn(t.kf.state().segment<2>(2).norm(), o.width, o.height);
   }
