@@ -25,18 +25,9 @@ using Clock = std::chrono::steady_clock;
 
 constexpr int kSnapshotEvery = 10;
 
-class CrashResumeTest : public ::testing::Test {
+class CrashResumeTest : public ServerBinaryTest {
  protected:
-  void SetUp() override {
-    ASSERT_TRUE(std::filesystem::exists(server_.binary()))
-        << server_.binary() << " is missing: build the moana-server target before this test";
-    absl::StatusOr<core::Sequence> seq = LoadCiSequence();
-    ASSERT_TRUE(seq.ok()) << seq.status();
-    seq_ = *std::move(seq);
-    for (const char* suffix : {"", "-wal", "-shm"}) {
-      std::filesystem::remove(absl::StrCat(db_path_, suffix));
-    }
-  }
+  CrashResumeTest() : ServerBinaryTest("crash_resume", "x.db") {}
 
   // Starts the server on 127.0.0.1:0 with the database; its port, or -1.
   int StartServer(const std::string& log_name) {
@@ -53,24 +44,6 @@ class CrashResumeTest : public ::testing::Test {
   static v1::QueryTrajectoriesRequest AllOf(const std::string& stream_id) {
     return AllPointsOf(stream_id);
   }
-
-  void TearDown() override {
-    server_.Kill();
-    if (HasFailure()) std::fprintf(stderr, "logs of %s:\n%s", dir_.c_str(), LogsOf(dir_).c_str());
-  }
-
-  std::string MotBytes(const std::vector<core::MotRow>& rows, const std::string& name) {
-    const std::string path = absl::StrCat(dir_, "/", name);
-    EXPECT_OK(core::WriteMotFile(path, rows));
-    return ReadAll(path);
-  }
-
-  // One folder per test: ctest may run the tests of this file in parallel.
-  const std::string dir_ = TestDir(absl::StrCat(
-      "crash_resume/", ::testing::UnitTest::GetInstance()->current_test_info()->name()));
-  const std::string db_path_ = absl::StrCat(dir_, "/x.db");
-  ServerProcess server_{dir_};
-  core::Sequence seq_;
 };
 
 TEST_F(CrashResumeTest, KilledServerResumesFromItsSnapshotAndStoresEveryPointOnce) {
@@ -78,10 +51,7 @@ TEST_F(CrashResumeTest, KilledServerResumesFromItsSnapshotAndStoresEveryPointOnc
   const int64_t kSnapshotFrame = 3 * kSnapshotEvery;  // the newest snapshot before the kill
   const int64_t kKillAfter = kSnapshotFrame + 5;
   ASSERT_GT(seq_.info.seq_length, kKillAfter + 10);
-  ASSERT_OK_AND_ASSIGN(
-      const std::string offline,
-      OfflineResult(seq_, core::TrackerOptions::Tuned(), /*use_images=*/true,
-                    absl::StrCat(dir_, "/offline.txt")));
+  const std::string& offline = offline_;
 
   const int port1 = StartServer("server1.log");
   ASSERT_GT(port1, 0);
@@ -169,10 +139,7 @@ TEST_F(CrashResumeTest, ReconnectingReplayDropsTheRepliesAfterTheSnapshot) {
   const std::string id = "ci-crash-reconnect";
   const int64_t kSnapshotFrame = 3 * kSnapshotEvery;
   const int64_t kKillBefore = kSnapshotFrame + 6;
-  ASSERT_OK_AND_ASSIGN(
-      const std::string offline,
-      OfflineResult(seq_, core::TrackerOptions::Tuned(), /*use_images=*/true,
-                    absl::StrCat(dir_, "/offline.txt")));
+  const std::string& offline = offline_;
   const int port = PickFreePort();
   ASSERT_GT(port, 0);
   const std::vector<std::string> args = {"--db", db_path_, "--snapshot-every",

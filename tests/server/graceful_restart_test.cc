@@ -71,23 +71,9 @@ absl::StatusOr<StoredState> ReadStoredState(const std::string& db_path,
   return state;
 }
 
-class GracefulRestartTest : public ::testing::Test {
+class GracefulRestartTest : public ServerBinaryTest {
  protected:
-  void SetUp() override {
-    ASSERT_TRUE(std::filesystem::exists(server_.binary()))
-        << server_.binary() << " is missing: build the moana-server target before this test";
-    absl::StatusOr<core::Sequence> seq = LoadCiSequence();
-    ASSERT_TRUE(seq.ok()) << seq.status();
-    seq_ = *std::move(seq);
-    for (const char* suffix : {"", "-wal", "-shm"}) {
-      std::filesystem::remove(absl::StrCat(db_path_, suffix));
-    }
-    absl::StatusOr<std::string> offline =
-        OfflineResult(seq_, core::TrackerOptions::Tuned(), /*use_images=*/true,
-                      absl::StrCat(dir_, "/offline.txt"));
-    ASSERT_TRUE(offline.ok()) << offline.status();
-    offline_ = *std::move(offline);
-  }
+  GracefulRestartTest() : ServerBinaryTest("graceful_restart", "x.db") {}
 
   // The binary on 127.0.0.1:`port` with the database; its port, or -1.
   int StartServer(const std::string& log_name, int port,
@@ -108,17 +94,6 @@ class GracefulRestartTest : public ::testing::Test {
     return server::MoanaServer::Start(options);
   }
 
-  void TearDown() override {
-    server_.Kill();
-    if (HasFailure()) std::fprintf(stderr, "logs of %s:\n%s", dir_.c_str(), LogsOf(dir_).c_str());
-  }
-
-  std::string MotBytes(const std::vector<core::MotRow>& rows, const std::string& name) {
-    const std::string path = absl::StrCat(dir_, "/", name);
-    EXPECT_OK(core::WriteMotFile(path, rows));
-    return ReadAll(path);
-  }
-
   // Stops the running binary gracefully, starts it again on `port` and
   // checks that the database holds every point of `stream_id` exactly once,
   // byte-identical to the offline run: the MOT rows of the stored points,
@@ -128,25 +103,8 @@ class GracefulRestartTest : public ::testing::Test {
     ASSERT_TRUE(server_.StopGracefully());
     ASSERT_EQ(StartServer("check.log", port), port);
     ASSERT_OK_AND_ASSIGN(auto c, ConnectLocal(port));
-    ASSERT_OK_AND_ASSIGN(std::vector<v1::TrackPoint> stored,
-                         c->QueryAllPoints(AllPointsOf(stream_id)));
-    ASSERT_OK_AND_ASSIGN(std::string stored_mot, client::FormatPoints(stored, "mot"));
-    EXPECT_EQ(stored_mot, offline_);
-    std::map<int64_t, int64_t> points_per_track;
-    for (const v1::TrackPoint& p : stored) ++points_per_track[p.track_id()];
-    ASSERT_FALSE(points_per_track.empty());
-    for (const auto& [track, n] : points_per_track) {
-      ASSERT_OK_AND_ASSIGN(v1::GetTrackResponse t, c->GetTrack(stream_id, track));
-      EXPECT_EQ(t.track().length(), n) << "track " << track << " has points written twice";
-    }
+    ExpectStoredOnceAs(*c, stream_id, offline_);
   }
-
-  const std::string dir_ = TestDir(absl::StrCat(
-      "graceful_restart/", ::testing::UnitTest::GetInstance()->current_test_info()->name()));
-  const std::string db_path_ = absl::StrCat(dir_, "/x.db");
-  ServerProcess server_{dir_};
-  core::Sequence seq_;
-  std::string offline_;
 };
 
 // SIGTERM between frames 37 and 38 (not a snapshot frame: the periodic one

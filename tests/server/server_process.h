@@ -17,6 +17,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <functional>
+#include <map>
 #include <random>
 #include <string>
 #include <thread>
@@ -206,6 +207,81 @@ inline int64_t StoredMaxFrame(client::TrackerClient& c, const std::string& strea
   for (const v1::TrackPoint& p : *points) max_frame = std::max(max_frame, p.frame_index());
   return max_frame;
 }
+
+// The stored points of `stream_id` against `offline_mot` (the offline run's
+// result file): every point once, byte-identical, and each track's summary
+// length equal to its number of stored points (a point written twice would
+// count twice).
+inline void ExpectStoredOnceAs(client::TrackerClient& c, const std::string& stream_id,
+                               const std::string& offline_mot) {
+  absl::StatusOr<std::vector<v1::TrackPoint>> stored = c.QueryAllPoints(AllPointsOf(stream_id));
+  ASSERT_TRUE(stored.ok()) << stored.status();
+  absl::StatusOr<std::string> stored_mot = client::FormatPoints(*stored, "mot");
+  ASSERT_TRUE(stored_mot.ok()) << stored_mot.status();
+  EXPECT_EQ(*stored_mot, offline_mot) << "the stored points are not the offline run's";
+  std::map<int64_t, int64_t> points_per_track;
+  for (const v1::TrackPoint& p : *stored) ++points_per_track[p.track_id()];
+  ASSERT_FALSE(points_per_track.empty());
+  for (const auto& [track, n] : points_per_track) {
+    absl::StatusOr<v1::GetTrackResponse> t = c.GetTrack(stream_id, track);
+    ASSERT_TRUE(t.ok()) << t.status();
+    EXPECT_EQ(t->track().length(), n) << "track " << track << " has points written twice";
+  }
+}
+
+// A fixture for the tests of the real binary on a database of the test's
+// own: TestDir(area/<test name>) (one folder per test: ctest may run the
+// tests of a file in parallel) holds the database `db_name` (removed at the
+// start) and the logs, printed when the test fails; seq_ is the ci
+// sequence, offline_ its offline result (`moana track` with images).
+class ServerBinaryTest : public ::testing::Test {
+ protected:
+  ServerBinaryTest(const std::string& area, const std::string& db_name)
+      : dir_(TestDir(absl::StrCat(
+            area, "/", ::testing::UnitTest::GetInstance()->current_test_info()->name()))),
+        db_path_(absl::StrCat(dir_, "/", db_name)),
+        server_(dir_) {}
+
+  void SetUp() override {
+    ASSERT_TRUE(std::filesystem::exists(server_.binary()))
+        << server_.binary() << " is missing: build the moana-server target before this test";
+    absl::StatusOr<core::Sequence> seq = LoadCiSequence();
+    ASSERT_TRUE(seq.ok()) << seq.status();
+    seq_ = *std::move(seq);
+    RemoveDb();
+    absl::StatusOr<std::string> offline =
+        OfflineResult(seq_, core::TrackerOptions::Tuned(), /*use_images=*/true,
+                      absl::StrCat(dir_, "/offline.txt"));
+    ASSERT_TRUE(offline.ok()) << offline.status();
+    offline_ = *std::move(offline);
+  }
+
+  void TearDown() override {
+    server_.Kill();
+    if (HasFailure()) std::fprintf(stderr, "logs of %s:\n%s", dir_.c_str(), LogsOf(dir_).c_str());
+  }
+
+  // The database and its WAL and shared-memory files.
+  void RemoveDb() {
+    for (const char* suffix : {"", "-wal", "-shm"}) {
+      std::filesystem::remove(absl::StrCat(db_path_, suffix));
+    }
+  }
+
+  // `rows` as `moana track` writes them, as bytes (also left in dir_/name).
+  std::string MotBytes(const std::vector<core::MotRow>& rows, const std::string& name) {
+    const std::string path = absl::StrCat(dir_, "/", name);
+    const absl::Status st = core::WriteMotFile(path, rows);
+    EXPECT_TRUE(st.ok()) << st;
+    return ReadAll(path);
+  }
+
+  const std::string dir_;
+  const std::string db_path_;
+  ServerProcess server_;
+  core::Sequence seq_;
+  std::string offline_;
+};
 
 }  // namespace moana::testing
 

@@ -41,32 +41,9 @@ using ::testing::HasSubstr;
 
 constexpr int kSnapshotEvery = 5;
 
-class StoreFaultsTest : public ::testing::Test {
+class StoreFaultsTest : public ServerBinaryTest {
  protected:
-  void SetUp() override {
-    ASSERT_TRUE(std::filesystem::exists(server_.binary()))
-        << server_.binary() << " is missing: build the moana-server target before this test";
-    absl::StatusOr<core::Sequence> seq = LoadCiSequence();
-    ASSERT_TRUE(seq.ok()) << seq.status();
-    seq_ = *std::move(seq);
-    RemoveDb();
-    absl::StatusOr<std::string> offline =
-        OfflineResult(seq_, core::TrackerOptions::Tuned(), /*use_images=*/true,
-                      absl::StrCat(dir_, "/offline.txt"));
-    ASSERT_TRUE(offline.ok()) << offline.status();
-    offline_ = *std::move(offline);
-  }
-
-  void TearDown() override {
-    server_.Kill();
-    if (HasFailure()) std::fprintf(stderr, "logs of %s:\n%s", dir_.c_str(), LogsOf(dir_).c_str());
-  }
-
-  void RemoveDb() {
-    for (const char* suffix : {"", "-wal", "-shm"}) {
-      std::filesystem::remove(absl::StrCat(db_path_, suffix));
-    }
-  }
+  StoreFaultsTest() : ServerBinaryTest("store_faults", "site.db") {}
 
   std::vector<std::string> ServerArgs() const {
     return {"--db", db_path_, "--snapshot-every", absl::StrCat(kSnapshotEvery), "--workers", "2",
@@ -74,12 +51,6 @@ class StoreFaultsTest : public ::testing::Test {
   }
   int StartServer(const std::string& log_name, int port = 0) {
     return server_.Start(log_name, port, ServerArgs());
-  }
-
-  std::string MotBytes(const std::vector<core::MotRow>& rows, const std::string& name) {
-    const std::string path = absl::StrCat(dir_, "/", name);
-    EXPECT_OK(core::WriteMotFile(path, rows));
-    return ReadAll(path);
   }
 
   // Waits until nothing is queued for the store and the writer has processed
@@ -116,17 +87,33 @@ class StoreFaultsTest : public ::testing::Test {
     ExpectStoredOnce(*c, id);
   }
 
-  void ExpectStoredOnce(client::TrackerClient& c, const std::string& id) {
-    ASSERT_OK_AND_ASSIGN(std::vector<v1::TrackPoint> stored, c.QueryAllPoints(AllPointsOf(id)));
-    ASSERT_OK_AND_ASSIGN(std::string stored_mot, client::FormatPoints(stored, "mot"));
-    EXPECT_EQ(stored_mot, offline_) << "the stored points are not the uninterrupted run's";
-    std::map<int64_t, int64_t> per_track;
-    for (const v1::TrackPoint& p : stored) ++per_track[p.track_id()];
-    for (const auto& [track, n] : per_track) {
-      ASSERT_OK_AND_ASSIGN(v1::GetTrackResponse t, c.GetTrack(id, track));
-      EXPECT_EQ(t.track().length(), n) << "track " << track;
-    }
+  // Starts the server (c_ its client) and replays frames 1..`frames` of
+  // stream `id`, kept open, until the writer has stored them.
+  client::ReplayResult StartAndReplayFirst(const std::string& id, int frames) {
+    client::ReplayResult r;
+    const int port = StartServer("server1.log");
+    EXPECT_GT(port, 0);
+    absl::StatusOr<std::unique_ptr<client::TrackerClient>> c = ConnectLocal(port);
+    EXPECT_TRUE(c.ok()) << c.status();
+    if (port <= 0 || !c.ok()) return r;
+    c_ = *std::move(c);
+    replay_.stream_id = id;
+    replay_.close_at_end = false;
+    replay_.stop_after_frames = frames;
+    absl::StatusOr<client::ReplayResult> part = client::ReplaySequence(*c_, seq_, replay_);
+    EXPECT_TRUE(part.ok()) << part.status();
+    if (!part.ok()) return r;
+    EXPECT_EQ(part->frames_rejected, 0);
+    WaitForWriter(*c_);
+    return *std::move(part);
   }
+
+  void ExpectStoredOnce(client::TrackerClient& c, const std::string& id) {
+    ExpectStoredOnceAs(c, id, offline_);
+  }
+
+  std::unique_ptr<client::TrackerClient> c_;
+  client::ReplayOptions replay_;
 
   // Runs the server on the database to its exit (it must not start), and
   // expects a failure exit whose message names the path and `why`.
@@ -165,13 +152,6 @@ class StoreFaultsTest : public ::testing::Test {
     EXPECT_THAT(ReadAll(log), HasSubstr(why));
   }
 
-  // One folder per test: ctest may run the tests of this file in parallel.
-  const std::string dir_ = TestDir(absl::StrCat(
-      "store_faults/", ::testing::UnitTest::GetInstance()->current_test_info()->name()));
-  const std::string db_path_ = absl::StrCat(dir_, "/site.db");
-  ServerProcess server_{dir_};
-  core::Sequence seq_;
-  std::string offline_;
 };
 
 // The file deleted under the running server (an operator's `rm site.db`):
@@ -181,16 +161,10 @@ class StoreFaultsTest : public ::testing::Test {
 // restarted server resumes the stream from the saved file.
 TEST_F(StoreFaultsTest, DeletedDatabaseIsSavedBackReportedAndResumedFrom) {
   const std::string id = "ci-deleted";
-  const int port = StartServer("server1.log");
-  ASSERT_GT(port, 0);
-  ASSERT_OK_AND_ASSIGN(auto c, ConnectLocal(port));
-  client::ReplayOptions replay;
-  replay.stream_id = id;
-  replay.close_at_end = false;
-  replay.stop_after_frames = 30;
-  ASSERT_OK_AND_ASSIGN(client::ReplayResult part1, client::ReplaySequence(*c, seq_, replay));
-  ASSERT_EQ(part1.frames_rejected, 0);
-  WaitForWriter(*c);
+  const client::ReplayResult part1 = StartAndReplayFirst(id, 30);
+  ASSERT_NE(c_, nullptr);
+  client::TrackerClient* c = c_.get();
+  client::ReplayOptions replay = replay_;
 
   ASSERT_TRUE(std::filesystem::remove(db_path_));
   // The rest of the sequence: tracked and answered as if nothing happened.
@@ -226,15 +200,10 @@ TEST_F(StoreFaultsTest, DeletedDatabaseIsSavedBackReportedAndResumedFrom) {
 // file naming the path; with the saved file put back, the stream resumes.
 TEST_F(StoreFaultsTest, ReplacedDatabaseIsSavedBesideAndTheStrangerRefusedAtRestart) {
   const std::string id = "ci-replaced";
-  const int port = StartServer("server1.log");
-  ASSERT_GT(port, 0);
-  ASSERT_OK_AND_ASSIGN(auto c, ConnectLocal(port));
-  client::ReplayOptions replay;
-  replay.stream_id = id;
-  replay.close_at_end = false;
-  replay.stop_after_frames = 20;
-  ASSERT_OK_AND_ASSIGN(client::ReplayResult part1, client::ReplaySequence(*c, seq_, replay));
-  WaitForWriter(*c);
+  StartAndReplayFirst(id, 20);
+  ASSERT_NE(c_, nullptr);
+  client::TrackerClient* c = c_.get();
+  client::ReplayOptions replay = replay_;
   const std::string garbage = absl::StrCat(dir_, "/garbage");
   {
     std::ofstream out(garbage, std::ios::binary);
