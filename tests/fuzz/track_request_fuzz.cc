@@ -11,10 +11,19 @@
 #include <string>
 
 #include "absl/strings/str_cat.h"
+#include "google/protobuf/stubs/logging.h"
 #include "server/stream_session.h"
 #include "tests/fuzz/fuzz_support.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  // Protobuf logs every string field that is not UTF-8 (the parse fails,
+  // as it does in the server): thousands of lines a second.
+  static const bool quiet = [] {
+    google::protobuf::SetLogHandler([](google::protobuf::LogLevel, const char*, int,
+                                       const std::string&) {});
+    return true;
+  }();
+  (void)quiet;
   moana::server::StreamRecord record;
   record.stream_id = "fuzz";
   record.site = "lab";
