@@ -98,6 +98,7 @@ namespace {
 
 constexpr double kMinDistanceM = 0.05;  // keeps 1/distance finite
 constexpr double kDepth2dM = 10.0;      // the depth every observation has in 2D mode
+constexpr int kMaxInterpolatedFrames = 10000;  // one re-identified gap, at most
 constexpr int kScaleBoxes = 5;          // 2D mode: boxes the pixel scale is taken from
 constexpr double kSimilarityFloor = 1e-3;
 
@@ -792,7 +793,9 @@ void MoanaTracker::Observe(Target& t, const FrameInput& frame, int j, std::vecto
     t.kf.Update(z, r);
     if (options_.camera_noise_output) t.output_kf.Update(z, camera_noise);
   }
-  ++t.hits;
+  // Saturating: a target followed for 2^31 frames (years of a 24/7 stream,
+  // or a damaged snapshot) must not overflow.
+  if (t.hits < std::numeric_limits<int>::max()) ++t.hits;
   if (kalman_mode && options_.property_model && t.hits > 2) {
     properties_.Learn(t.kf.state().segment<2>(2).norm(), o.width, o.height);
   }
@@ -1024,9 +1027,17 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
         Target& t = targets_[lost[l]];
         const int j = entering[m[l]];
         taken[m[l]] = true;
-        // Linear interpolation of the gap (frames strictly between).
-        if (options_.interpolate_gaps) {
-          const int64_t f0 = t.last_frame, f1 = frame.frame_index;
+        // Linear interpolation of the gap (frames strictly between). Frame
+        // numbers and times are the client's: a gap of more frames than its
+        // time (at most max_lost_s) holds at the stream's rate, or of more
+        // than kMaxInterpolatedFrames, gets no interpolated points, which
+        // would otherwise be millions in one step.
+        const int64_t f0 = t.last_frame, f1 = frame.frame_index;
+        const double gap_s = std::min(frame.timestamp_s - t.last_t, options_.max_lost_s);
+        const double fill_bound = std::min(2 * std::ceil(gap_s * options_.frame_rate_hz) + 1,
+                                           static_cast<double>(kMaxInterpolatedFrames));
+        if (options_.interpolate_gaps &&
+            static_cast<double>(f1) - static_cast<double>(f0) - 1 <= fill_bound) {
           for (int64_t f = f0 + 1; f < f1; ++f) {
             const double r = static_cast<double>(f - f0) / static_cast<double>(f1 - f0);
             const Box& b0 = t.last_box;
@@ -1450,8 +1461,14 @@ absl::Status MoanaTracker::LoadSnapshot(absl::string_view bytes) {
     if (metric != (camera_ != nullptr)) {
       return bad("its camera state does not match the camera it was restored with");
     }
-  } else if (camera_ != nullptr) {
-    camera_status_.state = CameraState::kInUse;  // taken before cameras were checked
+  } else {
+    if (camera_ != nullptr) camera_status_.state = CameraState::kInUse;  // taken before cameras were checked
+    // Versions 1 and 2 were taken when a 2D scale came from the first
+    // frame's boxes alone: once set it is final (taken again from the next
+    // boxes, it would rescale every ground coordinate in mid-stream).
+    if (camera_ == nullptr && pixel_scale_ != 0) {
+      scale_heights_.assign(kScaleBoxes, options_.assumed_person_height_m / pixel_scale_);
+    }
   }
   if (!r.done()) return bad("trailing bytes");
   return absl::OkStatus();
