@@ -1,7 +1,7 @@
 #!/bin/bash
 # Runs every libFuzzer target of tests/fuzz for a bounded time and prints one
 # row per target (time, executions, coverage, corpus, peak RSS, result): the
-# figures of BENCHMARKS.md section 11.
+# figures of BENCHMARKS.md section 12.
 #
 #   tests/fuzz/run_fuzzers.sh [SECONDS_PER_TARGET] [TARGET...]
 #
