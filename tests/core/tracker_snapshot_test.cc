@@ -15,10 +15,12 @@
 //     i32 hits, i64 last frame, f64 last t, f64[4] last box, f64 ground x,
 //     f64 ground y, f64 last conf, u8 has model, [u64 n, n bytes],
 //     u64 pending, pending x 81-byte points;
-//   [v >= 3: the rest].
+//   [v >= 3: the score gate .. the camera-motion state],
+//   [v >= 4: u8 has self-calibrator (0 here: no self_calibrate), u8 self camera].
 //
 // Little-endian, as the tracker writes it. The test's reader takes a
-// version 3 snapshot apart by that layout and writes the older versions.
+// version 4 snapshot of a tracker without self-calibration apart by that
+// layout and writes the older versions.
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -50,6 +52,7 @@ struct SnapshotPieces {
   };
   std::vector<Target> targets;
   std::string tail;  // version 3 state
+  std::string v4;    // version 4 state (two zero bytes without self-calibration)
 };
 
 constexpr size_t kHeaderBytes = 4 + 4 + 4 + 8 + 8 + 8 + 1 + 8 + 16 + 4 * 8 + 3 * 24 + 8;
@@ -65,7 +68,8 @@ T At(const std::string& s, size_t at) {
   return v;
 }
 
-// Cuts a version 2 or 3 snapshot; false when it does not follow the layout.
+// Cuts a version 2, 3 or 4 snapshot (4: of a tracker without
+// self-calibration); false when it does not follow the layout.
 bool Cut(const std::string& s, SnapshotPieces* out) {
   if (s.size() < kHeaderBytes || s.compare(0, 4, "MOTS") != 0) return false;
   const uint32_t version = At<uint32_t>(s, 4);
@@ -90,10 +94,17 @@ bool Cut(const std::string& s, SnapshotPieces* out) {
     out->targets.push_back(std::move(t));
   }
   out->tail = version >= 3 ? s.substr(at) : std::string();
+  if (version >= 4) {
+    if (out->tail.size() < 2 || out->tail.compare(out->tail.size() - 2, 2, std::string(2, '\0')) != 0) {
+      return false;
+    }
+    out->v4 = out->tail.substr(out->tail.size() - 2);
+    out->tail.resize(out->tail.size() - 2);
+  }
   return true;
 }
 
-// The snapshot of `pieces` as version 1, 2 or 3 would write it.
+// The snapshot of `pieces` as version 1, 2, 3 or 4 would write it.
 std::string Write(const SnapshotPieces& pieces, uint32_t version) {
   std::string out = pieces.header;
   std::memcpy(out.data() + 4, &version, sizeof version);
@@ -103,6 +114,7 @@ std::string Write(const SnapshotPieces& pieces, uint32_t version) {
     out += t.rest;
   }
   if (version >= 3) out += pieces.tail;
+  if (version >= 4) out += pieces.v4;
   return out;
 }
 
@@ -236,21 +248,23 @@ TEST(TrackerSnapshotVersionOneTest, CutShortOrWithTrailingBytesIsRefused) {
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("tracker snapshot")));
   EXPECT_THAT(Tracker::Restore(Options(), nullptr, v1 + "x"),
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("trailing bytes")));
-  std::string v4 = v1;
-  v4[4] = 4;
-  EXPECT_THAT(Tracker::Restore(Options(), nullptr, v4),
-              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("version 4")));
+  std::string v5 = v1;
+  v5[4] = 5;
+  EXPECT_THAT(Tracker::Restore(Options(), nullptr, v5),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("version 5")));
 }
 
-TEST(TrackerSnapshotVersionThreeTest, RestoredTrackerWritesTheSameBytes) {
+TEST(TrackerSnapshotCurrentVersionTest, RestoredTrackerWritesTheSameBytes) {
   ASSERT_OK_AND_ASSIGN(std::unique_ptr<Tracker> original, Tracker::Create(Options(), nullptr));
   RunFrames(*original, 1, 20);
-  const std::string v3 = original->Snapshot();
-  ASSERT_OK_AND_ASSIGN(std::unique_ptr<Tracker> restored, Tracker::Restore(Options(), nullptr, v3));
-  EXPECT_EQ(restored->Snapshot(), v3);
+  const std::string current = original->Snapshot();
+  ASSERT_EQ(At<uint32_t>(current, 4), 4u) << "a new snapshot version: extend this test's layout";
+  ASSERT_OK_AND_ASSIGN(std::unique_ptr<Tracker> restored,
+                       Tracker::Restore(Options(), nullptr, current));
+  EXPECT_EQ(restored->Snapshot(), current);
 }
 
-INSTANTIATE_TEST_SUITE_P(Versions, TrackerSnapshotTest, ::testing::Values(1u, 2u, 3u),
+INSTANTIATE_TEST_SUITE_P(Versions, TrackerSnapshotTest, ::testing::Values(1u, 2u, 3u, 4u),
                          [](const ::testing::TestParamInfo<uint32_t>& info) {
                            return absl::StrCat("V", info.param);
                          });
