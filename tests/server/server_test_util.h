@@ -10,6 +10,8 @@
 #include <string>
 #include <vector>
 
+#include <unistd.h>
+
 #include "absl/strings/str_cat.h"
 #include "client/tracker_client.h"
 #include "core/cli/track_command.h"
@@ -21,8 +23,11 @@
 
 namespace moana::testing {
 
+// A directory of this test process's own: ctest runs each test of a suite
+// as its own process, in parallel under -j, and a suite's static set-up in
+// two of them must not share (and delete) one database.
 inline std::string TestDir(const std::string& name) {
-  const std::string dir = absl::StrCat(MOANA_TEST_TMPDIR, "/server/", name);
+  const std::string dir = absl::StrCat(MOANA_TEST_TMPDIR, "/server/", name, "/", getpid());
   std::filesystem::create_directories(dir);
   return dir;
 }
