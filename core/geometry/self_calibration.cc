@@ -218,7 +218,7 @@ absl::StatusOr<VanishingPoint> VerticalVanishingPoint(const std::vector<PoleSamp
     for (size_t k = 0; k < n; ++k) count += angle(v, k) < tol;
     if (count > best_count) best_count = count, best = v;
   }
-  if (best_count < std::max<size_t>(4, n / 5)) {
+  if (static_cast<size_t>(best_count) < std::max<size_t>(4, n / 5)) {
     return absl::FailedPreconditionError(absl::StrCat(
         "vanishing point: the lean lines do not meet (best point has ", best_count, " of ", n,
         " poles)"));

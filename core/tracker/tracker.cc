@@ -823,7 +823,7 @@ void MoanaTracker::Observe(Target& t, const FrameInput& frame, int j, std::vecto
     }
     t.pending.clear();
     result.events.push_back({TrackEventType::kConfirmed, t.id, frame.frame_index,
-                             frame.timestamp_s});
+                             frame.timestamp_s, {}});
   }
 }
 
@@ -1059,7 +1059,7 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
         Observe(t, frame, j, obs, /*kalman_mode=*/false, result);
         result.detections[j] = {t.id, DetectionStatus::kTracked};
         result.events.push_back(
-            {TrackEventType::kReidentified, t.id, frame.frame_index, frame.timestamp_s});
+            {TrackEventType::kReidentified, t.id, frame.frame_index, frame.timestamp_s, {}});
       }
     }
   }

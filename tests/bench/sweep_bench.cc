@@ -9,8 +9,8 @@
 // summary per configuration (mean MOTA, IDF1 and HOTA over the sequences).
 //
 //   sweep_bench --data ../shared/data/PETS09-S2L1:det/det.txt,(no space)
-//                      ../shared/data/PETS09-S2L1:det-frcnn/det.txt \
-//               --synth pets-prob,tud-margin --work /tmp/moana-sweep \
+//                      ../shared/data/PETS09-S2L1:det-frcnn/det.txt
+//               --synth pets-prob,tud-margin --work /tmp/moana-sweep
 //               --configs configs.txt --jobs 2
 //
 // configs.txt:

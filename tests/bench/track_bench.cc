@@ -7,7 +7,7 @@
 // plane (1 m) when the ground truth has world coordinates. Prints one
 // markdown table of accuracy and one of speed and memory, with the machine.
 //
-//   track_bench --seqs ../shared/data/PETS09-S2L1,../shared/data/TUD-Stadtmitte \
+//   track_bench --seqs ../shared/data/PETS09-S2L1,../shared/data/TUD-Stadtmitte
 //               --modes full,motion,no-cross,no-reid,rpt,no-adaptive,no-spatial
 //   track_bench --synth pets,tud,crowd --work /tmp/moana-bench --repeat 3
 #include <sys/utsname.h>

@@ -91,7 +91,9 @@ TEST(HungarianTest, MatchesBruteForceOnRandomMatrices) {
       total += c(r, got[r]);
     }
     EXPECT_EQ(matches, best_matches) << "trial " << trial;
-    if (matches == best_matches) EXPECT_NEAR(total, best, 1e-9) << "trial " << trial;
+    if (matches == best_matches) {
+      EXPECT_NEAR(total, best, 1e-9) << "trial " << trial;
+    }
   }
 }
 

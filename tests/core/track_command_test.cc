@@ -172,7 +172,9 @@ TEST(TrackerFlagsTest, HelpShowsTheRealDefaultsAndBounds) {
   EXPECT_THAT(help, HasSubstr("(default 1e+09; in [0, 1e+09])"));
   EXPECT_THAT(help, HasSubstr("--gate euclid|camera"));
   for (const core::OptionField& f : core::TrackerOptionFields()) {
-    if (*f.flag != '\0') EXPECT_THAT(help, HasSubstr(absl::StrCat("--", f.flag, " "))) << f.name;
+    if (*f.flag != '\0') {
+      EXPECT_THAT(help, HasSubstr(absl::StrCat("--", f.flag, " "))) << f.name;
+    }
   }
 }
 
@@ -373,8 +375,12 @@ TEST(TrackCommandTest, OnlineSelfCalibrationSwitchesToMetresWithoutBreakingIdent
   // Metres from the switch on: rows after it have ground columns, the 2D
   // warm-up has none.
   for (const core::MotRow& r : a.rows) {
-    if (r.frame < early) EXPECT_FALSE(r.world_x.has_value()) << "frame " << r.frame;
-    if (r.frame > s + 5) EXPECT_TRUE(r.world_x.has_value()) << "frame " << r.frame;
+    if (r.frame < early) {
+      EXPECT_FALSE(r.world_x.has_value()) << "frame " << r.frame;
+    }
+    if (r.frame > s + 5) {
+      EXPECT_TRUE(r.world_x.has_value()) << "frame " << r.frame;
+    }
   }
 }
 

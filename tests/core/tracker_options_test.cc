@@ -121,7 +121,9 @@ TEST(TrackerOptionsTableTest, EveryFieldIsBoundedAndItsDefaultsAreWithinBounds) 
   for (const OptionField& f : TrackerOptionFields()) {
     if (!IsNumeric(f)) {
       EXPECT_GE(f.words.size(), 2u) << f.name;
-      if (f.type == OptionType::kBool) EXPECT_EQ(f.words.size(), 2u) << f.name;
+      if (f.type == OptionType::kBool) {
+        EXPECT_EQ(f.words.size(), 2u) << f.name;
+      }
       continue;
     }
     EXPECT_TRUE(f.words.empty()) << f.name;

@@ -378,7 +378,7 @@ TEST(SqliteResultSinkTest, RefusedWritesAreCounted) {
   p.timestamp_s = 0.1;
   p.box = {1, 2, 3, 4};
   step.result.points = {p};
-  step.result.events = {{core::TrackEventType::kConfirmed, 7, 1, 0.1}};
+  step.result.events = {{core::TrackEventType::kConfirmed, 7, 1, 0.1, {}}};
   sink.OnStep(step);
   ASSERT_OK(sink.Flush());
   EXPECT_EQ(sink.write_errors(), 0);

@@ -62,7 +62,9 @@ TEST(TrackerOptionsProtoTest, EveryFieldRoundTripsExactlyThroughTheProto) {
     core::TrackerOptions b;
     ASSERT_OK(proto::ApplyTrackerOptionsProto(proto::TrackerOptionsToProto(a), "", &b));
     for (const core::OptionField& f : core::TrackerOptionFields()) {
-      if (f.origin == core::OptionOrigin::kUser) EXPECT_EQ(f.get(b), f.get(a)) << f.name;
+      if (f.origin == core::OptionOrigin::kUser) {
+        EXPECT_EQ(f.get(b), f.get(a)) << f.name;
+      }
     }
     EXPECT_EQ(core::TrackerOptionsText(b), core::TrackerOptionsText(a));
   }
