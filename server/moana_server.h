@@ -102,6 +102,8 @@ class MoanaServer {
   storage::TrackStore* store() { return store_.get(); }
   Metrics& metrics() { return metrics_; }
   const ServerOptions& options() const { return options_; }
+  // The tracking workers (their fairness counts).
+  const WorkerPool& worker_pool() const { return *pool_; }
 
  private:
   explicit MoanaServer(const ServerOptions& options);

@@ -62,7 +62,8 @@ class TrackReactor final : public grpc::ServerBidiReactor<v1::TrackRequest, v1::
     }
     busy_ = true;
     lock.unlock();
-    service_->pool_->Submit([this] { Work(); });
+    // One key per call: the pool serves calls round-robin (worker_pool.h).
+    service_->pool_->Submit(reinterpret_cast<uintptr_t>(this), [this] { Work(); });
   }
 
   void OnWriteDone(bool ok) override {

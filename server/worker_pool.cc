@@ -2,6 +2,7 @@
 
 #include <pthread.h>
 
+#include <algorithm>
 #include <utility>
 
 namespace moana::server {
@@ -20,16 +21,30 @@ WorkerPool::WorkerPool(int threads) {
 
 WorkerPool::~WorkerPool() { Stop(); }
 
-void WorkerPool::Submit(std::function<void()> task) {
+void WorkerPool::Submit(uint64_t key, std::function<void()> task) {
   {
     std::lock_guard<std::mutex> lock(mu_);
     if (!stopping_) {
-      queue_.push_back(std::move(task));
+      Lane& lane = lanes_[key];
+      if (lane.tasks.empty()) turns_.push_back(key);
+      lane.tasks.push_back(std::move(task));
+      ++queued_;
+      counts_.max_queued_per_key = std::max<uint64_t>(counts_.max_queued_per_key,
+                                                      lane.tasks.size());
       cv_.notify_one();
       return;
     }
   }
   task();
+}
+
+void WorkerPool::Submit(std::function<void()> task) {
+  uint64_t key;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    key = next_own_key_++;
+  }
+  Submit(key, std::move(task));
 }
 
 void WorkerPool::Stop() {
@@ -44,7 +59,12 @@ void WorkerPool::Stop() {
 
 size_t WorkerPool::queued() const {
   std::lock_guard<std::mutex> lock(mu_);
-  return queue_.size();
+  return queued_;
+}
+
+WorkerPool::Counts WorkerPool::counts() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return counts_;
 }
 
 void WorkerPool::Run() {
@@ -52,10 +72,27 @@ void WorkerPool::Run() {
     std::function<void()> task;
     {
       std::unique_lock<std::mutex> lock(mu_);
-      cv_.wait(lock, [this] { return stopping_ || !queue_.empty(); });
-      if (queue_.empty()) return;  // stopping and drained
-      task = std::move(queue_.front());
-      queue_.pop_front();
+      cv_.wait(lock, [this] { return stopping_ || !turns_.empty(); });
+      if (turns_.empty()) return;  // stopping and drained
+      const uint64_t key = turns_.front();
+      turns_.pop_front();
+      auto it = lanes_.find(key);
+      Lane& lane = it->second;
+      task = std::move(lane.tasks.front());
+      lane.tasks.pop_front();
+      --queued_;
+      ++counts_.tasks_started;
+      // Every other key still waiting has been passed over once more.
+      for (uint64_t other : turns_) {
+        Lane& waiting = lanes_[other];
+        counts_.max_passed_over = std::max(counts_.max_passed_over, ++waiting.passed_over);
+      }
+      if (lane.tasks.empty()) {
+        lanes_.erase(it);
+      } else {
+        lane.passed_over = 0;
+        turns_.push_back(key);
+      }
     }
     task();
   }
