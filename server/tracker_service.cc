@@ -62,8 +62,7 @@ class TrackReactor final : public grpc::ServerBidiReactor<v1::TrackRequest, v1::
     }
     busy_ = true;
     lock.unlock();
-    // One key per call: the pool serves calls round-robin (worker_pool.h).
-    service_->pool_->Submit(reinterpret_cast<uintptr_t>(this), [this] { Work(); });
+    SubmitWork();
   }
 
   void OnWriteDone(bool ok) override {
@@ -141,47 +140,57 @@ class TrackReactor final : public grpc::ServerBidiReactor<v1::TrackRequest, v1::
   }
 
  private:
-  // Runs on the pool.
+  // Queues Work() for the frame just read (busy_ is set). One key per call:
+  // the pool serves calls round-robin, one frame per turn (worker_pool.h).
+  void SubmitWork() {
+    service_->pool_->Submit(reinterpret_cast<uintptr_t>(this), [this] { Work(); });
+  }
+
+  // Runs on the pool: one frame, then either back to the pool for a frame
+  // read meanwhile, or idle until the next read.
   void Work() {
-    for (;;) {
-      grpc::Status fatal;
-      StepRecord step;
-      bool tracked = false;
-      response_.Clear();
-      Handle(&fatal, &step, &tracked);
-      std::unique_lock<std::mutex> lock(mu_);
-      if (!fatal.ok() || cancelled_) {
-        if (tracked) {
-          // The tracker has advanced: the store must see the step even though
-          // the reply cannot be delivered.
-          lock.unlock();
-          Report(step);
-          lock.lock();
-        }
-        busy_ = false;
-        frame_pending_ = false;
-        RequestFinish(fatal.ok() ? grpc::Status(grpc::StatusCode::CANCELLED, "call cancelled")
-                                 : fatal,
-                      lock);
-        return;
+    grpc::Status fatal;
+    StepRecord step;
+    bool tracked = false;
+    response_.Clear();
+    Handle(&fatal, &step, &tracked);
+    std::unique_lock<std::mutex> lock(mu_);
+    if (!fatal.ok() || cancelled_) {
+      if (tracked) {
+        // The tracker has advanced: the store must see the step even though
+        // the reply cannot be delivered.
+        lock.unlock();
+        Report(step);
+        lock.lock();
       }
-      writing_ = true;
-      write_started_ = std::chrono::steady_clock::now();
-      lock.unlock();
-      StartWrite(&response_);
-      // The reply is queued: now the step may go to the sink (blocking is
-      // allowed here, never on a reactor thread).
-      if (tracked) Report(step);
-      lock.lock();
-      if (frame_pending_ && (!finish_pending_ || shutdown_finish_)) {
-        frame_pending_ = false;
-        continue;  // a read completed meanwhile: this task handles it
-      }
-      frame_pending_ = false;
       busy_ = false;
-      TryFinish(lock);
+      frame_pending_ = false;
+      RequestFinish(fatal.ok() ? grpc::Status(grpc::StatusCode::CANCELLED, "call cancelled")
+                               : fatal,
+                    lock);
       return;
     }
+    writing_ = true;
+    write_started_ = std::chrono::steady_clock::now();
+    lock.unlock();
+    StartWrite(&response_);
+    // The reply is queued: now the step may go to the sink (blocking is
+    // allowed here, never on a reactor thread).
+    if (tracked) Report(step);
+    lock.lock();
+    if (frame_pending_ && (!finish_pending_ || shutdown_finish_)) {
+      // A read completed meanwhile: its frame is a task of its own (still
+      // busy_), queued behind the other calls' frames. Handling it here
+      // let a call whose frames kept coming hold the worker for a run of
+      // frames while the other calls waited.
+      frame_pending_ = false;
+      lock.unlock();
+      SubmitWork();
+      return;
+    }
+    frame_pending_ = false;
+    busy_ = false;
+    TryFinish(lock);
   }
 
   // Hands a tracked step to the sink, then, when one is due, the tracker's
