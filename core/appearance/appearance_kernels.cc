@@ -98,24 +98,33 @@ void LearningRatesScalar(const uint32_t* gx, const uint32_t* gy, int w, int h, c
 
 // ---------------------------------------------------------------- AVX2
 
-// Squared distance of `n` channels over 16 units, saturated to 65535.
-MOANA_AVX2 inline __m256i SqSum16Avx2(const uint8_t* o, size_t os, const uint8_t* s, size_t ss,
-                                      int n) {
+// The loops below are unit-block-outer, sample-inner: a block's observation
+// planes are widened once and stay in registers with the block's result
+// while the samples stream past. A sum of counts and a min do not depend on
+// the order, so every kernel still gives the scalar integers.
+
+MOANA_AVX2 inline __m256i Widen16Avx2(const uint8_t* p) {
+  return _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p)));
+}
+
+// Squared distance of `n` channels over 16 units against pre-widened
+// observation planes, saturated to 65535.
+template <int kN>
+MOANA_AVX2 inline __m256i SqSum16PreAvx2(const __m256i* o, const uint8_t* s, size_t ss) {
   __m256i sum = _mm256_setzero_si256();
-  for (int c = 0; c < n; ++c) {
-    const __m256i a = _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(o + c * os)));
-    const __m256i b = _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(s + c * ss)));
-    const __m256i d = _mm256_sub_epi16(a, b);
+  for (int c = 0; c < kN; ++c) {
+    const __m256i d = _mm256_sub_epi16(o[c], Widen16Avx2(s + c * ss));
     sum = _mm256_adds_epu16(sum, _mm256_mullo_epi16(d, d));
   }
   return sum;
 }
 
 // 0xFF bytes for the 32 units whose saturated squared distance is <= tm1.
-MOANA_AVX2 inline __m256i BelowMask32Avx2(const uint8_t* o, size_t os, const uint8_t* s,
-                                          size_t ss, int n, __m256i tm1) {
-  const __m256i lo = SqSum16Avx2(o, os, s, ss, n);
-  const __m256i hi = SqSum16Avx2(o + 16, os, s + 16, ss, n);
+template <int kN>
+MOANA_AVX2 inline __m256i BelowMask32PreAvx2(const __m256i* lo_o, const __m256i* hi_o,
+                                             const uint8_t* s, size_t ss, __m256i tm1) {
+  const __m256i lo = SqSum16PreAvx2<kN>(lo_o, s, ss);
+  const __m256i hi = SqSum16PreAvx2<kN>(hi_o, s + 16, ss);
   const __m256i ok_lo = _mm256_cmpeq_epi16(_mm256_min_epu16(lo, tm1), lo);
   const __m256i ok_hi = _mm256_cmpeq_epi16(_mm256_min_epu16(hi, tm1), hi);
   return _mm256_permute4x64_epi64(_mm256_packs_epi16(ok_lo, ok_hi), 0xD8);
@@ -126,27 +135,39 @@ MOANA_AVX2 uint64_t CountAvx2(const PlanarView& v, const MatchSpec& s) {
   const __m256i ct = _mm256_set1_epi16(static_cast<int16_t>(s.color_t - 1));
   const __m256i gt = _mm256_set1_epi16(static_cast<int16_t>(s.grad_t - 1));
   const __m256i lt = _mm256_set1_epi8(static_cast<char>(s.lbp_limit - 1));
+  const size_t sample_stride = static_cast<size_t>(v.channels) * v.plane_stride;
+  const auto [sc0, sl0, sg0, oc, ol, og] = GroupPlanesOf<kColor, kLbp, kGrad>(v, s, 0);
   uint64_t total = 0;
-  for (int k = 0; k < v.num_samples; ++k) {
-    const __m256i kp1 = _mm256_set1_epi8(static_cast<char>(k + 1));
-    const auto [sc, sl, sg, oc, ol, og] = GroupPlanesOf<kColor, kLbp, kGrad>(v, s, k);
-    for (int u = 0; u < v.padded_units; u += 32) {
-      const __m256i cnt = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(v.counts + u));
-      const __m256i msk = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(v.mask + u));
-      __m256i ok = _mm256_and_si256(_mm256_cmpeq_epi8(_mm256_max_epu8(cnt, kp1), cnt), msk);
-      if (_mm256_testz_si256(ok, ok)) continue;
-      if (kColor) {
-        ok = _mm256_and_si256(ok, BelowMask32Avx2(oc + u, v.obs_stride, sc + u, v.plane_stride, 3, ct));
+  for (int u = 0; u < v.padded_units; u += 32) {
+    const __m256i cnt = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(v.counts + u));
+    const __m256i msk = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(v.mask + u));
+    __m256i oc_lo[3], oc_hi[3], og_lo[2], og_hi[2], ol_b;
+    if (kColor) {
+      for (int c = 0; c < 3; ++c) {
+        oc_lo[c] = Widen16Avx2(oc + c * v.obs_stride + u);
+        oc_hi[c] = Widen16Avx2(oc + c * v.obs_stride + u + 16);
       }
+    }
+    if (kGrad) {
+      for (int c = 0; c < 2; ++c) {
+        og_lo[c] = Widen16Avx2(og + c * v.obs_stride + u);
+        og_hi[c] = Widen16Avx2(og + c * v.obs_stride + u + 16);
+      }
+    }
+    if (kLbp) ol_b = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(ol + u));
+    for (int k = 0; k < v.num_samples; ++k) {
+      const __m256i kp1 = _mm256_set1_epi8(static_cast<char>(k + 1));
+      __m256i ok = _mm256_and_si256(_mm256_cmpeq_epi8(_mm256_max_epu8(cnt, kp1), cnt), msk);
+      // counts[u] > k fails for every later k once it fails for this one.
+      if (_mm256_testz_si256(ok, ok)) break;
+      const size_t at = k * sample_stride + u;
+      if (kColor) ok = _mm256_and_si256(ok, BelowMask32PreAvx2<3>(oc_lo, oc_hi, sc0 + at, v.plane_stride, ct));
       if (kLbp) {
-        const __m256i a = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(ol + u));
-        const __m256i b = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(sl + u));
-        const __m256i ad = _mm256_sub_epi8(_mm256_max_epu8(a, b), _mm256_min_epu8(a, b));
+        const __m256i b = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(sl0 + at));
+        const __m256i ad = _mm256_sub_epi8(_mm256_max_epu8(ol_b, b), _mm256_min_epu8(ol_b, b));
         ok = _mm256_and_si256(ok, _mm256_cmpeq_epi8(_mm256_min_epu8(ad, lt), ad));
       }
-      if (kGrad) {
-        ok = _mm256_and_si256(ok, BelowMask32Avx2(og + u, v.obs_stride, sg + u, v.plane_stride, 2, gt));
-      }
+      if (kGrad) ok = _mm256_and_si256(ok, BelowMask32PreAvx2<2>(og_lo, og_hi, sg0 + at, v.plane_stride, gt));
       total += static_cast<uint64_t>(__builtin_popcount(static_cast<uint32_t>(_mm256_movemask_epi8(ok))));
     }
   }
@@ -155,23 +176,26 @@ MOANA_AVX2 uint64_t CountAvx2(const PlanarView& v, const MatchSpec& s) {
 
 template <bool kColor, bool kLbp, bool kGrad>
 MOANA_AVX2 void MinKeyAvx2(const PlanarView& v, const MatchSpec& s, uint16_t* key) {
-  std::fill(key, key + v.padded_units, uint16_t{0xFFFF});
-  for (int k = 0; k < v.num_samples; ++k) {
-    const __m256i kv = _mm256_set1_epi16(static_cast<int16_t>(k));
-    const auto [sc, sl, sg, oc, ol, og] = GroupPlanesOf<kColor, kLbp, kGrad>(v, s, k);
-    for (int u = 0; u < v.padded_units; u += 16) {
-      const __m256i cnt =
-          _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(v.counts + u)));
-      const __m256i valid = _mm256_cmpgt_epi16(cnt, kv);
-      if (_mm256_testz_si256(valid, valid)) continue;
+  const size_t sample_stride = static_cast<size_t>(v.channels) * v.plane_stride;
+  const auto [sc0, sl0, sg0, oc, ol, og] = GroupPlanesOf<kColor, kLbp, kGrad>(v, s, 0);
+  for (int u = 0; u < v.padded_units; u += 16) {
+    const __m256i cnt = Widen16Avx2(v.counts + u);
+    __m256i oc_w[3], og_w[2], ol_w[1];
+    if (kColor) for (int c = 0; c < 3; ++c) oc_w[c] = Widen16Avx2(oc + c * v.obs_stride + u);
+    if (kGrad) for (int c = 0; c < 2; ++c) og_w[c] = Widen16Avx2(og + c * v.obs_stride + u);
+    if (kLbp) ol_w[0] = Widen16Avx2(ol + u);
+    __m256i best = _mm256_set1_epi16(-1);  // 0xFFFF
+    for (int k = 0; k < v.num_samples; ++k) {
+      const __m256i valid = _mm256_cmpgt_epi16(cnt, _mm256_set1_epi16(static_cast<int16_t>(k)));
+      if (_mm256_testz_si256(valid, valid)) break;  // and for every later k
+      const size_t at = k * sample_stride + u;
       __m256i m = _mm256_setzero_si256();
-      if (kColor) m = _mm256_max_epu16(m, SqSum16Avx2(oc + u, v.obs_stride, sc + u, v.plane_stride, 3));
-      if (kLbp) m = _mm256_max_epu16(m, SqSum16Avx2(ol + u, v.obs_stride, sl + u, v.plane_stride, 1));
-      if (kGrad) m = _mm256_max_epu16(m, SqSum16Avx2(og + u, v.obs_stride, sg + u, v.plane_stride, 2));
-      __m256i* kp = reinterpret_cast<__m256i*>(key + u);
-      const __m256i old = _mm256_loadu_si256(kp);
-      _mm256_storeu_si256(kp, _mm256_blendv_epi8(old, _mm256_min_epu16(old, m), valid));
+      if (kColor) m = _mm256_max_epu16(m, SqSum16PreAvx2<3>(oc_w, sc0 + at, v.plane_stride));
+      if (kLbp) m = _mm256_max_epu16(m, SqSum16PreAvx2<1>(ol_w, sl0 + at, v.plane_stride));
+      if (kGrad) m = _mm256_max_epu16(m, SqSum16PreAvx2<2>(og_w, sg0 + at, v.plane_stride));
+      best = _mm256_blendv_epi8(best, _mm256_min_epu16(best, m), valid);
     }
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(key + u), best);
   }
 }
 
@@ -200,25 +224,27 @@ MOANA_AVX2 void LearningRatesAvx2(const uint32_t* gx, const uint32_t* gy, int w,
 
 // ---------------------------------------------------------------- AVX-512
 
-// Squared distance of `n` channels over 32 units, saturated to 65535.
-MOANA_AVX512 inline __m512i SqSum32Avx512(const uint8_t* o, size_t os, const uint8_t* s,
-                                          size_t ss, int n) {
+MOANA_AVX512 inline __m512i Widen32Avx512(const uint8_t* p) {
+  return _mm512_cvtepu8_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(p)));
+}
+
+// Squared distance of `n` channels over 32 units against pre-widened
+// observation planes, saturated to 65535.
+template <int kN>
+MOANA_AVX512 inline __m512i SqSum32PreAvx512(const __m512i* o, const uint8_t* s, size_t ss) {
   __m512i sum = _mm512_setzero_si512();
-  for (int c = 0; c < n; ++c) {
-    const __m512i a =
-        _mm512_cvtepu8_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(o + c * os)));
-    const __m512i b =
-        _mm512_cvtepu8_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(s + c * ss)));
-    const __m512i d = _mm512_sub_epi16(a, b);
+  for (int c = 0; c < kN; ++c) {
+    const __m512i d = _mm512_sub_epi16(o[c], Widen32Avx512(s + c * ss));
     sum = _mm512_adds_epu16(sum, _mm512_mullo_epi16(d, d));
   }
   return sum;
 }
 
-MOANA_AVX512 inline __mmask64 BelowMask64Avx512(const uint8_t* o, size_t os, const uint8_t* s,
-                                                size_t ss, int n, __m512i t) {
-  const __mmask32 lo = _mm512_cmplt_epu16_mask(SqSum32Avx512(o, os, s, ss, n), t);
-  const __mmask32 hi = _mm512_cmplt_epu16_mask(SqSum32Avx512(o + 32, os, s + 32, ss, n), t);
+template <int kN>
+MOANA_AVX512 inline __mmask64 BelowMask64PreAvx512(const __m512i* lo_o, const __m512i* hi_o,
+                                                   const uint8_t* s, size_t ss, __m512i t) {
+  const __mmask32 lo = _mm512_cmplt_epu16_mask(SqSum32PreAvx512<kN>(lo_o, s, ss), t);
+  const __mmask32 hi = _mm512_cmplt_epu16_mask(SqSum32PreAvx512<kN>(hi_o, s + 32, ss), t);
   return static_cast<__mmask64>(lo) | (static_cast<__mmask64>(hi) << 32);
 }
 
@@ -227,23 +253,39 @@ MOANA_AVX512 uint64_t CountAvx512(const PlanarView& v, const MatchSpec& s) {
   const __m512i ct = _mm512_set1_epi16(static_cast<int16_t>(s.color_t));
   const __m512i gt = _mm512_set1_epi16(static_cast<int16_t>(s.grad_t));
   const __m512i lt = _mm512_set1_epi8(static_cast<char>(s.lbp_limit));
+  const size_t sample_stride = static_cast<size_t>(v.channels) * v.plane_stride;
+  const auto [sc0, sl0, sg0, oc, ol, og] = GroupPlanesOf<kColor, kLbp, kGrad>(v, s, 0);
   uint64_t total = 0;
-  for (int k = 0; k < v.num_samples; ++k) {
-    const __m512i kv = _mm512_set1_epi8(static_cast<char>(k));
-    const auto [sc, sl, sg, oc, ol, og] = GroupPlanesOf<kColor, kLbp, kGrad>(v, s, k);
-    for (int u = 0; u < v.padded_units; u += 64) {
-      const __m512i msk = _mm512_loadu_si512(v.mask + u);
-      __mmask64 ok = _mm512_test_epi8_mask(msk, msk) &
-                     _mm512_cmpgt_epu8_mask(_mm512_loadu_si512(v.counts + u), kv);
-      if (ok == 0) continue;
-      if (kColor) ok &= BelowMask64Avx512(oc + u, v.obs_stride, sc + u, v.plane_stride, 3, ct);
+  for (int u = 0; u < v.padded_units; u += 64) {
+    const __m512i msk = _mm512_loadu_si512(v.mask + u);
+    const __mmask64 visible = _mm512_test_epi8_mask(msk, msk);
+    if (visible == 0) continue;
+    const __m512i cnt = _mm512_loadu_si512(v.counts + u);
+    __m512i oc_lo[3], oc_hi[3], og_lo[2], og_hi[2], ol_b;
+    if (kColor) {
+      for (int c = 0; c < 3; ++c) {
+        oc_lo[c] = Widen32Avx512(oc + c * v.obs_stride + u);
+        oc_hi[c] = Widen32Avx512(oc + c * v.obs_stride + u + 32);
+      }
+    }
+    if (kGrad) {
+      for (int c = 0; c < 2; ++c) {
+        og_lo[c] = Widen32Avx512(og + c * v.obs_stride + u);
+        og_hi[c] = Widen32Avx512(og + c * v.obs_stride + u + 32);
+      }
+    }
+    if (kLbp) ol_b = _mm512_loadu_si512(ol + u);
+    for (int k = 0; k < v.num_samples; ++k) {
+      __mmask64 ok = visible & _mm512_cmpgt_epu8_mask(cnt, _mm512_set1_epi8(static_cast<char>(k)));
+      if (ok == 0) break;  // and for every later k
+      const size_t at = k * sample_stride + u;
+      if (kColor) ok &= BelowMask64PreAvx512<3>(oc_lo, oc_hi, sc0 + at, v.plane_stride, ct);
       if (kLbp) {
-        const __m512i a = _mm512_loadu_si512(ol + u);
-        const __m512i b = _mm512_loadu_si512(sl + u);
-        const __m512i ad = _mm512_sub_epi8(_mm512_max_epu8(a, b), _mm512_min_epu8(a, b));
+        const __m512i b = _mm512_loadu_si512(sl0 + at);
+        const __m512i ad = _mm512_sub_epi8(_mm512_max_epu8(ol_b, b), _mm512_min_epu8(ol_b, b));
         ok &= _mm512_cmplt_epu8_mask(ad, lt);
       }
-      if (kGrad) ok &= BelowMask64Avx512(og + u, v.obs_stride, sg + u, v.plane_stride, 2, gt);
+      if (kGrad) ok &= BelowMask64PreAvx512<2>(og_lo, og_hi, sg0 + at, v.plane_stride, gt);
       total += static_cast<uint64_t>(__builtin_popcountll(ok));
     }
   }
@@ -252,21 +294,26 @@ MOANA_AVX512 uint64_t CountAvx512(const PlanarView& v, const MatchSpec& s) {
 
 template <bool kColor, bool kLbp, bool kGrad>
 MOANA_AVX512 void MinKeyAvx512(const PlanarView& v, const MatchSpec& s, uint16_t* key) {
-  std::fill(key, key + v.padded_units, uint16_t{0xFFFF});
-  for (int k = 0; k < v.num_samples; ++k) {
-    const __m256i kv = _mm256_set1_epi8(static_cast<char>(k));
-    const auto [sc, sl, sg, oc, ol, og] = GroupPlanesOf<kColor, kLbp, kGrad>(v, s, k);
-    for (int u = 0; u < v.padded_units; u += 32) {
-      const __mmask32 valid = _mm256_cmpgt_epu8_mask(
-          _mm256_loadu_si256(reinterpret_cast<const __m256i*>(v.counts + u)), kv);
-      if (valid == 0) continue;
+  const size_t sample_stride = static_cast<size_t>(v.channels) * v.plane_stride;
+  const auto [sc0, sl0, sg0, oc, ol, og] = GroupPlanesOf<kColor, kLbp, kGrad>(v, s, 0);
+  for (int u = 0; u < v.padded_units; u += 32) {
+    const __m256i cnt = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(v.counts + u));
+    __m512i oc_w[3], og_w[2], ol_w[1];
+    if (kColor) for (int c = 0; c < 3; ++c) oc_w[c] = Widen32Avx512(oc + c * v.obs_stride + u);
+    if (kGrad) for (int c = 0; c < 2; ++c) og_w[c] = Widen32Avx512(og + c * v.obs_stride + u);
+    if (kLbp) ol_w[0] = Widen32Avx512(ol + u);
+    __m512i best = _mm512_set1_epi16(-1);  // 0xFFFF
+    for (int k = 0; k < v.num_samples; ++k) {
+      const __mmask32 valid = _mm256_cmpgt_epu8_mask(cnt, _mm256_set1_epi8(static_cast<char>(k)));
+      if (valid == 0) break;  // and for every later k
+      const size_t at = k * sample_stride + u;
       __m512i m = _mm512_setzero_si512();
-      if (kColor) m = _mm512_max_epu16(m, SqSum32Avx512(oc + u, v.obs_stride, sc + u, v.plane_stride, 3));
-      if (kLbp) m = _mm512_max_epu16(m, SqSum32Avx512(ol + u, v.obs_stride, sl + u, v.plane_stride, 1));
-      if (kGrad) m = _mm512_max_epu16(m, SqSum32Avx512(og + u, v.obs_stride, sg + u, v.plane_stride, 2));
-      const __m512i old = _mm512_loadu_si512(key + u);
-      _mm512_storeu_si512(key + u, _mm512_mask_min_epu16(old, valid, old, m));
+      if (kColor) m = _mm512_max_epu16(m, SqSum32PreAvx512<3>(oc_w, sc0 + at, v.plane_stride));
+      if (kLbp) m = _mm512_max_epu16(m, SqSum32PreAvx512<1>(ol_w, sl0 + at, v.plane_stride));
+      if (kGrad) m = _mm512_max_epu16(m, SqSum32PreAvx512<2>(og_w, sg0 + at, v.plane_stride));
+      best = _mm512_mask_min_epu16(best, valid, best, m);
     }
+    _mm512_storeu_si512(key + u, best);
   }
 }
 

@@ -808,9 +808,16 @@ void AppearanceModel::Update(const Observation& obs, common::Rng& rng) {
         const std::unique_ptr<uint16_t[]> key(new uint16_t[stride_]);
         ai::MinKey(ai::ActiveKernel(), View(obs), MakeSpec(options_, l), key.get());
         const LearnTable& table = *SharedLearnTable(tau, novel);
+        // The table's data and last index by value: through the vector the
+        // compiler reloads both after every store to t.
+        const uint32_t* __restrict tab = table.t.data();
+        const uint32_t last = static_cast<uint32_t>(table.t.size() - 1);
         const uint8_t* __restrict counts = counts_.data();
         uint32_t* __restrict t = tq.data();
-        for (int u = 0; u < units_; ++u) t[u] = counts[u] != 0 ? table.at(key[u]) : kFixedOne;
+        const uint16_t* __restrict keys = key.get();
+        for (int u = 0; u < units_; ++u) {
+          t[u] = counts[u] != 0 ? tab[std::min<uint32_t>(keys[u], last)] : kFixedOne;
+        }
       } else {
         // Sample-major, unit-inner loops over contiguous planes (the compiler
         // vectorises GroupExcess; sqrtf is exact in SIMD too).
@@ -862,9 +869,13 @@ void AppearanceModel::Update(const Observation& obs, common::Rng& rng) {
   uint8_t* const counts = counts_.data();
   const uint32_t* const a = alpha.get();
   const int n = n_, units = units_;
+  // The generator's state in a local copy, written back after the loop: the
+  // byte stores below may alias anything, so through the reference it would
+  // be reloaded and stored for every draw. Same draws, same order.
+  common::Rng local_rng = rng;
   for (int u = 0; u < units; ++u) {
     if (a[u] == 0) continue;  // not visible or cannot learn: no draw
-    const uint64_t r = rng.Next();
+    const uint64_t r = local_rng.Next();
     if ((r >> 34) >= a[u]) continue;
     const int count = counts[u];
     if (count < n) {
@@ -876,6 +887,7 @@ void AppearanceModel::Update(const Observation& obs, common::Rng& rng) {
       store(u, static_cast<int>(((r & 0xFFFFFFFFu) * static_cast<uint64_t>(n)) >> 32));
     }
   }
+  rng = local_rng;
   max_count_ = max_count;
 }
 
