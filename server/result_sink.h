@@ -54,6 +54,10 @@ struct StepRecord {
   // core::SelfCalibrationText when the stream's self-calibration changed at
   // this step (adopted, refused, dropped); empty otherwise.
   std::string self_calibration;
+  // The step's points' ground_m are metres on the ground plane: the
+  // tracker's camera (its own, or a self-calibrated one) was checking or in
+  // use after the step (core::Tracker::camera_status). False: pseudo-metres.
+  bool metric = false;
 };
 
 class ResultSink {

@@ -99,7 +99,8 @@ void SqliteResultSink::WriteStep(const StepRecord& step) {
     return;
   }
   if (n > 0) {
-    const std::vector<storage::PointRecord> points = storage::ToPointRecords(step.result.points);
+    std::vector<storage::PointRecord> points = storage::ToPointRecords(step.result.points);
+    for (storage::PointRecord& p : points) p.metric = step.metric;
     absl::StatusOr<storage::Ticket> t = store_->AppendPoints(step.stream_id, points);
     if (!t.ok()) Refused(absl::StrCat("AppendPoints (frame ", step.frame_index, ")"),
                          step.stream_id, t.status(), n);

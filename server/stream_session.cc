@@ -241,6 +241,7 @@ absl::Status StreamSession::ProcessFrame(const v1::Frame& frame, v1::FrameResult
   const bool metric =
       camera.state == core::CameraState::kInUse || camera.state == core::CameraState::kChecking;
   StepToProto(*r, frame.frame_index(), metric, reply);
+  last_step_metric_ = metric;
   {
     std::lock_guard<std::mutex> lock(stats_mu_);
     last_frame_index_ = frame.frame_index();

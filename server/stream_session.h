@@ -93,6 +93,9 @@ class StreamSession {
   double last_track_cpu_s() const { return last_track_cpu_s_; }
   // The reduced-decode factor of the last frame's image (1: full size or none).
   int last_decode_factor() const { return last_decode_factor_; }
+  // Whether the last tracked frame's points are metres on the ground plane
+  // (StepRecord::metric). Attached call only, after ProcessFrame.
+  bool last_step_metric() const { return last_step_metric_; }
 
   int64_t last_frame_index() const;
   int64_t last_timestamp_us() const;
@@ -124,6 +127,7 @@ class StreamSession {
 
   const StreamRecord record_;
   const bool has_camera_;
+  bool last_step_metric_ = false;
   const int64_t max_frame_bytes_;
   const int64_t max_frame_pixels_;
   const int max_detections_;

@@ -260,6 +260,7 @@ class TrackReactor final : public grpc::ServerBidiReactor<v1::TrackRequest, v1::
       step->frame_index = frame.frame_index();
       step->timestamp_us = frame.timestamp_us();
       step->self_calibration = session->TakeSelfCalibrationChange();
+      step->metric = session->last_step_metric();
       *tracked = true;
     }
     result->set_step_seconds(seconds);

@@ -9,7 +9,8 @@ namespace {
 //    both the query order and the paging cursor. No second index: a whole
 //    track is read as the time range [first_seen, last_seen] of its summary,
 //    which keeps inserts at one b-tree write per point. flags bit 0:
-//    interpolated.
+//    interpolated; bit 1 (written since self-calibration reached the
+//    queries): the ground columns are metres (PointRecord::metric).
 //  - tracks: one summary per (stream, track_id); tracks_by_last_seen serves
 //    retention.
 //  - galleries: every stored appearance model, by (stream, track, time).

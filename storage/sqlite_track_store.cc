@@ -41,6 +41,7 @@ namespace {
 constexpr int64_t kMinI64 = std::numeric_limits<int64_t>::min();
 constexpr int64_t kMaxI64 = std::numeric_limits<int64_t>::max();
 constexpr int kFlagInterpolated = 1;
+constexpr int kFlagMetric = 2;
 constexpr size_t kMaxStreamIdBytes = 256;
 constexpr size_t kMaxFailuresKept = 1024;
 
@@ -154,6 +155,7 @@ void ReadPoint(const Statement& s, PointRecord* p) {
   p->ground_y_m = s.ColumnDouble(8);
   p->confidence = s.ColumnDouble(9);
   p->interpolated = (s.ColumnInt64(10) & kFlagInterpolated) != 0;
+  p->metric = (s.ColumnInt64(10) & kFlagMetric) != 0;
 }
 
 constexpr const char kPointColumns[] =
@@ -974,7 +976,7 @@ void BindPoint(Statement* s, int64_t key, const PointRecord& p) {
   s->BindDouble(9, p.ground_x_m);
   s->BindDouble(10, p.ground_y_m);
   s->BindDouble(11, p.confidence);
-  s->BindInt64(12, p.interpolated ? kFlagInterpolated : 0);
+  s->BindInt64(12, (p.interpolated ? kFlagInterpolated : 0) | (p.metric ? kFlagMetric : 0));
 }
 
 }  // namespace

@@ -84,6 +84,11 @@ struct PointRecord {
   double ground_y_m = 0;
   double confidence = 0;     // finite
   bool interpolated = false; // filled in by the tracker (re-identified gap)
+  // ground_x_m/ground_y_m are metres on the ground plane of the camera the
+  // tracker used when it made the point (its own, or a self-calibrated one
+  // from the adoption on); false: 2D pseudo-metres, or a point written
+  // without saying (before this flag existed).
+  bool metric = false;
 };
 
 // A point as a query returns it.
