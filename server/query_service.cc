@@ -83,6 +83,13 @@ absl::Status CheckTrackKnown(storage::TrackStore& store, const std::vector<std::
 // A stream has ground coordinates when it was opened with a calibration.
 bool HasGround(const storage::StreamInfo& s) { return !s.calibration.empty(); }
 
+// A point has ground coordinates when its stream has a camera, or when it
+// was tracked with its stream's self-calibrated camera (a stream opened
+// without one, with self_calibrate: from the adoption on).
+bool PointHasGround(const storage::StreamInfo& s, const storage::PointRecord& p) {
+  return HasGround(s) || (!s.self_calibration.empty() && p.metric);
+}
+
 }  // namespace
 
 void TrackerServiceImpl::SetStore(std::shared_ptr<storage::TrackStore> store, std::string path,
@@ -241,7 +248,7 @@ absl::Status TrackerServiceImpl::DoQueryTrajectories(const v1::QueryTrajectories
   const bool region = q.rect.has_value() || !q.polygon.empty();
 
   // The streams, and which have ground coordinates.
-  std::map<std::string, bool> ground;
+  std::map<std::string, storage::StreamInfo> streams;
   if (!r.stream_id().empty()) {
     absl::StatusOr<storage::StreamInfo> s = StoredStream(r.stream_id(), caller_site);
     if (!s.ok()) return s.status();
@@ -250,7 +257,7 @@ absl::Status TrackerServiceImpl::DoQueryTrajectories(const v1::QueryTrajectories
           r.has_rect() ? "rect" : "polygon", ": stream_id ", storage::QuoteInput(r.stream_id()),
           " has no camera calibration, so its points have no ground coordinates"));
     }
-    ground[s->stream_id] = HasGround(*s);
+    streams[s->stream_id] = *s;
     q.stream_ids = {r.stream_id()};
   } else {
     absl::StatusOr<std::vector<storage::StreamInfo>> all = store_->ListStreams(caller_site);
@@ -258,7 +265,7 @@ absl::Status TrackerServiceImpl::DoQueryTrajectories(const v1::QueryTrajectories
     for (const storage::StreamInfo& s : *all) {
       // A region selects among the streams that have a ground plane.
       if (region && !HasGround(s)) continue;
-      ground[s.stream_id] = HasGround(s);
+      streams[s.stream_id] = s;
       q.stream_ids.push_back(s.stream_id);
     }
     if (q.stream_ids.empty() && !q.track_id.has_value()) {
@@ -272,8 +279,9 @@ absl::Status TrackerServiceImpl::DoQueryTrajectories(const v1::QueryTrajectories
   absl::StatusOr<storage::PointPage> page = store_->QueryPoints(q);
   if (!page.ok()) return page.status();
   for (const storage::StoredPoint& p : page->points) {
-    auto g = ground.find(p.stream_id);
-    PointToProto(p.stream_id, p.point, g != ground.end() && g->second, out->add_points());
+    auto s = streams.find(p.stream_id);
+    PointToProto(p.stream_id, p.point, s != streams.end() && PointHasGround(s->second, p.point),
+                 out->add_points());
   }
   out->set_next_page_token(page->next_page_token);
   return absl::OkStatus();
@@ -294,7 +302,7 @@ absl::Status TrackerServiceImpl::DoGetTrack(const v1::GetTrackRequest& r,
   if (!points.ok()) return points.status();
   SummaryToProto(*track, out->mutable_track());
   for (const storage::PointRecord& p : *points) {
-    PointToProto(r.stream_id(), p, HasGround(*s), out->add_points());
+    PointToProto(r.stream_id(), p, PointHasGround(*s, p), out->add_points());
   }
   return absl::OkStatus();
 }

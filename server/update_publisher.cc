@@ -23,13 +23,16 @@ UpdatePublisher::UpdatePublisher(std::shared_ptr<ResultSink> inner, http::Update
     : inner_(std::move(inner)), hub_(hub) {}
 
 http::FrameUpdate UpdatePublisher::ToUpdate(const StepRecord& step, const char* kind) {
-  bool image_space = false;
+  LiveSpace space = LiveSpace::kGround;
   {
     std::lock_guard<std::mutex> lock(mu_);
-    auto it = image_space_.find(step.stream_id);
-    image_space = it != image_space_.end() && it->second;
+    auto it = space_.find(step.stream_id);
+    if (it != space_.end()) space = it->second;
   }
+  const bool image_space =
+      space == LiveSpace::kImage || (space == LiveSpace::kMixed && !step.metric);
   http::FrameUpdate u;
+  if (space == LiveSpace::kMixed) u.space = image_space ? "image_px" : "ground_m";
   u.stream_id = step.stream_id;
   u.kind = kind;
   u.frame_index = step.frame_index;
@@ -56,7 +59,9 @@ void UpdatePublisher::OnStreamOpened(const StreamRecord& stream) {
   inner_->OnStreamOpened(stream);
   {
     std::lock_guard<std::mutex> lock(mu_);
-    image_space_[stream.stream_id] = stream.calibration.empty();
+    space_[stream.stream_id] = !stream.calibration.empty()        ? LiveSpace::kGround
+                               : stream.self_calibration.empty() ? LiveSpace::kImage
+                                                                 : LiveSpace::kMixed;
   }
   StepRecord open;
   open.stream_id = stream.stream_id;
@@ -75,7 +80,7 @@ void UpdatePublisher::OnStreamClosed(const StreamRecord& stream, const StepRecor
   if (last.stream_id.empty()) last.stream_id = stream.stream_id;
   hub_->Publish(ToUpdate(last, "close"));
   std::lock_guard<std::mutex> lock(mu_);
-  image_space_.erase(stream.stream_id);
+  space_.erase(stream.stream_id);
 }
 
 void UpdatePublisher::OnSnapshot(const std::string& stream_id, int64_t last_frame_index,

@@ -38,9 +38,13 @@ class UpdatePublisher : public ResultSink {
   std::shared_ptr<ResultSink> inner_;
   http::UpdateHub* hub_;
   std::mutex mu_;
-  // Streams opened without a calibration: their positions are image foot
-  // points, as the HTTP API's queries give them.
-  std::map<std::string, bool> image_space_;
+  // Where a stream's live positions are, as the HTTP API's queries give
+  // them: a stream opened with a calibration on the ground (metres); one
+  // without, at the image foot points (pixels); a self-calibrating one per
+  // step: on the ground from its camera's adoption on (StepRecord::metric),
+  // each update saying which (FrameUpdate::space).
+  enum class LiveSpace { kGround, kImage, kMixed };
+  std::map<std::string, LiveSpace> space_;
 };
 
 }  // namespace moana::server

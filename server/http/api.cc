@@ -256,14 +256,72 @@ ApiResponse ListResponse(const ApiRequest& r, std::vector<json> rows, bool colum
 // ---------------------------------------------------------------------------
 // Store access.
 
-bool HasGround(const storage::StreamInfo& s) { return !s.calibration.empty(); }
+// Where a stream's points are:
+//   kGround  opened with a camera: every point on the ground, metres;
+//   kImage   no camera, no self-calibration: every point is the image foot
+//            point, pixels;
+//   kMixed   no camera, self-calibrating (core::OnlineCalibrator): each
+//            point is on the ground in metres when the tracker made it
+//            with the adopted camera (PointRecord::metric, from the
+//            adoption frame on), else the image foot point in pixels. Such
+//            a stream's responses say the space of each point or segment.
+enum class StreamSpace { kGround, kImage, kMixed };
 
-// Streams without a calibration have no ground plane: their positions are
-// the image foot points (pixels), said in the stream's "space".
-void ToViewSpace(bool has_ground, storage::PointRecord* p) {
-  if (has_ground) return;
+StreamSpace SpaceOf(const storage::StreamInfo& s) {
+  if (!s.calibration.empty()) return StreamSpace::kGround;
+  return s.self_calibration.empty() ? StreamSpace::kImage : StreamSpace::kMixed;
+}
+
+constexpr char kGroundSpace[] = "ground_m";
+constexpr char kImageSpace[] = "image_px";
+constexpr char kMixedSpace[] = "mixed";
+
+const char* SpaceName(StreamSpace space) {
+  switch (space) {
+    case StreamSpace::kGround: return kGroundSpace;
+    case StreamSpace::kImage: return kImageSpace;
+    case StreamSpace::kMixed: return kMixedSpace;
+  }
+  return kImageSpace;
+}
+
+// Puts a point in its view space: ground metres stay, the others become the
+// image foot point (pixels). Afterwards p->metric says which it is.
+void ToViewSpace(StreamSpace space, storage::PointRecord* p) {
+  if (space == StreamSpace::kGround) p->metric = true;
+  if (space == StreamSpace::kImage) p->metric = false;
+  if (p->metric) return;
   p->ground_x_m = p->box.foot_x();
   p->ground_y_m = p->box.foot_y();
+}
+
+const char* PointSpaceName(const storage::PointRecord& p) {
+  return p.metric ? kGroundSpace : kImageSpace;
+}
+
+// The runs of one space in `points` (already in view space), as
+// [{"space", "from", "to"}] index ranges [from, to).
+json SegmentsJson(absl::Span<const storage::PointRecord> points) {
+  json out = json::array();
+  size_t from = 0;
+  for (size_t i = 1; i <= points.size(); ++i) {
+    if (i == points.size() || points[i].metric != points[from].metric) {
+      out.push_back({{"space", PointSpaceName(points[from])}, {"from", from}, {"to", i}});
+      from = i;
+    }
+  }
+  return out;
+}
+
+// ?space=ground_m|image_px: only the points in that space (a mixed stream's
+// part; a whole stream of the other space gives none). Unset: every point.
+absl::StatusOr<std::optional<bool>> SpaceParam(const ApiRequest& r) {
+  auto it = r.params.find("space");
+  if (it == r.params.end() || it->second.empty()) return std::optional<bool>();
+  if (it->second == kGroundSpace) return std::optional<bool>(true);
+  if (it->second == kImageSpace) return std::optional<bool>(false);
+  return absl::InvalidArgumentError(absl::StrCat(
+      "space=", storage::QuoteInput(it->second), ": must be ground_m or image_px"));
 }
 
 // A number, or null when not finite (NaN: not computed).
@@ -297,6 +355,16 @@ json SelfCalibrationJson(const std::string& text) {
   return j;
 }
 
+// A self-calibrating stream's frame from which its points are on the
+// ground: the adopted camera's frame (with freeze off, its last
+// refinement's); null while it has no camera (collecting, refused, or
+// dropped: then each point's space still says where it is).
+json GroundFromFrame(const std::string& self_calibration) {
+  absl::StatusOr<core::SelfCalibrationStatus> s = core::ParseSelfCalibrationText(self_calibration);
+  if (!s.ok() || s->state != core::SelfCalibrationState::kAdopted) return nullptr;
+  return s->frame_index;
+}
+
 json StreamJson(const storage::StreamInfo& s) {
   json j;
   j["id"] = s.stream_id;
@@ -305,13 +373,14 @@ json StreamJson(const storage::StreamInfo& s) {
   j["frame_rate_hz"] = s.frame_rate_hz;
   j["image_width"] = s.image_width;
   j["image_height"] = s.image_height;
-  j["space"] = HasGround(s) ? "ground_m" : "image_px";
+  j["space"] = SpaceName(SpaceOf(s));
   j["opened_ms"] = ToMillis(s.opened_at_us);
   if (s.closed_at_us.has_value()) j["closed_ms"] = ToMillis(*s.closed_at_us);
   else j["closed_ms"] = nullptr;
   j["url"] = absl::StrCat("/api/v1/streams/", s.stream_id);
   j["tracks_url"] = absl::StrCat("/api/v1/tracks?stream=", UrlEncode(s.stream_id));
   j["self_calibration"] = SelfCalibrationJson(s.self_calibration);
+  if (SpaceOf(s) == StreamSpace::kMixed) j["ground_from_frame"] = GroundFromFrame(s.self_calibration);
   return j;
 }
 
@@ -319,7 +388,46 @@ std::string TrackKey(const std::string& stream_id, int64_t track_id) {
   return absl::StrCat(stream_id, ":", track_id);
 }
 
-json SummaryJson(const TrackSummary& s) {
+// A track's summary as the API shows it, and the space of its points for a
+// mixed stream's track (null otherwise: the stream's space says it).
+struct ViewSummary {
+  TrackSummary summary;
+  const char* space = nullptr;
+};
+
+// Of points in view space. A mixed stream's track that has both kinds of
+// points has its spatial figures (path length, mean speed, first, last,
+// bbox) from its ground part only: pixels and metres do not add up.
+ViewSummary SummarizeForView(StreamSpace space, const std::string& stream_id,
+                             absl::Span<const storage::PointRecord> points) {
+  ViewSummary v{Summarize(stream_id, points), nullptr};
+  if (space != StreamSpace::kMixed) return v;
+  std::vector<storage::PointRecord> ground;
+  for (const storage::PointRecord& p : points) {
+    if (p.metric) ground.push_back(p);
+  }
+  if (ground.empty()) {
+    v.space = kImageSpace;
+  } else if (ground.size() == points.size()) {
+    v.space = kGroundSpace;
+  } else {
+    v.space = kMixedSpace;
+    const TrackSummary g = Summarize(stream_id, ground);
+    v.summary.path_length_m = g.path_length_m;
+    v.summary.mean_speed_mps = g.mean_speed_mps;
+    v.summary.first_x_m = g.first_x_m;
+    v.summary.first_y_m = g.first_y_m;
+    v.summary.last_x_m = g.last_x_m;
+    v.summary.last_y_m = g.last_y_m;
+    v.summary.min_x_m = g.min_x_m;
+    v.summary.min_y_m = g.min_y_m;
+    v.summary.max_x_m = g.max_x_m;
+    v.summary.max_y_m = g.max_y_m;
+  }
+  return v;
+}
+
+json SummaryJson(const TrackSummary& s, const char* space = nullptr) {
   json j;
   j["id"] = TrackKey(s.stream_id, s.track_id);
   j["stream"] = s.stream_id;
@@ -333,6 +441,7 @@ json SummaryJson(const TrackSummary& s) {
   j["first"] = {s.first_x_m, s.first_y_m};
   j["last"] = {s.last_x_m, s.last_y_m};
   j["bbox"] = {s.min_x_m, s.min_y_m, s.max_x_m, s.max_y_m};
+  if (space != nullptr) j["space"] = space;
   j["url"] = absl::StrCat("/api/v1/tracks/", TrackKey(s.stream_id, s.track_id));
   return j;
 }
@@ -349,13 +458,17 @@ const char* StateName(storage::TrackState s) {
 // Point fields a client may pick with fields=.
 const std::vector<std::string>& PointFields() {
   static const std::vector<std::string> kFields = {
-      "t", "frame", "x", "y", "conf", "interpolated", "left", "top", "width", "height"};
+      "t", "frame", "x", "y", "space", "conf", "interpolated", "left", "top", "width", "height"};
   return kFields;
 }
 
-absl::StatusOr<std::vector<std::string>> FieldsParam(const ApiRequest& r) {
+// The default fields add "space" for a mixed stream.
+absl::StatusOr<std::vector<std::string>> FieldsParam(const ApiRequest& r, bool mixed) {
   const std::string* v = Param(r, "fields");
-  if (v == nullptr || v->empty()) return std::vector<std::string>{"t", "frame", "x", "y", "conf"};
+  if (v == nullptr || v->empty()) {
+    if (mixed) return std::vector<std::string>{"t", "frame", "x", "y", "space", "conf"};
+    return std::vector<std::string>{"t", "frame", "x", "y", "conf"};
+  }
   std::vector<std::string> out;
   for (absl::string_view f : absl::StrSplit(*v, ',')) {
     const std::string name(f);
@@ -376,6 +489,7 @@ json PointJson(const storage::PointRecord& p, const std::vector<std::string>& fi
     else if (f == "frame") j["frame"] = p.frame_index;
     else if (f == "x") j["x"] = p.ground_x_m;
     else if (f == "y") j["y"] = p.ground_y_m;
+    else if (f == "space") j["space"] = PointSpaceName(p);
     else if (f == "conf") j["conf"] = p.confidence;
     else if (f == "interpolated") j["interpolated"] = p.interpolated;
     else if (f == "left") j["left"] = p.box.left;
@@ -393,6 +507,7 @@ json UpdateJson(const FrameUpdate& u) {
   j["kind"] = u.kind;
   j["frame"] = u.frame_index;
   j["t_ms"] = ToMillis(u.timestamp_us);
+  if (!u.space.empty()) j["space"] = u.space;
   json points = json::array();
   for (const LivePoint& p : u.points) {
     points.push_back({{"track_id", p.track_id}, {"frame", p.frame_index},
@@ -448,12 +563,21 @@ class StoreReader {
   // Every point of `streams` in the window (and rect), grouped by track,
   // ordered by (stream position, track id). Refuses windows holding more
   // than max_scan_points points in all (400 naming start/end).
+  // With `only_metric` set, only the points whose view space is ground
+  // metres (true) or image pixels (false) are kept (?space=). Each point
+  // comes in view space (ToViewSpace).
   absl::StatusOr<std::vector<TrackRun>> ScanTracks(
       const std::vector<storage::StreamInfo>& streams, const Window& w,
-      const std::optional<storage::GroundRect>& rect) {
+      const std::optional<storage::GroundRect>& rect,
+      std::optional<bool> only_metric = std::nullopt) {
     std::map<std::pair<int, int64_t>, TrackRun> by_track;
     for (size_t i = 0; i < streams.size(); ++i) {
-      const bool ground = HasGround(streams[i]);
+      const StreamSpace space = SpaceOf(streams[i]);
+      const bool ground = space == StreamSpace::kGround;
+      if (only_metric.has_value() && space != StreamSpace::kMixed &&
+          *only_metric != ground) {
+        continue;
+      }
       storage::PointQuery q;
       q.stream_ids = {streams[i].stream_id};
       q.start_us = w.start_us;
@@ -478,7 +602,8 @@ class StoreReader {
               "; give a narrower start and end (or stream=)"));
         }
         for (storage::StoredPoint& sp : page->points) {
-          ToViewSpace(ground, &sp.point);
+          ToViewSpace(space, &sp.point);
+          if (only_metric.has_value() && sp.point.metric != *only_metric) continue;
           if (!ground && rect.has_value() &&
               (sp.point.ground_x_m < rect->min_x_m || sp.point.ground_x_m > rect->max_x_m ||
                sp.point.ground_y_m < rect->min_y_m || sp.point.ground_y_m > rect->max_y_m)) {
@@ -503,8 +628,9 @@ class StoreReader {
 
   // Every point of the streams in the window, flat, in store order.
   absl::StatusOr<std::vector<storage::StoredPoint>> ScanPoints(
-      const std::vector<storage::StreamInfo>& streams, const Window& w) {
-    absl::StatusOr<std::vector<TrackRun>> tracks = ScanTracks(streams, w, std::nullopt);
+      const std::vector<storage::StreamInfo>& streams, const Window& w,
+      std::optional<bool> only_metric = std::nullopt) {
+    absl::StatusOr<std::vector<TrackRun>> tracks = ScanTracks(streams, w, std::nullopt, only_metric);
     if (!tracks.ok()) return tracks.status();
     std::vector<storage::StoredPoint> out;
     for (TrackRun& t : *tracks) {
@@ -755,17 +881,21 @@ ApiResponse Api::Tracks(const ApiRequest& r) const {
   if (!bbox.ok()) return Error(bbox.status());
   absl::StatusOr<double> min_duration = DoubleParam(r, "min_duration_s", 0, 0, 1e9);
   if (!min_duration.ok()) return Error(min_duration.status());
+  absl::StatusOr<std::optional<bool>> only_metric = SpaceParam(r);
+  if (!only_metric.ok()) return Error(only_metric.status());
 
   StoreReader reader(store_, r, options_);
   absl::StatusOr<std::vector<storage::StreamInfo>> streams = reader.Streams();
   if (!streams.ok()) return Error(streams.status());
   // Summaries are of whole tracks, so every point is read; the window and
   // the box then select tracks (overlap, any point inside).
-  absl::StatusOr<std::vector<TrackRun>> tracks = reader.ScanTracks(*streams, Window{}, std::nullopt);
+  absl::StatusOr<std::vector<TrackRun>> tracks =
+      reader.ScanTracks(*streams, Window{}, std::nullopt, *only_metric);
   if (!tracks.ok()) return Error(tracks.status());
-  std::vector<std::pair<TrackSummary, int>> selected;  // summary, stream position
+  std::vector<std::pair<ViewSummary, int>> selected;  // summary, stream position
   for (const TrackRun& t : *tracks) {
-    TrackSummary s = Summarize(t.stream_id, t.points);
+    ViewSummary v = SummarizeForView(SpaceOf((*streams)[t.stream_index]), t.stream_id, t.points);
+    const TrackSummary& s = v.summary;
     if (s.end_us < w->start_us || s.start_us >= w->end_us) continue;
     if (s.duration_s() < *min_duration) continue;
     if (bbox->has_value()) {
@@ -776,15 +906,15 @@ ApiResponse Api::Tracks(const ApiRequest& r) const {
       });
       if (!inside) continue;
     }
-    selected.push_back({std::move(s), t.stream_index});
+    selected.push_back({std::move(v), t.stream_index});
   }
   auto page = PageByTrack(r, "tracks", selected, *streams, static_cast<int>(*size),
-                          [](const std::pair<TrackSummary, int>& s) {
-                            return std::make_pair(s.second, s.first.track_id);
+                          [](const std::pair<ViewSummary, int>& s) {
+                            return std::make_pair(s.second, s.first.summary.track_id);
                           });
   if (!page.ok()) return Error(page.status());
   std::vector<json> rows;
-  for (const auto* s : page->first) rows.push_back(SummaryJson(s->first));
+  for (const auto* s : page->first) rows.push_back(SummaryJson(s->first.summary, s->first.space));
   return ListResponse(r, std::move(rows), *columns, page->second,
                       json{{"total", selected.size()}});
 }
@@ -803,11 +933,13 @@ ApiResponse Api::Track(const ApiRequest& r) const {
   absl::StatusOr<std::vector<storage::PointRecord>> points =
       store_->GetTrackPoints(id->first, id->second);
   if (!points.ok()) return Error(points.status());
-  for (storage::PointRecord& p : *points) ToViewSpace(HasGround(*stream), &p);
+  const StreamSpace space = SpaceOf(*stream);
+  for (storage::PointRecord& p : *points) ToViewSpace(space, &p);
   json j;
   j["ok"] = true;
   if (!points->empty()) {
-    json s = SummaryJson(Summarize(id->first, *points));
+    const ViewSummary v = SummarizeForView(space, id->first, *points);
+    json s = SummaryJson(v.summary, v.space);
     for (auto it = s.begin(); it != s.end(); ++it) j[it.key()] = it.value();
   } else {
     j["id"] = TrackKey(id->first, id->second);
@@ -818,7 +950,12 @@ ApiResponse Api::Track(const ApiRequest& r) const {
   j["state"] = StateName(info->state);
   j["first_seen_ms"] = ToMillis(info->first_seen_us);
   j["last_seen_ms"] = ToMillis(info->last_seen_us);
-  j["space"] = HasGround(*stream) ? "ground_m" : "image_px";
+  if (space != StreamSpace::kMixed) {
+    j["space"] = SpaceName(space);
+  } else {
+    if (points->empty()) j["space"] = kImageSpace;
+    j["segments"] = SegmentsJson(*points);
+  }
   j["points_url"] = absl::StrCat("/api/v1/tracks/", TrackKey(id->first, id->second), "/points");
   return JsonResponse(j);
 }
@@ -826,7 +963,11 @@ ApiResponse Api::Track(const ApiRequest& r) const {
 ApiResponse Api::TrackPoints(const ApiRequest& r) const {
   absl::StatusOr<std::pair<std::string, int64_t>> id = ParseTrackId(r, r.matches[0]);
   if (!id.ok()) return Error(id.status());
-  absl::StatusOr<std::vector<std::string>> fields = FieldsParam(r);
+  StoreReader reader(store_, r, options_);
+  absl::StatusOr<storage::StreamInfo> stream = reader.OneStream(id->first);
+  if (!stream.ok()) return Error(stream.status());
+  const StreamSpace space = SpaceOf(*stream);
+  absl::StatusOr<std::vector<std::string>> fields = FieldsParam(r, space == StreamSpace::kMixed);
   if (!fields.ok()) return Error(fields.status());
   absl::StatusOr<bool> columns = ColumnsShape(r);
   if (!columns.ok()) return Error(columns.status());
@@ -841,16 +982,13 @@ ApiResponse Api::TrackPoints(const ApiRequest& r) const {
     return Error(BadParam("_next", *Param(r, "_next"), "not a page token of this endpoint"));
   }
 
-  StoreReader reader(store_, r, options_);
-  absl::StatusOr<storage::StreamInfo> stream = reader.OneStream(id->first);
-  if (!stream.ok()) return Error(stream.status());
   absl::StatusOr<std::vector<storage::PointRecord>> points =
       store_->GetTrackPoints(id->first, id->second);
   if (!points.ok() && points.status().code() == absl::StatusCode::kNotFound) {
     return Error(404, absl::StrCat("track ", storage::QuoteInput(r.matches[0]), ": no such track"));
   }
   if (!points.ok()) return Error(points.status());
-  for (storage::PointRecord& p : *points) ToViewSpace(HasGround(*stream), &p);
+  for (storage::PointRecord& p : *points) ToViewSpace(space, &p);
 
   std::vector<json> rows;
   std::string next;
@@ -884,10 +1022,13 @@ ApiResponse Api::Trajectories(const ApiRequest& r) const {
   if (!bbox.ok()) return Error(bbox.status());
   absl::StatusOr<int64_t> max_points = IntParam(r, "max_points", 100, 2, 10'000);
   if (!max_points.ok()) return Error(max_points.status());
+  absl::StatusOr<std::optional<bool>> only_metric = SpaceParam(r);
+  if (!only_metric.ok()) return Error(only_metric.status());
   StoreReader reader(store_, r, options_);
   absl::StatusOr<std::vector<storage::StreamInfo>> streams = reader.Streams();
   if (!streams.ok()) return Error(streams.status());
-  absl::StatusOr<std::vector<TrackRun>> tracks = reader.ScanTracks(*streams, *w, *bbox);
+  absl::StatusOr<std::vector<TrackRun>> tracks =
+      reader.ScanTracks(*streams, *w, *bbox, *only_metric);
   if (!tracks.ok()) return Error(tracks.status());
   auto page = PageByTrack(r, "trajectories", *tracks, *streams, static_cast<int>(*size),
                           [](const TrackRun& t) { return std::make_pair(t.stream_index, t.track_id); });
@@ -899,10 +1040,14 @@ ApiResponse Api::Trajectories(const ApiRequest& r) const {
     row["stream"] = t->stream_id;
     row["track_id"] = t->track_id;
     row["point_count"] = t->points.size();
-    const TrackSummary s = Summarize(t->stream_id, t->points);
-    row["mean_speed_mps"] = s.mean_speed_mps;
+    const StreamSpace space = SpaceOf((*streams)[t->stream_index]);
+    const ViewSummary s = SummarizeForView(space, t->stream_id, t->points);
+    row["mean_speed_mps"] = s.summary.mean_speed_mps;
+    if (s.space != nullptr) row["space"] = s.space;
     json ts = json::array(), xs = json::array(), ys = json::array();
-    for (const storage::PointRecord& p : Decimate(t->points, static_cast<int>(*max_points))) {
+    const std::vector<storage::PointRecord> kept =
+        Decimate(t->points, static_cast<int>(*max_points));
+    for (const storage::PointRecord& p : kept) {
       ts.push_back(ToMillis(p.timestamp_us));
       xs.push_back(p.ground_x_m);
       ys.push_back(p.ground_y_m);
@@ -910,6 +1055,7 @@ ApiResponse Api::Trajectories(const ApiRequest& r) const {
     row["t"] = std::move(ts);
     row["x"] = std::move(xs);
     row["y"] = std::move(ys);
+    if (space == StreamSpace::kMixed) row["segments"] = SegmentsJson(kept);
     rows.push_back(std::move(row));
   }
   json extra = {{"total", tracks->size()}};
@@ -927,6 +1073,8 @@ ApiResponse Api::Snapshot(const ApiRequest& r) const {
   if (!gap_s.ok()) return Error(gap_s.status());
   absl::StatusOr<bool> columns = ColumnsShape(r);
   if (!columns.ok()) return Error(columns.status());
+  absl::StatusOr<std::optional<bool>> only_metric = SpaceParam(r);
+  if (!only_metric.ok()) return Error(only_metric.status());
   const int64_t at = **t;
   const int64_t gap_us = static_cast<int64_t>(*gap_s * 1e6);
   StoreReader reader(store_, r, options_);
@@ -935,11 +1083,26 @@ ApiResponse Api::Snapshot(const ApiRequest& r) const {
   // Only the points around the instant: a track with none within the gap
   // is not interpolated across it anyway.
   absl::StatusOr<std::vector<TrackRun>> tracks =
-      reader.ScanTracks(*streams, Window{at - gap_us, at + gap_us + 1}, std::nullopt);
+      reader.ScanTracks(*streams, Window{at - gap_us, at + gap_us + 1}, std::nullopt, *only_metric);
   if (!tracks.ok()) return Error(tracks.status());
   std::vector<json> rows;
   for (const TrackRun& tp : *tracks) {
-    std::optional<Position> p = PositionAt(tp.points, at, gap_us);
+    const bool mixed = SpaceOf((*streams)[tp.stream_index]) == StreamSpace::kMixed;
+    // A mixed stream's track is interpolated within one space: that of its
+    // last point at or before the instant (else its first point's).
+    absl::Span<const storage::PointRecord> run = tp.points;
+    std::vector<storage::PointRecord> same;
+    if (mixed) {
+      bool metric = tp.points.front().metric;
+      for (const storage::PointRecord& q : tp.points) {
+        if (q.timestamp_us <= at) metric = q.metric;
+      }
+      for (const storage::PointRecord& q : tp.points) {
+        if (q.metric == metric) same.push_back(q);
+      }
+      run = same;
+    }
+    std::optional<Position> p = PositionAt(run, at, gap_us);
     if (!p.has_value()) continue;
     json row;
     row["id"] = TrackKey(tp.stream_id, tp.track_id);
@@ -947,6 +1110,7 @@ ApiResponse Api::Snapshot(const ApiRequest& r) const {
     row["track_id"] = tp.track_id;
     row["x"] = p->x_m;
     row["y"] = p->y_m;
+    if (mixed) row["space"] = PointSpaceName(run.front());
     row["speed_mps"] = p->speed_mps;
     rows.push_back(std::move(row));
   }
@@ -997,10 +1161,13 @@ ApiResponse Api::HeatmapStats(const ApiRequest& r) const {
   if (!cell_m.ok()) return Error(cell_m.status());
   absl::StatusOr<std::optional<storage::GroundRect>> bbox = BboxParam(r);
   if (!bbox.ok()) return Error(bbox.status());
+  absl::StatusOr<std::optional<bool>> only_metric = SpaceParam(r);
+  if (!only_metric.ok()) return Error(only_metric.status());
   StoreReader reader(store_, r, options_);
   absl::StatusOr<std::vector<storage::StreamInfo>> streams = reader.Streams();
   if (!streams.ok()) return Error(streams.status());
-  absl::StatusOr<std::vector<storage::StoredPoint>> points = reader.ScanPoints(*streams, *w);
+  absl::StatusOr<std::vector<storage::StoredPoint>> points =
+      reader.ScanPoints(*streams, *w, *only_metric);
   if (!points.ok()) return Error(points.status());
   storage::GroundRect rect{0, 0, 0, 0};
   if (bbox->has_value()) {
@@ -1056,7 +1223,8 @@ ApiResponse Api::Export(const ApiRequest& r, const std::string& format) const {
   struct State {
     storage::TrackStore* store;
     storage::PointQuery query;
-    std::map<std::string, bool> ground;
+    std::map<std::string, StreamSpace> space;
+    bool any_mixed = false;  // csv: a space column
     std::string format;
     bool header_done = false;
     bool done = false;
@@ -1066,7 +1234,8 @@ ApiResponse Api::Export(const ApiRequest& r, const std::string& format) const {
   state->format = format;
   for (const storage::StreamInfo& s : *streams) {
     state->query.stream_ids.push_back(s.stream_id);
-    state->ground[s.stream_id] = HasGround(s);
+    state->space[s.stream_id] = SpaceOf(s);
+    if (SpaceOf(s) == StreamSpace::kMixed) state->any_mixed = true;
   }
   state->query.start_us = w->start_us;
   state->query.end_us = w->end_us;
@@ -1094,7 +1263,8 @@ ApiResponse Api::Export(const ApiRequest& r, const std::string& format) const {
     if (!state->header_done) {
       state->header_done = true;
       if (state->format == "csv") {
-        absl::StrAppend(chunk, "stream,track_id,t_ms,frame,x,y,conf,interpolated,left,top,width,height\n");
+        absl::StrAppend(chunk, "stream,track_id,t_ms,frame,x,y,conf,interpolated,left,top,width,height",
+                        state->any_mixed ? ",space\n" : "\n");
       }
     }
     if (state->done) return false;
@@ -1117,8 +1287,10 @@ ApiResponse Api::Export(const ApiRequest& r, const std::string& format) const {
       page = *std::move(p);
     }
     for (storage::StoredPoint& sp : page.points) {
-      const bool ground = state->ground[sp.stream_id];
+      const StreamSpace space = state->space[sp.stream_id];
       storage::PointRecord& p = sp.point;
+      ToViewSpace(space, &p);
+      const bool ground = p.metric;
       if (state->format == "mot") {
         absl::StrAppend(chunk, absl::StrFormat("%d,%d,%.2f,%.2f,%.2f,%.2f,%.4f,%.4f,%.4f,%.4f\n",
                                                p.frame_index, p.track_id, p.box.left, p.box.top,
@@ -1127,7 +1299,6 @@ ApiResponse Api::Export(const ApiRequest& r, const std::string& format) const {
                                                ground ? p.ground_y_m : -1.0, ground ? 0.0 : -1.0));
         continue;
       }
-      ToViewSpace(ground, &p);
       if (state->format == "csv") {
         absl::StrAppend(chunk, sp.stream_id, ",", p.track_id, ",", ToMillis(p.timestamp_us), ",",
                         p.frame_index, ",", absl::StrFormat("%.4f,%.4f,%.4f", p.ground_x_m, p.ground_y_m,
@@ -1135,7 +1306,7 @@ ApiResponse Api::Export(const ApiRequest& r, const std::string& format) const {
                         ",", p.interpolated ? 1 : 0, ",",
                         absl::StrFormat("%.2f,%.2f,%.2f,%.2f", p.box.left, p.box.top, p.box.width,
                                         p.box.height),
-                        "\n");
+                        state->any_mixed ? absl::StrCat(",", PointSpaceName(p)) : "", "\n");
       } else {
         json j;
         j["stream"] = sp.stream_id;
@@ -1144,6 +1315,7 @@ ApiResponse Api::Export(const ApiRequest& r, const std::string& format) const {
         j["frame"] = p.frame_index;
         j["x"] = p.ground_x_m;
         j["y"] = p.ground_y_m;
+        if (space == StreamSpace::kMixed) j["space"] = PointSpaceName(p);
         j["conf"] = p.confidence;
         j["interpolated"] = p.interpolated;
         j["box"] = {p.box.left, p.box.top, p.box.width, p.box.height};

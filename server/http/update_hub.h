@@ -51,6 +51,10 @@ struct FrameUpdate {
   int64_t timestamp_us = 0;
   std::vector<LivePoint> points;
   std::vector<LiveEvent> events;
+  // A self-calibrating stream's updates: "ground_m" (metres, from its
+  // camera's adoption on) or "image_px" (pixels) for every point of the
+  // update. Empty for other streams (their StreamJson space holds).
+  std::string space;
 };
 
 class UpdateHub {
