@@ -23,8 +23,14 @@ await page.waitForTimeout(500);
 await page.screenshot({ path: `${out}/viewer.png` });
 
 // Hover and click the first trajectory's middle point.
+// A self-calibrated stream is drawn in one space (?space=, the page's state).
+const calibration = await page.evaluate(() => {
+  const el = document.getElementById('calibration');
+  return el && !el.hidden ? el.textContent : null;
+});
 const target = await page.evaluate(async () => {
-  const r = await fetch('/api/v1/trajectories?max_points=50&_size=1');
+  const space = window.__moanaState.space;
+  const r = await fetch(`/api/v1/trajectories?max_points=50&_size=1${space ? `&space=${space}` : ''}`);
   const t = (await r.json()).rows[0];
   return { x: t.x[Math.floor(t.x.length / 2)], y: t.y[Math.floor(t.y.length / 2)], id: t.id };
 });
@@ -63,6 +69,6 @@ if (process.env.REPLAY_CMD) {
   await page.screenshot({ path: `${out}/viewer-live.png` });
 }
 
-console.log(JSON.stringify({ target: target.id, tooltip, selection: selection.slice(0, 120), zoom_drift_m: Math.hypot(before[0] - after[0], before[1] - after[1]), label, live, errors }, null, 1));
+console.log(JSON.stringify({ calibration, target: target.id, tooltip, selection: selection.slice(0, 120), zoom_drift_m: Math.hypot(before[0] - after[0], before[1] - after[1]), label, live, errors }, null, 1));
 await browser.close();
 if (errors.length) process.exit(1);

@@ -14,6 +14,8 @@ const state = {
   occupancy: null,        // {t_ms: [], tracks: []}
   selected: null, hover: null,
   unit: 'm',
+  streams: new Map(),     // id -> the stream's JSON (/api/v1/streams)
+  space: undefined,       // ?space= while a self-calibrated stream is shown
   live: null,             // stop function while following
   livePos: new Map(),     // id -> {x, y, t}
   playing: false,
@@ -21,6 +23,7 @@ const state = {
 
 const view = new View($('view'), () => schedule());
 window.__moanaView = view;  // for tests/web/viewer_drive.mjs
+window.__moanaState = state;
 view.onClick = (sx, sy) => select(nearest(sx, sy));
 
 let frameRequested = false;
@@ -45,19 +48,57 @@ async function load() {
     const sel = $('stream');
     const chosen = sel.value;
     sel.length = 1;
-    for (const s of streams) sel.add(new Option(`${s.id} (${s.space === 'ground_m' ? 'm' : 'px'})`, s.id));
+    state.streams = new Map(streams.map((s) => [s.id, s]));
+    for (const s of streams) sel.add(new Option(`${s.id} (${streamUnitLabel(s)})`, s.id));
     sel.value = chosen;
-    state.unit = streams.length && streams.every((s) => s.space === 'image_px') ? 'px' : 'm';
     await loadTrajectories();
   } catch (e) {
     status(`error: ${e.message}`);
   }
 }
 
+// A stream opened without a camera that calibrates itself has "mixed"
+// points: image pixels until its camera is adopted (ground_from_frame),
+// ground metres after. Once it has a camera the view shows its ground part
+// in metres; before, its image part in pixels, as a 2D stream.
+const calibrated = (s) => s.space === 'mixed' && s.ground_from_frame !== null && s.ground_from_frame !== undefined;
+const viewSpaceOf = (s) => (s.space === 'ground_m' || calibrated(s) ? 'ground_m' : 'image_px');
+function streamUnitLabel(s) {
+  if (s.space !== 'mixed') return s.space === 'ground_m' ? 'm' : 'px';
+  return calibrated(s) ? `m from frame ${s.ground_from_frame}` : 'px, self-calibrating';
+}
+
+// The unit and the ?space= of the streams in view, and the calibration note.
+function chooseSpace() {
+  const id = $('stream').value;
+  const shown = id ? [state.streams.get(id)].filter(Boolean) : [...state.streams.values()];
+  state.unit = shown.length && shown.every((s) => viewSpaceOf(s) === 'image_px') ? 'px' : 'm';
+  state.space = shown.some((s) => s.space === 'mixed') ? (state.unit === 'm' ? 'ground_m' : 'image_px') : undefined;
+  const notes = shown.filter((s) => s.space === 'mixed').map(calibrationNote);
+  const el = $('calibration');
+  el.replaceChildren(...notes.map((n) => Object.assign(document.createElement('div'), { textContent: n })));
+  el.hidden = notes.length === 0;
+}
+
+const pm = (v, sd, d, unit) => `${fmt(v, d)}${Number.isFinite(sd) ? ` ± ${fmt(sd, d)}` : ''} ${unit}`;
+function calibrationNote(s) {
+  const c = s.self_calibration || {};
+  const who = state.streams.size > 1 ? `${s.id}: ` : '';
+  if (calibrated(s)) {
+    return `${who}self-calibrated at frame ${s.ground_from_frame} (focal ${pm(c.focal_px, c.focal_sd_px, 0, 'px')}` +
+      `${c.focal_from_prior ? ' from the prior' : ''}, tilt ${pm(c.tilt_deg, c.tilt_sd_deg, 1, '°')}, ` +
+      `height ${pm(c.camera_height_m, c.camera_height_sd_m, 2, 'm')}) · ground metres from frame ` +
+      `${s.ground_from_frame} on; the image-space points before it are not drawn`;
+  }
+  if (c.state === 'refused') return `${who}self-calibration refused: ${c.reason} · image space (px)`;
+  return `${who}self-calibrating: tracked in 2D, drawn in image space (px) until its camera is calibrated`;
+}
+
 async function loadTrajectories() {
   const stream = $('stream').value;
   const started = performance.now();
-  const rows = await getAll('/api/v1/trajectories', { stream, max_points: 400, _size: 1000 }, 20);
+  chooseSpace();
+  const rows = await getAll('/api/v1/trajectories', { stream, space: state.space, max_points: 400, _size: 1000 }, 20);
   state.tracks.clear();
   let b = [Infinity, Infinity, -Infinity, -Infinity], tmin = Infinity, tmax = -Infinity;
   for (const r of rows) {
@@ -101,7 +142,7 @@ function listTracks() {
     li.dataset.id = t.id;
     li.innerHTML = `<span class="swatch" style="background:${t.color}"></span><span></span><span class="speed"></span>`;
     li.children[1].textContent = `#${t.track_id}` + ($('stream').value ? '' : ` ${t.stream}`);
-    li.children[2].textContent = `${fmt(t.speed)} m/s`;
+    li.children[2].textContent = `${fmt(t.speed)} ${state.unit}/s`;
     li.onclick = () => select(t.id);
     ol.append(li);
   }
@@ -115,7 +156,7 @@ async function fetchSnapshot() {
   if (snapshotInFlight) { snapshotWanted = true; return; }
   snapshotInFlight = true;
   try {
-    const s = await get('/api/v1/snapshot', { t: state.t / 1000, stream: $('stream').value });
+    const s = await get('/api/v1/snapshot', { t: state.t / 1000, stream: $('stream').value, space: state.space });
     state.positions = s.rows;
   } catch (e) { status(`snapshot: ${e.message}`); }
   snapshotInFlight = false;
@@ -208,7 +249,9 @@ function toggleLive(on) {
 $('live').onchange = (e) => toggleLive(e.target.checked);
 
 function onUpdate(u) {
-  for (const p of u.points) {
+  // A self-calibrated stream's update in the other space than the view's.
+  const points = u.space && state.space && u.space !== state.space ? [] : u.points;
+  for (const p of points) {
     const id = `${u.stream}:${p.track_id}`;
     let t = state.tracks.get(id);
     if (!t) {
