@@ -59,14 +59,8 @@ class HttpApiTest : public ::testing::Test {
     const std::string mot_path = absl::StrCat(TestDir("http"), "/replay.txt");
     ASSERT_TRUE(core::WriteMotFile(mot_path, r->rows).ok());
     *replay_mot_ = ReadAll(mot_path);
-    // The close is the stream's last write: once it is committed, all is.
-    for (int i = 0; i < 1000; ++i) {
-      ASSERT_TRUE(server_->store()->Flush(absl::Now() + absl::Seconds(10)).ok());
-      absl::StatusOr<storage::StreamInfo> info = server_->store()->GetStream(kStream);
-      if (info.ok() && info->closed_at_us.has_value()) return;
-      std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    }
-    FAIL() << "the stream was never closed in the store";
+    const absl::Status closed = WaitClosedInStore(*server_, kStream);
+    ASSERT_TRUE(closed.ok()) << closed;
   }
 
   static void TearDownTestSuite() {

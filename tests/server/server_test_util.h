@@ -8,6 +8,7 @@
 #include <memory>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <unistd.h>
@@ -30,6 +31,21 @@ inline std::string TestDir(const std::string& name) {
   const std::string dir = absl::StrCat(MOANA_TEST_TMPDIR, "/server/", name, "/", getpid());
   std::filesystem::create_directories(dir);
   return dir;
+}
+
+// Waits (flushing the store) until `stream_id` is closed in `server`'s
+// database: the close is a stream's last write, so once it is committed all
+// is. DEADLINE_EXCEEDED after about 10 s of polls.
+inline absl::Status WaitClosedInStore(server::MoanaServer& server, const std::string& stream_id) {
+  for (int i = 0; i < 1000; ++i) {
+    absl::Status flushed = server.store()->Flush(absl::Now() + absl::Seconds(10));
+    if (!flushed.ok()) return flushed;
+    absl::StatusOr<storage::StreamInfo> info = server.store()->GetStream(stream_id);
+    if (info.ok() && info->closed_at_us.has_value()) return absl::OkStatus();
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return absl::DeadlineExceededError(
+      absl::StrCat("stream ", stream_id, " was never closed in the store"));
 }
 
 inline std::string ReadAll(const std::string& path) {
