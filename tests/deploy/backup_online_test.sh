@@ -67,9 +67,18 @@ while kill -0 $client_pid 2> /dev/null; do
 done
 wait $client_pid || fail "the replay failed"
 ((n >= 3)) || fail "only $n backups were taken during the replay"
-"$backup" "$db" "$work/copy-final.db" || fail "the final backup"
+# The server stores a stream's points after it has replied: wait until the
+# live database stops growing before the final copy (a copy taken at once
+# can miss the last batch, which is not what this test is about).
 total=$(points_on "$live_port")
+for _ in $(seq 1 50); do
+  sleep 0.3
+  now=$(points_on "$live_port")
+  ((now == total)) && break
+  total=$now
+done
 ((total > 0)) || fail "the live server stored no points"
+"$backup" "$db" "$work/copy-final.db" || fail "the final backup"
 
 # A copy taken in the middle of the stream, served by a second server.
 start_server "$work/copy-2.db" "$work/server-copy.log"
