@@ -24,26 +24,6 @@ class RpcErrorsTest : public CiDbTest {
  protected:
   RpcErrorsTest() : CiDbTest("rpc_errors") {}
 
-  static absl::StatusOr<std::unique_ptr<client::TrackerClient>> Connect(
-      const server::MoanaServer& s, const std::string& token) {
-    client::ClientOptions options;
-    options.address = absl::StrCat("127.0.0.1:", s.port());
-    options.token = token;
-    return client::TrackerClient::Connect(options);
-  }
-
-  // The last write of a replayed stream is its close: once that is committed
-  // all of it is.
-  static void WaitUntilClosedInStore(server::MoanaServer& s, const std::string& stream_id) {
-    for (int i = 0; i < 1000; ++i) {
-      ASSERT_OK(s.store()->Flush(absl::Now() + absl::Seconds(10)));
-      absl::StatusOr<storage::StreamInfo> info = s.store()->GetStream(stream_id);
-      if (info.ok() && info->closed_at_us.has_value()) return;
-      std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    }
-    FAIL() << "stream " << stream_id << " was never closed in the store";
-  }
-
   v1::OpenStream MakeOpen(const std::string& id) const {
     v1::OpenStream open;
     open.set_stream_id(id);
@@ -86,7 +66,7 @@ TEST_F(RpcErrorsTest, EveryRpcAnswersItsDocumentedBadInputsWithItsCodeNamingTheF
   ASSERT_OK_AND_ASSIGN(client::ReplayResult r, client::ReplaySequence(*a, seq_, replay));
   ASSERT_FALSE(r.points.empty());
   const int64_t track = r.points[0].track_id();
-  WaitUntilClosedInStore(*s, "stored-a");
+  ASSERT_OK(WaitClosedInStore(*s, "stored-a"));
   ASSERT_OK_AND_ASSIGN(std::unique_ptr<client::TrackStream> live, a->OpenStream(MakeOpen("live-a")));
 
   const std::string malformed = "a/b";
@@ -290,7 +270,7 @@ TEST_F(RpcErrorsTest, AnInputOfManyKilobytesIsQuotedCutWithItsLength) {
   replay.stream_id = "stored-a";
   replay.send_images = false;
   ASSERT_OK(client::ReplaySequence(*a, seq_, replay).status());
-  WaitUntilClosedInStore(*s, "stored-a");
+  ASSERT_OK(WaitClosedInStore(*s, "stored-a"));
 
   const std::string big(9000, 'x');
   const auto quoted = [](const std::string& field, absl::StatusCode code) {
@@ -326,7 +306,7 @@ TEST_F(RpcErrorsTest, APolygonThatIsNotSimpleIsRefusedNamingTheField) {
   replay.send_images = false;
   ASSERT_OK_AND_ASSIGN(client::ReplayResult r, client::ReplaySequence(*c, seq_, replay));
   ASSERT_TRUE(r.has_camera);
-  WaitUntilClosedInStore(*s, "ground");
+  ASSERT_OK(WaitClosedInStore(*s, "ground"));
 
   auto with = [](std::vector<std::pair<double, double>> vertices) {
     v1::QueryTrajectoriesRequest q = Query("ground");

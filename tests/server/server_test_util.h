@@ -194,6 +194,15 @@ class CiDbTest : public ::testing::Test {
     db_path_ = FreshDbPath(area_);
   }
 
+  // A client of the in-process server `s` (with `token` when it has tokens).
+  static absl::StatusOr<std::unique_ptr<client::TrackerClient>> Connect(
+      const server::MoanaServer& s, const std::string& token = "") {
+    client::ClientOptions options;
+    options.address = absl::StrCat("127.0.0.1:", s.port());
+    options.token = token;
+    return client::TrackerClient::Connect(options);
+  }
+
   absl::StatusOr<std::unique_ptr<server::MoanaServer>> StartWithDb(
       server::ServerOptions options = TestOptions()) {
     options.db_path = db_path_;

@@ -25,32 +25,6 @@ class StorageIntegrationTest : public CiDbTest {
  protected:
   StorageIntegrationTest() : CiDbTest("storage") {}
 
-  static std::string Address(const server::MoanaServer& s) {
-    return absl::StrCat("127.0.0.1:", s.port());
-  }
-
-  static absl::StatusOr<std::unique_ptr<client::TrackerClient>> Connect(
-      const server::MoanaServer& s, const std::string& token = "") {
-    client::ClientOptions options;
-    options.address = Address(s);
-    options.token = token;
-    return client::TrackerClient::Connect(options);
-  }
-
-  // The replay returns when the last reply arrives; the last steps and the
-  // close reach the store after that (worker thread, then the writer). The
-  // close is the stream's last write, so once it is committed (FIFO) all of
-  // the stream is.
-  static void WaitUntilClosedInStore(server::MoanaServer& s, const std::string& stream_id) {
-    for (int i = 0; i < 1000; ++i) {
-      ASSERT_OK(s.store()->Flush(absl::Now() + absl::Seconds(10)));
-      absl::StatusOr<storage::StreamInfo> info = s.store()->GetStream(stream_id);
-      if (info.ok() && info->closed_at_us.has_value()) return;
-      std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    }
-    FAIL() << "stream " << stream_id << " was never closed in the store";
-  }
-
   static v1::QueryTrajectoriesRequest Query(const std::string& stream_id) {
     v1::QueryTrajectoriesRequest q;
     q.set_stream_id(stream_id);
@@ -82,7 +56,7 @@ TEST_F(StorageIntegrationTest, ReplayIsStoredAndQueryable) {
   ASSERT_EQ(r.frames_rejected, 0);
   ASSERT_TRUE(r.has_camera);
   ASSERT_GT(r.rows.size(), 2 * 61u);  // enough for three pages below
-  WaitUntilClosedInStore(*s, "ci-db");
+  ASSERT_OK(WaitClosedInStore(*s, "ci-db"));
 
   // The whole window, in pages of 61: every row of the replay's result, once.
   v1::QueryTrajectoriesRequest all = Query("ci-db");
@@ -227,7 +201,7 @@ TEST_F(StorageIntegrationTest, BadQueriesNameTheField) {
   replay.stream_id = "ci-bad";
   replay.send_images = false;
   ASSERT_OK(client::ReplaySequence(*c, seq_, replay).status());
-  WaitUntilClosedInStore(*s, "ci-bad");
+  ASSERT_OK(WaitClosedInStore(*s, "ci-bad"));
 
   auto expect_invalid = [&](v1::QueryTrajectoriesRequest q, const std::string& field) {
     EXPECT_THAT(c->QueryTrajectories(q),
@@ -293,7 +267,7 @@ TEST_F(StorageIntegrationTest, OtherSitesStreamsAreRefused) {
   replay.stream_id = "cam-a";
   replay.send_images = false;
   ASSERT_OK_AND_ASSIGN(client::ReplayResult r, client::ReplaySequence(*a, seq_, replay));
-  WaitUntilClosedInStore(*s, "cam-a");
+  ASSERT_OK(WaitClosedInStore(*s, "cam-a"));
 
   ASSERT_OK_AND_ASSIGN(std::vector<v1::TrackPoint> mine, a->QueryAllPoints(Query("cam-a")));
   EXPECT_EQ(mine.size(), r.rows.size());

@@ -27,14 +27,6 @@ class StreamLimitsTest : public CiDbTest {
  protected:
   StreamLimitsTest() : CiDbTest("stream_limits") {}
 
-  static absl::StatusOr<std::unique_ptr<client::TrackerClient>> Connect(
-      const server::MoanaServer& s, const std::string& token = "") {
-    client::ClientOptions options;
-    options.address = absl::StrCat("127.0.0.1:", s.port());
-    options.token = token;
-    return client::TrackerClient::Connect(options);
-  }
-
   // Frame `f` (any f >= 1): the sequence's frame ((f - 1) mod length) + 1,
   // with increasing index and timestamp.
   v1::Frame MakeFrame(int f, bool with_image = true) const {
