@@ -541,6 +541,7 @@ absl::StatusOr<ReplayResult> ReplaySequence(TrackerClient& client, const core::S
   bar.Finish();
   absl::Status st = (*stream)->Finish();
   if (!st.ok()) return st;
+  std::optional<v1::StreamInfo> final_info;
   if (options.close_at_end && options.stop_after_frames == 0) {
     // With `reconnect`, a server restarting just now keeps the stream: close
     // it once it is back.
@@ -552,9 +553,24 @@ absl::StatusOr<ReplayResult> ReplaySequence(TrackerClient& client, const core::S
       closed = client.CloseStream(open.stream_id());
     }
     if (!closed.ok()) return closed.status();
+    final_info = *std::move(closed);
+  } else if (absl::StatusOr<v1::StreamInfo> info = client.DescribeStream(open.stream_id());
+             info.ok()) {
+    final_info = *std::move(info);
   }
   result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
   result.rows = PointsToRows(result.points);
+  // As `moana track` writes them: a camera dropped at some frame leaves the
+  // whole result 2D (the points before the drop were measured with the
+  // camera the check refused).
+  if (final_info.has_value() && final_info->camera_state() == "dropped") {
+    result.camera_dropped = true;
+    for (core::MotRow& row : result.rows) {
+      row.world_x.reset();
+      row.world_y.reset();
+      row.world_z.reset();
+    }
+  }
   return result;
 }
 

@@ -189,6 +189,9 @@ struct ReplayResult {
   std::vector<int64_t> resumed_after;
   double seconds = 0;
   bool has_camera = false;
+  // The check dropped the stream's camera: `rows` are 2D throughout, as
+  // `moana track` writes them (`points` keep the ground the server sent).
+  bool camera_dropped = false;
 };
 
 // Streams the loaded sequence into the server (frames 1..seqLength, the
