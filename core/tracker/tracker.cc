@@ -100,6 +100,7 @@ constexpr double kMinDistanceM = 0.05;  // keeps 1/distance finite
 constexpr double kDepth2dM = 10.0;      // the depth every observation has in 2D mode
 constexpr int kMaxInterpolatedFrames = 10000;  // one re-identified gap, at most
 constexpr int kScaleBoxes = 5;          // 2D mode: boxes the pixel scale is taken from
+constexpr int kRowWindow = 1000;        // 2D mode: boxes the row model is fitted to
 constexpr double kSimilarityFloor = 1e-3;
 
 enum class TargetState { kTentative, kActive, kLost };
@@ -124,6 +125,10 @@ struct Obs {
   bool valid = false;
   Eigen::Vector2d p = Eigen::Vector2d::Zero();
   double depth = 0, width = 0, height = 0;
+  // The sizes the property model judges: width and height in metres with a
+  // camera; in 2D the box's size relative to the height expected at its
+  // foot row (RowHeightModel), in pseudo-metres.
+  double size_w = 0, size_h = 0;
   double wd = 1;
   // Covariance of (X, Y, W, H) from the camera noise model; absent without
   // it, in 2D mode, or when the box is too near the horizon to measure it.
@@ -155,6 +160,7 @@ class MoanaTracker final : public Tracker {
         camera_(std::move(camera)),
         rng_(options.seed),
         properties_(options.properties),
+        row_heights_(kRowWindow),
         score_gate_(options.score_window),
         camera_check_(options.camera_check) {
     if (camera_ != nullptr) {
@@ -188,6 +194,7 @@ class MoanaTracker final : public Tracker {
   absl::Status LoadSnapshot(absl::string_view bytes);
   absl::Status LoadVersion3State(SnapshotReader& r);
   absl::Status LoadVersion4State(SnapshotReader& r);
+  absl::Status LoadVersion5State(SnapshotReader& r);
 
  private:
   absl::Status ValidateFrame(const FrameInput& frame) const;
@@ -234,6 +241,7 @@ class MoanaTracker final : public Tracker {
   std::optional<FeatureExtractor> extractor_;
   common::Rng rng_;
   PropertyModel properties_;
+  RowHeightModel row_heights_;  // 2D mode: box height by foot row
   std::vector<Target> targets_;
   int64_t next_id_ = 1;
   int64_t last_frame_ = std::numeric_limits<int64_t>::min();
@@ -613,7 +621,16 @@ void MoanaTracker::Measure(const FrameInput& frame, std::vector<Obs>& obs) {
       o.width = d.box.width * pixel_scale_;
       o.height = d.box.height * pixel_scale_;
     }
-    if (options_.property_model && !properties_.AcceptsSize(o.width, o.height)) {
+    o.size_w = o.width;
+    o.size_h = o.height;
+    if (camera_ == nullptr && options_.row_size_2d) {
+      if (const std::optional<double> e = row_heights_.Expected(d.box.foot_y())) {
+        const double k = options_.assumed_person_height_m / *e;
+        o.size_w = d.box.width * k;
+        o.size_h = d.box.height * k;
+      }
+    }
+    if (options_.property_model && !properties_.AcceptsSize(o.size_w, o.size_h)) {
       ++stats_.rejected_geometry;
       continue;
     }
@@ -625,6 +642,14 @@ void MoanaTracker::Measure(const FrameInput& frame, std::vector<Obs>& obs) {
       o.wd *= pixel_scale_ * d.box.height / options_.assumed_person_height_m;
     }
     o.valid = true;
+  }
+  if (camera_ == nullptr && options_.row_size_2d) {
+    // This frame's boxes teach the row model after they were judged by it
+    // (every box that could start a target, accepted or not: a model
+    // taught only by the boxes it accepts could never correct itself).
+    for (const Detection& d : frame.detections) {
+      if (d.score >= birth_score_now_) row_heights_.Add(d.box.foot_y(), d.box.height);
+    }
   }
   if (options_.nms_iou < 1.0) {
     // Greedy NMS by score (ties: input order), over the valid detections.
@@ -797,7 +822,7 @@ void MoanaTracker::Observe(Target& t, const FrameInput& frame, int j, std::vecto
   // or a damaged snapshot) must not overflow.
   if (t.hits < std::numeric_limits<int>::max()) ++t.hits;
   if (kalman_mode && options_.property_model && t.hits > 2) {
-    properties_.Learn(t.kf.state().segment<2>(2).norm(), o.width, o.height);
+    properties_.Learn(t.kf.state().segment<2>(2).norm(), o.size_w, o.size_h);
   }
   if (options_.use_appearance && o.visible >= options_.visibility_threshold) {
     const Observation* observation = GetObservation(frame, j, obs);
@@ -864,7 +889,8 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
   const int num_live = static_cast<int>(live.size());
   Eigen::MatrixXd dist(num_live, num_obs);
   for (int a = 0; a < num_live; ++a) {
-    const Eigen::Vector2d pred = targets_[live[a]].kf.state().head<2>();
+    const Target& t = targets_[live[a]];
+    const Eigen::Vector2d pred = t.kf.state().head<2>();
     for (int j = 0; j < num_obs; ++j) {
       dist(a, j) = obs[j].valid ? Distance(pred, obs[j]) : kForbidden;
     }
@@ -1187,8 +1213,9 @@ class SnapshotReader {
 constexpr char kSnapshotMagic[4] = {'M', 'O', 'T', 'S'};
 // Version 2 added each target's output filter (camera_noise_output);
 // version 3 the score gate, the camera check and the rejection counters;
-// version 4 the online self-calibration (its poles, schedule and camera).
-constexpr uint32_t kSnapshotVersion = 4;
+// version 4 the online self-calibration (its poles, schedule and camera);
+// version 5 the 2D mode's row model (RowHeightModel).
+constexpr uint32_t kSnapshotVersion = 5;
 
 void PutPoint(SnapshotWriter& w, const TrackPoint& p) {
   w.Put(p.track_id);
@@ -1278,6 +1305,18 @@ std::string MoanaTracker::Snapshot() const {
   w.Put<uint8_t>(calibrator_.has_value());
   if (calibrator_) w.PutBytes(calibrator_->Save());
   w.Put<uint8_t>(self_camera_);
+  // Version 5.
+  const RowHeightModel::State rows = row_heights_.SaveState();
+  w.Put<uint64_t>(rows.samples.size());
+  for (const auto& [y, h] : rows.samples) {
+    w.Put(y);
+    w.Put(h);
+  }
+  w.Put<int32_t>(rows.since_fit);
+  w.Put<uint8_t>(rows.fitted);
+  w.Put(rows.a);
+  w.Put(rows.b);
+  w.Put(rows.floor);
   return w.Take();
 }
 
@@ -1372,6 +1411,34 @@ absl::Status MoanaTracker::LoadVersion4State(SnapshotReader& r) {
   return absl::OkStatus();
 }
 
+absl::Status MoanaTracker::LoadVersion5State(SnapshotReader& r) {
+  auto bad = [](const char* what) {
+    return absl::InvalidArgumentError(absl::StrCat("tracker snapshot: ", what));
+  };
+  RowHeightModel::State rows;
+  uint64_t n = 0;
+  if (!r.Get(n) || n > static_cast<uint64_t>(kRowWindow)) return bad("bad row model");
+  rows.samples.resize(n);
+  for (auto& [y, h] : rows.samples) {
+    if (!r.Get(y) || !r.Get(h)) return bad("truncated row model");
+    if (!std::isfinite(y) || !std::isfinite(h) || !(h > 0)) return bad("bad row model sample");
+  }
+  int32_t since_fit = 0;
+  uint8_t fitted = 0;
+  if (!r.Get(since_fit) || !r.Get(fitted) || !r.Get(rows.a) || !r.Get(rows.b) ||
+      !r.Get(rows.floor)) {
+    return bad("truncated row model");
+  }
+  if (since_fit < 0 || !std::isfinite(rows.a) || !std::isfinite(rows.b) ||
+      !std::isfinite(rows.floor)) {
+    return bad("bad row model fit");
+  }
+  rows.since_fit = since_fit;
+  rows.fitted = fitted != 0;
+  row_heights_.Restore(rows);
+  return absl::OkStatus();
+}
+
 absl::Status MoanaTracker::LoadSnapshot(absl::string_view bytes) {
   auto bad = [](const char* what) {
     return absl::InvalidArgumentError(absl::StrCat("tracker snapshot: ", what));
@@ -1456,6 +1523,7 @@ absl::Status MoanaTracker::LoadSnapshot(absl::string_view bytes) {
   if (version >= 3) {
     MOANA_RETURN_IF_ERROR(LoadVersion3State(r));
     if (version >= 4) MOANA_RETURN_IF_ERROR(LoadVersion4State(r));
+    if (version >= 5) MOANA_RETURN_IF_ERROR(LoadVersion5State(r));
     const bool metric = camera_status_.state == CameraState::kChecking ||
                         camera_status_.state == CameraState::kInUse;
     if (metric != (camera_ != nullptr)) {

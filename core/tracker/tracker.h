@@ -42,6 +42,7 @@
 #include "core/tracker/kalman_filter.h"
 #include "core/tracker/online_calibration.h"
 #include "core/tracker/property_model.h"
+#include "core/tracker/row_height_model.h"
 #include "opencv2/core.hpp"
 
 namespace moana::core {
@@ -184,6 +185,12 @@ struct TrackerOptions {
   // pixel scale for the whole image, so that near and far people get gates
   // of their own size.
   bool scale_gate_2d = false;
+  // 2D mode: the property model judges a box's size against the height
+  // people's boxes have at its foot row, learned from the stream's followed
+  // targets (RowHeightModel: height grows linearly with the foot row on a
+  // flat ground), instead of against one pixel scale for the whole image, so
+  // that a wrongly scaled false box is rejected wherever it stands.
+  bool row_size_2d = true;
   // Person height assumed by the 2D mode (no camera) to turn pixels into
   // pseudo-metres.
   double assumed_person_height_m = 1.7;

@@ -407,6 +407,10 @@ std::vector<OptionField> BuildTable() {
       Word<Top<&O::scale_gate_2d>>("scale_gate_2d", "gate-2d",
                                    "2D mode: distances in units of each box's own height",
                                    {"fixed", "box"}, false),
+      Word<Top<&O::row_size_2d>>("row_size_2d", "row-size-2d",
+                                 "2D mode: judge box sizes against the height boxes have at "
+                                 "their foot row, learned from the stream",
+                                 kOnOff, true),
       Num<Top<&O::assumed_person_height_m>>("assumed_person_height_m", "person-height",
                                             "person height the 2D mode assumes (m)",
                                             OpenClosed(0, 10), 1.7),

@@ -16,11 +16,14 @@
 //     f64 ground y, f64 last conf, u8 has model, [u64 n, n bytes],
 //     u64 pending, pending x 81-byte points;
 //   [v >= 3: the score gate .. the camera-motion state],
-//   [v >= 4: u8 has self-calibrator (0 here: no self_calibrate), u8 self camera].
+//   [v >= 4: u8 has self-calibrator (0 here: no self_calibrate), u8 self camera],
+//   [v >= 5: the 2D row model: u64 n, n x (f64 row, f64 height), i32 since
+//    fit, u8 fitted, f64 a, f64 b, f64 floor; 37 zero bytes when empty].
 //
 // Little-endian, as the tracker writes it. The test's reader takes a
-// version 4 snapshot of a tracker without self-calibration apart by that
-// layout and writes the older versions.
+// version 5 snapshot of a tracker without self-calibration and without the
+// row model (row_size_2d off: the trackers that wrote versions 1-4 had none)
+// apart by that layout and writes the older versions.
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -53,7 +56,10 @@ struct SnapshotPieces {
   std::vector<Target> targets;
   std::string tail;  // version 3 state
   std::string v4;    // version 4 state (two zero bytes without self-calibration)
+  std::string v5;    // version 5 state (37 zero bytes without a row model)
 };
+
+constexpr size_t kEmptyRowModelBytes = 8 + 4 + 1 + 3 * 8;
 
 constexpr size_t kHeaderBytes = 4 + 4 + 4 + 8 + 8 + 8 + 1 + 8 + 16 + 4 * 8 + 3 * 24 + 8;
 constexpr size_t kFilterBytes = 6 * 8 + 36 * 8;
@@ -68,8 +74,8 @@ T At(const std::string& s, size_t at) {
   return v;
 }
 
-// Cuts a version 2, 3 or 4 snapshot (4: of a tracker without
-// self-calibration); false when it does not follow the layout.
+// Cuts a version 2 to 5 snapshot (4 and 5: of a tracker without
+// self-calibration nor row model); false when it does not follow the layout.
 bool Cut(const std::string& s, SnapshotPieces* out) {
   if (s.size() < kHeaderBytes || s.compare(0, 4, "MOTS") != 0) return false;
   const uint32_t version = At<uint32_t>(s, 4);
@@ -94,6 +100,15 @@ bool Cut(const std::string& s, SnapshotPieces* out) {
     out->targets.push_back(std::move(t));
   }
   out->tail = version >= 3 ? s.substr(at) : std::string();
+  if (version >= 5) {
+    const std::string empty(kEmptyRowModelBytes, '\0');
+    if (out->tail.size() < empty.size() ||
+        out->tail.compare(out->tail.size() - empty.size(), empty.size(), empty) != 0) {
+      return false;
+    }
+    out->v5 = empty;
+    out->tail.resize(out->tail.size() - empty.size());
+  }
   if (version >= 4) {
     if (out->tail.size() < 2 || out->tail.compare(out->tail.size() - 2, 2, std::string(2, '\0')) != 0) {
       return false;
@@ -104,7 +119,7 @@ bool Cut(const std::string& s, SnapshotPieces* out) {
   return true;
 }
 
-// The snapshot of `pieces` as version 1, 2, 3 or 4 would write it.
+// The snapshot of `pieces` as version 1 to 5 would write it.
 std::string Write(const SnapshotPieces& pieces, uint32_t version) {
   std::string out = pieces.header;
   std::memcpy(out.data() + 4, &version, sizeof version);
@@ -115,6 +130,7 @@ std::string Write(const SnapshotPieces& pieces, uint32_t version) {
   }
   if (version >= 3) out += pieces.tail;
   if (version >= 4) out += pieces.v4;
+  if (version >= 5) out += pieces.v5;
   return out;
 }
 
@@ -124,10 +140,12 @@ std::string AsVersion(const std::string& snapshot, uint32_t version) {
   return Write(pieces, version);
 }
 
+// The options of a tracker as versions 1-4 knew it: no 2D row model.
 TrackerOptions Options() {
   TrackerOptions o = TrackerOptions::Tuned();
   o.use_appearance = false;
   o.frame_rate_hz = 10;
+  o.row_size_2d = false;
   return o;
 }
 
@@ -248,23 +266,41 @@ TEST(TrackerSnapshotVersionOneTest, CutShortOrWithTrailingBytesIsRefused) {
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("tracker snapshot")));
   EXPECT_THAT(Tracker::Restore(Options(), nullptr, v1 + "x"),
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("trailing bytes")));
-  std::string v5 = v1;
-  v5[4] = 5;
-  EXPECT_THAT(Tracker::Restore(Options(), nullptr, v5),
-              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("version 5")));
+  std::string v6 = v1;
+  v6[4] = 6;
+  EXPECT_THAT(Tracker::Restore(Options(), nullptr, v6),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("version 6")));
 }
 
 TEST(TrackerSnapshotCurrentVersionTest, RestoredTrackerWritesTheSameBytes) {
   ASSERT_OK_AND_ASSIGN(std::unique_ptr<Tracker> original, Tracker::Create(Options(), nullptr));
   RunFrames(*original, 1, 20);
   const std::string current = original->Snapshot();
-  ASSERT_EQ(At<uint32_t>(current, 4), 4u) << "a new snapshot version: extend this test's layout";
+  ASSERT_EQ(At<uint32_t>(current, 4), 5u) << "a new snapshot version: extend this test's layout";
   ASSERT_OK_AND_ASSIGN(std::unique_ptr<Tracker> restored,
                        Tracker::Restore(Options(), nullptr, current));
   EXPECT_EQ(restored->Snapshot(), current);
 }
 
-INSTANTIATE_TEST_SUITE_P(Versions, TrackerSnapshotTest, ::testing::Values(1u, 2u, 3u, 4u),
+// With the 2D row model (the default): its samples and fit travel in the
+// snapshot, and the restored stream goes on exactly.
+TEST(TrackerSnapshotCurrentVersionTest, TheRowModelIsRestoredAndGoesOnExactly) {
+  TrackerOptions o = Options();
+  o.row_size_2d = true;
+  ASSERT_OK_AND_ASSIGN(std::unique_ptr<Tracker> original, Tracker::Create(o, nullptr));
+  RunFrames(*original, 1, 40);  // 120 boxes: the model is fitted
+  const std::string current = original->Snapshot();
+  SnapshotPieces pieces;
+  EXPECT_FALSE(Cut(current, &pieces)) << "the row model should hold samples";
+  ASSERT_OK_AND_ASSIGN(std::unique_ptr<Tracker> restored, Tracker::Restore(o, nullptr, current));
+  EXPECT_EQ(restored->Snapshot(), current);
+  ExpectSameResults(RunFrames(*original, 41, 70), RunFrames(*restored, 41, 70));
+  // A cut-short row model is refused, naming the snapshot.
+  EXPECT_THAT(Tracker::Restore(o, nullptr, current.substr(0, current.size() - 9)),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("tracker snapshot")));
+}
+
+INSTANTIATE_TEST_SUITE_P(Versions, TrackerSnapshotTest, ::testing::Values(1u, 2u, 3u, 4u, 5u),
                          [](const ::testing::TestParamInfo<uint32_t>& info) {
                            return absl::StrCat("V", info.param);
                          });

@@ -422,6 +422,42 @@ TEST(TrackerTest, OneOddBoxInTheFirstFrameDoesNotFixTheTwoDimensionalScale) {
   }
 }
 
+// 2D: four people at different depths walk across (box height 0.5 x foot
+// row - 40, as a camera over a flat ground gives); from frame 60 a
+// confident false box stands alone at row 250 with 2.4 times the height a
+// person has there (a group, or a poster). Judged against one pixel scale
+// it is an ordinary near person; against the height by foot row it is no
+// person at all.
+DetectionStatus OddBoxStatus(bool row_size) {
+  TrackerOptions o = Options();
+  o.use_appearance = false;
+  o.row_size_2d = row_size;
+  auto tracker = Tracker::Create(o, nullptr);
+  EXPECT_THAT(tracker, IsOk());
+  const double rows[] = {200, 280, 360, 440};
+  DetectionStatus status = DetectionStatus::kTracked;
+  for (int f = 1; f <= 80; ++f) {
+    FrameInput in;
+    in.frame_index = f;
+    in.timestamp_s = (f - 1) / 10.0;
+    for (int k = 0; k < 4; ++k) {
+      const double y = rows[k], h = 0.5 * y - 40;
+      const double x = (k % 2 == 0 ? 40.0 + 5 * f : 600.0 - 5 * f) + 150 * k;
+      in.detections.push_back({{x, y - h, 0.4 * h, h}, 60});
+    }
+    if (f >= 60) in.detections.push_back({{1200, 250 - 204, 80, 204}, 90});
+    auto r = (*tracker)->Step(in);
+    EXPECT_THAT(r, IsOk());
+    if (f == 80) status = r->detections.back().status;
+  }
+  return status;
+}
+
+TEST(TrackerTest, TwoDimensionalModeJudgesBoxSizesByTheirFootRow) {
+  EXPECT_EQ(OddBoxStatus(/*row_size=*/true), DetectionStatus::kRejected);
+  EXPECT_NE(OddBoxStatus(/*row_size=*/false), DetectionStatus::kRejected);
+}
+
 TEST(TrackerTest, SameInputGivesSameOutput) {
   const std::vector<Walker> walkers = {{-4, 10, 1.2, 0.0, 1, 40, {10, 11}},
                                        {4, 10, -1.2, 0.0, 1, 40, {}}};
