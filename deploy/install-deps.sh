@@ -1,6 +1,11 @@
 #!/usr/bin/env bash
 # Installs the Debian 12 packages MOANA builds and runs with. Idempotent: it
 # asks apt only for what is missing. Run as root (or through sudo).
+# Usage: deploy/install-deps.sh [--tests]
+#   --tests: also what only the test suite uses (deploy/run-tests.sh passes
+#   it; the demo does not): a real Prometheus and promtool for
+#   tests/deploy/prometheus_*_test.sh, curl and jq to ask its API, lintian for
+#   deploy/check-packaging.sh. Those tests skip when these are missing.
 set -euo pipefail
 
 packages=(
@@ -13,6 +18,12 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libcpp-httplib-dev nlohmann-json3-dev
 )
+if [[ ${1:-} == --tests ]]; then
+  packages+=(prometheus curl jq lintian)
+elif [[ -n ${1:-} ]]; then
+  echo "usage: install-deps.sh [--tests]" >&2
+  exit 2
+fi
 
 missing=()
 for p in "${packages[@]}"; do

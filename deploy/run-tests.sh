@@ -5,7 +5,7 @@
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 build=${1:-$root/build}
-"$root/deploy/install-deps.sh"
+"$root/deploy/install-deps.sh" --tests
 jobs=$(nproc 2>/dev/null || echo 2)
 cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=Release -DMOANA_WERROR="${MOANA_WERROR:-OFF}"
 cmake --build "$build" -j"$jobs"

@@ -56,13 +56,15 @@ endforeach()
 add_subdirectory(fuzz)
 
 # Operating a site (tests/deploy/*_test.sh, each given the build and source
-# dirs): the online backup of a database while the real server writes to it.
+# dirs): the online backup of a database while the real server writes to it,
+# a real Prometheus scraping a real server, the shipped alerting rules.
 if(TARGET moana-server)
   file(GLOB _deploy_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/deploy/*_test.sh)
   foreach(_file ${_deploy_tests})
     get_filename_component(_name ${_file} NAME_WE)
     add_test(NAME ${_name} COMMAND bash ${_file} ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
-    set_tests_properties(${_name} PROPERTIES TIMEOUT 300)
+    # 77: a tool the test needs is not installed (the test says which).
+    set_tests_properties(${_name} PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77)
   endforeach()
 endif()
 
