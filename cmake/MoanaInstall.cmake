@@ -24,6 +24,15 @@ foreach(_script postinst prerm postrm)
                  GROUP_READ GROUP_EXECUTE WORLD_READ WORLD_EXECUTE)
 endforeach()
 file(WRITE ${_gen}/debian/conffiles "${MOANA_SYSCONFDIR}/moana/site.conf\n")
+# Debian policy 12.7: the changelog, compressed with gzip -9n (no name, no
+# time stamp: the same bytes on every build).
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS
+             ${PROJECT_SOURCE_DIR}/deploy/debian/changelog)
+execute_process(COMMAND gzip -9nc ${PROJECT_SOURCE_DIR}/deploy/debian/changelog
+                OUTPUT_FILE ${_gen}/debian/changelog.Debian.gz RESULT_VARIABLE _gzip_rc)
+if(NOT _gzip_rc EQUAL 0)
+  message(FATAL_ERROR "gzip deploy/debian/changelog: ${_gzip_rc}")
+endif()
 
 install(TARGETS moana-server moana-client moana RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(PROGRAMS ${PROJECT_SOURCE_DIR}/deploy/moana-backup.sh
@@ -35,11 +44,12 @@ install(FILES ${PROJECT_SOURCE_DIR}/deploy/site.example.conf
         DESTINATION ${MOANA_SYSCONFDIR}/moana RENAME site.conf
         PERMISSIONS OWNER_READ OWNER_WRITE GROUP_READ)
 install(FILES ${PROJECT_SOURCE_DIR}/README.md ${PROJECT_SOURCE_DIR}/BENCHMARKS.md
+        ${PROJECT_SOURCE_DIR}/deploy/debian/copyright ${_gen}/debian/changelog.Debian.gz
         DESTINATION ${MOANA_DOCDIR})
 install(FILES ${PROJECT_SOURCE_DIR}/deploy/site.example.conf
         DESTINATION ${MOANA_DOCDIR}/examples)
-install(DIRECTORY ${PROJECT_SOURCE_DIR}/deploy/k8s DESTINATION ${MOANA_DOCDIR}/examples
-        OPTIONAL)
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/deploy/k8s ${PROJECT_SOURCE_DIR}/deploy/prometheus
+        DESTINATION ${MOANA_DOCDIR}/examples OPTIONAL)
 
 # --- CPack: one Debian package, moana-server_<version>_amd64.deb.
 set(CPACK_GENERATOR DEB)

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Checks the packaging of the service, offline: builds the Debian package
 # (CPack DEB), inspects it (control fields, dpkg-shlibdeps Depends, conffiles,
-# maintainer scripts, file list), runs the packaged tools' --version, verifies
+# maintainer scripts, file list), runs lintian on it (fails on any error tag;
+# the warnings are printed), runs the packaged tools' --version, verifies
 # the systemd units (systemd-analyze verify against a scratch root), installs
 # and upgrades the package for real in a throw-away overlay of / when run as
 # root with mount namespaces, and renders and checks every kustomize overlay
@@ -56,15 +57,34 @@ for f in ./usr/bin/moana-server ./usr/bin/moana-client ./usr/bin/moana ./usr/bin
     ./usr/lib/systemd/system/moana-server.service ./usr/lib/systemd/system/moana-server@.service \
     ./etc/moana/site.conf ./usr/share/doc/moana-server/README.md \
     ./usr/share/doc/moana-server/BENCHMARKS.md \
+    ./usr/share/doc/moana-server/copyright ./usr/share/doc/moana-server/changelog.Debian.gz \
+    ./usr/share/doc/moana-server/examples/prometheus/moana-rules.yml \
     ./usr/share/doc/moana-server/examples/site.example.conf; do
   grep -q " $f\$" "$work/contents.txt" || fail "the package lacks $f"
 done
 grep -qx -- '-rw-r----- root/root ./etc/moana/site.conf' "$work/contents.txt" ||
   fail "site.conf is not 0640 root:root in the package"
 
-say "the packaged tools' --version"
 tree=$work/root
 dpkg-deb -x "$deb" "$tree"
+# The newest changelog entry is this version (bump both together).
+top=$(zcat "$tree/usr/share/doc/moana-server/changelog.Debian.gz" | sed -n '1s/^moana-server (\([^)]*\)).*/\1/p')
+[[ $top == "$version" ]] || fail "deploy/debian/changelog's newest entry is '$top', the package $version"
+
+say "lintian"
+if command -v lintian > /dev/null; then
+  # Errors fail; warnings and the rest are printed (README.md "Operating a
+  # site" lists the ones left and why).
+  lintian --fail-on error --display-info --tag-display-limit 0 "$deb" > "$work/lintian.txt" 2>&1 ||
+    { cat "$work/lintian.txt"; fail "lintian reports errors (E: above)"; }
+  cat "$work/lintian.txt"
+  echo "lintian: no errors ($(grep -c '^W: ' "$work/lintian.txt" || true) warnings," \
+    "$(grep -c '^I: ' "$work/lintian.txt" || true) info)"
+else
+  echo "skipped: no lintian (apt-get install lintian)"
+fi
+
+say "the packaged tools' --version"
 for tool in moana-server moana-client moana; do
   out=$("$tree/usr/bin/$tool" --version)
   echo "$out"
