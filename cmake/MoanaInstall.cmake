@@ -24,19 +24,31 @@ foreach(_script postinst prerm postrm)
                  GROUP_READ GROUP_EXECUTE WORLD_READ WORLD_EXECUTE)
 endforeach()
 file(WRITE ${_gen}/debian/conffiles "${MOANA_SYSCONFDIR}/moana/site.conf\n")
-# Debian policy 12.7: the changelog, compressed with gzip -9n (no name, no
-# time stamp: the same bytes on every build).
-set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS
-             ${PROJECT_SOURCE_DIR}/deploy/debian/changelog)
-execute_process(COMMAND gzip -9nc ${PROJECT_SOURCE_DIR}/deploy/debian/changelog
-                OUTPUT_FILE ${_gen}/debian/changelog.Debian.gz RESULT_VARIABLE _gzip_rc)
-if(NOT _gzip_rc EQUAL 0)
-  message(FATAL_ERROR "gzip deploy/debian/changelog: ${_gzip_rc}")
-endif()
+# Debian policy 12.7 and 12.1: the changelog and the manual pages (one per
+# tool), compressed with gzip -9n (no name, no time stamp: the same bytes on
+# every build).
+set(_man_pages moana-server moana-client moana moana-backup)
+set(_gzipped ${PROJECT_SOURCE_DIR}/deploy/debian/changelog=debian/changelog.Debian.gz)
+foreach(_page ${_man_pages})
+  list(APPEND _gzipped ${PROJECT_SOURCE_DIR}/deploy/man/${_page}.1=man/${_page}.1.gz)
+endforeach()
+file(MAKE_DIRECTORY ${_gen}/man)
+foreach(_pair ${_gzipped})
+  string(REPLACE "=" ";" _pair ${_pair})
+  list(GET _pair 0 _from)
+  list(GET _pair 1 _to)
+  set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${_from})
+  execute_process(COMMAND gzip -9nc ${_from} OUTPUT_FILE ${_gen}/${_to} RESULT_VARIABLE _gzip_rc)
+  if(NOT _gzip_rc EQUAL 0)
+    message(FATAL_ERROR "gzip ${_from}: ${_gzip_rc}")
+  endif()
+endforeach()
 
 install(TARGETS moana-server moana-client moana RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(PROGRAMS ${PROJECT_SOURCE_DIR}/deploy/moana-backup.sh
         DESTINATION ${CMAKE_INSTALL_BINDIR} RENAME moana-backup)
+list(TRANSFORM _man_pages REPLACE "(.+)" "${_gen}/man/\\1.1.gz" OUTPUT_VARIABLE _man_files)
+install(FILES ${_man_files} DESTINATION ${CMAKE_INSTALL_MANDIR}/man1)
 install(FILES ${_gen}/systemd/moana-server.service ${_gen}/systemd/moana-server@.service
         DESTINATION ${MOANA_SYSTEMD_UNITDIR})
 # The site config: 0640, as it holds tokens (postinst gives it group moana).

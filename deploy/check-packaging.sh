@@ -59,6 +59,8 @@ for f in ./usr/bin/moana-server ./usr/bin/moana-client ./usr/bin/moana ./usr/bin
     ./usr/share/doc/moana-server/BENCHMARKS.md \
     ./usr/share/doc/moana-server/copyright ./usr/share/doc/moana-server/changelog.Debian.gz \
     ./usr/share/doc/moana-server/examples/prometheus/moana-rules.yml \
+    ./usr/share/man/man1/moana-server.1.gz ./usr/share/man/man1/moana-client.1.gz \
+    ./usr/share/man/man1/moana.1.gz ./usr/share/man/man1/moana-backup.1.gz \
     ./usr/share/doc/moana-server/examples/site.example.conf; do
   grep -q " $f\$" "$work/contents.txt" || fail "the package lacks $f"
 done
