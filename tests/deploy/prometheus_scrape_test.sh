@@ -10,7 +10,8 @@
 # rejected wrong token is counted under its code; a second job without a token
 # is refused (up == 0); the shipped alerting rules (deploy/prometheus/) load
 # and evaluate without error, and every moana_* series they name is one the
-# server exports. Skips (77) without prometheus, curl or jq.
+# server exports; the separate metrics_port (which takes no token) serves the
+# same counts. Skips (77) without prometheus, curl or jq.
 # Usage: prometheus_scrape_test.sh BUILD_DIR SOURCE_DIR
 set -euo pipefail
 build=$1
@@ -44,13 +45,15 @@ token=scrape-test-token
 
 "$moana" synth "$work/seq" --preset ci --frames $frames --quiet > /dev/null
 "$server" --listen 127.0.0.1:0 --http-listen 127.0.0.1:0 --site lab --token "lab:$token" \
-  --workers 2 --db "$work/site.db" > "$work/server.log" 2>&1 &
+  --metrics-port 0 --workers 2 --db "$work/site.db" > "$work/server.log" 2>&1 &
 pids+=($!)
 for _ in $(seq 1 150); do
   grpc_port=$(sed -n 's/^moana-server: listening on port \([0-9]*\).*/\1/p' "$work/server.log")
   http_port=$(sed -n 's/^moana-server: listening on .*web API and viewer on http port \([0-9]*\).*/\1/p' \
     "$work/server.log")
-  [[ -n $grpc_port && -n $http_port ]] && break
+  metrics_port=$(sed -n 's/^moana-server: listening on .*metrics on http port \([0-9]*\).*/\1/p' \
+    "$work/server.log")
+  [[ -n $grpc_port && -n $http_port && -n $metrics_port ]] && break
   kill -0 "${pids[-1]}" 2> /dev/null || fail "moana-server exited"
   sleep 0.1
 done
@@ -74,6 +77,8 @@ scrape_configs:
     static_configs: [{targets: ["127.0.0.1:$http_port"], labels: {site: lab}}]
   - job_name: moana-no-token
     static_configs: [{targets: ["127.0.0.1:$http_port"]}]
+  - job_name: moana-metrics-port
+    static_configs: [{targets: ["127.0.0.1:$metrics_port"]}]
 EOF
 prom_up=
 for attempt in 1 2 3 4 5; do
@@ -159,6 +164,8 @@ check 'moana_store_writer_up{job="moana"}' 'v == 1'
 check 'moana_store_queued_points{job="moana"}' 'v == 0'
 check 'moana_store_failed_points_total{job="moana"} + moana_store_rejected_full_total{job="moana"}' 'v == 0'
 check 'count(moana_frames_total{job="moana", site="lab", instance="127.0.0.1:'"$http_port"'"})' 'v == 1'
+wait_for 'moana_frames_total{job="moana-metrics-port"}' $frames
+check 'moana_streams_open{job="moana-metrics-port"}' 'v == 1'
 
 # The rules: loaded, evaluated (health "ok"), and their moana_* series exported.
 for _ in $(seq 1 100); do
