@@ -11,8 +11,21 @@ include(GNUInstallDirs)
 set(MOANA_BINDIR ${CMAKE_INSTALL_FULL_BINDIR})
 set(MOANA_SYSCONFDIR ${CMAKE_INSTALL_FULL_SYSCONFDIR})
 set(MOANA_DOCDIR ${CMAKE_INSTALL_FULL_DATAROOTDIR}/doc/moana-server)
-set(MOANA_SYSTEMD_UNITDIR "${CMAKE_INSTALL_PREFIX}/lib/systemd/system" CACHE PATH
-    "Where the systemd units are installed")
+# <prefix>/lib/systemd/system unless set: the default follows a later change
+# of CMAKE_INSTALL_PREFIX in the same build dir (check-packaging.sh reconfigures
+# an existing one with /usr), a value given with -D stays.
+set(_unitdir_default "${CMAKE_INSTALL_PREFIX}/lib/systemd/system")
+if(NOT DEFINED _MOANA_SYSTEMD_UNITDIR_DEFAULT AND
+   MOANA_SYSTEMD_UNITDIR MATCHES "^(/usr/local|/usr)/lib/systemd/system$")
+  # A cache from before this rule, holding the default of its prefix then.
+  set(_MOANA_SYSTEMD_UNITDIR_DEFAULT "${MOANA_SYSTEMD_UNITDIR}")
+endif()
+if(NOT DEFINED MOANA_SYSTEMD_UNITDIR OR
+   MOANA_SYSTEMD_UNITDIR STREQUAL "${_MOANA_SYSTEMD_UNITDIR_DEFAULT}")
+  set(MOANA_SYSTEMD_UNITDIR "${_unitdir_default}" CACHE PATH
+      "Where the systemd units are installed" FORCE)
+endif()
+set(_MOANA_SYSTEMD_UNITDIR_DEFAULT "${_unitdir_default}" CACHE INTERNAL "")
 
 set(_gen ${PROJECT_BINARY_DIR}/deploy)
 foreach(_unit moana-server.service moana-server@.service)
@@ -28,7 +41,8 @@ file(WRITE ${_gen}/debian/conffiles "${MOANA_SYSCONFDIR}/moana/site.conf\n")
 # tool), compressed with gzip -9n (no name, no time stamp: the same bytes on
 # every build).
 set(_man_pages moana-server moana-client moana moana-backup)
-set(_gzipped ${PROJECT_SOURCE_DIR}/deploy/debian/changelog=debian/changelog.Debian.gz)
+# A native package (no Debian revision): changelog.gz, not changelog.Debian.gz.
+set(_gzipped ${PROJECT_SOURCE_DIR}/deploy/debian/changelog=debian/changelog.gz)
 foreach(_page ${_man_pages})
   list(APPEND _gzipped ${PROJECT_SOURCE_DIR}/deploy/man/${_page}.1=man/${_page}.1.gz)
 endforeach()
@@ -56,8 +70,11 @@ install(FILES ${PROJECT_SOURCE_DIR}/deploy/site.example.conf
         DESTINATION ${MOANA_SYSCONFDIR}/moana RENAME site.conf
         PERMISSIONS OWNER_READ OWNER_WRITE GROUP_READ)
 install(FILES ${PROJECT_SOURCE_DIR}/README.md ${PROJECT_SOURCE_DIR}/BENCHMARKS.md
-        ${PROJECT_SOURCE_DIR}/deploy/debian/copyright ${_gen}/debian/changelog.Debian.gz
+        ${PROJECT_SOURCE_DIR}/deploy/debian/copyright ${_gen}/debian/changelog.gz
         DESTINATION ${MOANA_DOCDIR})
+# What lintian reports that is meant so (deploy/debian/lintian-overrides says why).
+install(FILES ${PROJECT_SOURCE_DIR}/deploy/debian/lintian-overrides
+        DESTINATION ${CMAKE_INSTALL_DATAROOTDIR}/lintian/overrides RENAME moana-server)
 install(FILES ${PROJECT_SOURCE_DIR}/deploy/site.example.conf
         DESTINATION ${MOANA_DOCDIR}/examples)
 install(DIRECTORY ${PROJECT_SOURCE_DIR}/deploy/k8s ${PROJECT_SOURCE_DIR}/deploy/prometheus
@@ -71,10 +88,17 @@ set(CPACK_PACKAGE_VENDOR "MOANA")
 set(CPACK_PACKAGE_CONTACT "MOANA maintainers <moana-maintainers@example.invalid>")
 set(CPACK_PACKAGE_DESCRIPTION_SUMMARY
     "MOANA online multi-object tracking server (gRPC, SQLite store, web API)")
-set(CPACK_PACKAGE_DESCRIPTION
-    "One moana-server per site tracks people in the frames of static cameras, \
-stores trajectories in SQLite and serves a read-only web API; with moana-client \
-and the offline tool moana.")
+# The extended description: lines under 80 columns (Debian policy 5.6.13).
+string(JOIN "\n" CPACK_PACKAGE_DESCRIPTION
+  "One moana-server per site tracks people in the frames of its static cameras:"
+  "their clients stream frames and detections over gRPC and get track identities"
+  "back. The server stores the trajectories in SQLite, keeps every stream's"
+  "tracker state so that streams resume across restarts, and serves a read-only"
+  "JSON API, Prometheus metrics and a trajectory viewer over HTTP."
+  "."
+  "The package has the server with its systemd units (Type=notify, watchdog), the"
+  "client moana-client, the offline tracker and scorer moana, and moana-backup"
+  "for online copies of a site's database.")
 # The deb's files land where the units and the config above say.
 set(CPACK_PACKAGING_INSTALL_PREFIX ${CMAKE_INSTALL_PREFIX})
 set(CPACK_STRIP_FILES ON)

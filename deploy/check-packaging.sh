@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Checks the packaging of the service, offline: builds the Debian package
 # (CPack DEB), inspects it (control fields, dpkg-shlibdeps Depends, conffiles,
-# maintainer scripts, file list), runs lintian on it (fails on any error tag;
-# the warnings are printed), runs the packaged tools' --version, verifies
+# maintainer scripts, file list), runs lintian on it (fails on any error or
+# warning tag; the overrides are deploy/debian/lintian-overrides), runs the packaged tools' --version, verifies
 # the systemd units (systemd-analyze verify against a scratch root), installs
 # and upgrades the package for real in a throw-away overlay of / when run as
 # root with mount namespaces, and renders and checks every kustomize overlay
@@ -57,7 +57,7 @@ for f in ./usr/bin/moana-server ./usr/bin/moana-client ./usr/bin/moana ./usr/bin
     ./usr/lib/systemd/system/moana-server.service ./usr/lib/systemd/system/moana-server@.service \
     ./etc/moana/site.conf ./usr/share/doc/moana-server/README.md \
     ./usr/share/doc/moana-server/BENCHMARKS.md \
-    ./usr/share/doc/moana-server/copyright ./usr/share/doc/moana-server/changelog.Debian.gz \
+    ./usr/share/doc/moana-server/copyright ./usr/share/doc/moana-server/changelog.gz \
     ./usr/share/doc/moana-server/examples/prometheus/moana-rules.yml \
     ./usr/share/man/man1/moana-server.1.gz ./usr/share/man/man1/moana-client.1.gz \
     ./usr/share/man/man1/moana.1.gz ./usr/share/man/man1/moana-backup.1.gz \
@@ -70,18 +70,18 @@ grep -qx -- '-rw-r----- root/root ./etc/moana/site.conf' "$work/contents.txt" ||
 tree=$work/root
 dpkg-deb -x "$deb" "$tree"
 # The newest changelog entry is this version (bump both together).
-top=$(zcat "$tree/usr/share/doc/moana-server/changelog.Debian.gz" | sed -n '1s/^moana-server (\([^)]*\)).*/\1/p')
+top=$(zcat "$tree/usr/share/doc/moana-server/changelog.gz" | sed -n '1s/^moana-server (\([^)]*\)).*/\1/p')
 [[ $top == "$version" ]] || fail "deploy/debian/changelog's newest entry is '$top', the package $version"
 
 say "lintian"
 if command -v lintian > /dev/null; then
-  # Errors fail; warnings and the rest are printed (README.md "Operating a
-  # site" lists the ones left and why).
-  lintian --fail-on error --display-info --tag-display-limit 0 "$deb" > "$work/lintian.txt" 2>&1 ||
-    { cat "$work/lintian.txt"; fail "lintian reports errors (E: above)"; }
-  cat "$work/lintian.txt"
-  echo "lintian: no errors ($(grep -c '^W: ' "$work/lintian.txt" || true) warnings," \
-    "$(grep -c '^I: ' "$work/lintian.txt" || true) info)"
+  # Errors and warnings fail; the info tags are printed (README.md "Operating
+  # a site" says which are left and why).
+  lintian --fail-on error,warning --display-info --tag-display-limit 0 "$deb" \
+    > "$work/lintian.txt" 2>&1 || { cat "$work/lintian.txt"; fail "lintian (E: or W: above)"; }
+  grep -v '^running with root privileges' "$work/lintian.txt" || true
+  echo "lintian: no errors, no warnings ($(grep -c '^I: ' "$work/lintian.txt" || true) info," \
+    "$(lintian --show-overrides "$deb" 2> /dev/null | grep -c '^O: ' || true) overridden)"
 else
   echo "skipped: no lintian (apt-get install lintian)"
 fi
