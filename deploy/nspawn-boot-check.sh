@@ -39,7 +39,7 @@ if [[ ! -x $base/usr/bin/apt-get ]]; then
 fi
 
 # This run's root: the base below an overlay (the base stays clean).
-run=$(dirname "$base")/run
+run=$base.run   # this run's overlay, beside the base
 umount "$run/root" 2> /dev/null || true
 rm -rf "$run"
 mkdir -p "$run/upper" "$run/work" "$run/root"

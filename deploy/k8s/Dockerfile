@@ -3,6 +3,7 @@
 #   cmake --build build && (cd build && cpack -G DEB)
 # Build from the build directory:
 #   docker build -f ../deploy/k8s/Dockerfile -t registry.example/moana/moana-server:0.1.0 .
+# (or podman build, the same arguments; deploy/podman-image-check.sh builds and runs it).
 FROM debian:12-slim
 # A fixed uid/gid (the pod's runAsUser/fsGroup); the package's postinst
 # finds the user and keeps it.

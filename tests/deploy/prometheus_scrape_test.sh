@@ -97,7 +97,7 @@ for attempt in 1 2 3 4 5; do
   echo "prometheus did not start on port $prom_port (attempt $attempt)"
 done
 [[ -n $prom_up ]] || fail "prometheus did not start"
-pids+=($prom_pid)
+pids+=("$prom_pid")
 api=http://127.0.0.1:$prom_port/api/v1
 
 # The value of the instant query $1 (the first series'), or empty.
