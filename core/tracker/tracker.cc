@@ -226,6 +226,10 @@ class MoanaTracker final : public Tracker {
   void Measure(const FrameInput& frame, std::vector<Obs>& obs);
   void ComputeVisibility(const FrameInput& frame, std::vector<Obs>& obs) const;
   double Distance(const Eigen::Vector2d& prediction, const Obs& o) const;
+  // Whether an observation at association distance d from target t's
+  // prediction is within the reach of max_speed_mps since t was last seen
+  // (plus reach_slack_m, both in units of the observation's w_D).
+  bool WithinReach(const Target& t, const FrameInput& frame, double d, const Obs& o) const;
   const Observation* GetObservation(const FrameInput& frame, int j, std::vector<Obs>& obs);
   double Similarity(Target& t, const FrameInput& frame, int j, std::vector<Obs>& obs);
   void Observe(Target& t, const FrameInput& frame, int j, std::vector<Obs>& obs,
@@ -699,6 +703,12 @@ double MoanaTracker::Distance(const Eigen::Vector2d& prediction, const Obs& o) c
   return AssociationDistance(prediction - o.p, anisotropic ? &shape : nullptr);
 }
 
+bool MoanaTracker::WithinReach(const Target& t, const FrameInput& frame, double d,
+                               const Obs& o) const {
+  const double seen_s = std::max(frame.timestamp_s - t.last_t, 0.0);
+  return d / o.wd <= options_.max_speed_mps * seen_s + options_.reach_slack_m;
+}
+
 void MoanaTracker::ComputeVisibility(const FrameInput& frame, std::vector<Obs>& obs) const {
   // A detection is occluded by the valid detections closer to the camera
   // (foot point lower in the image) that could start a target themselves. Visibility is measured on a grid over
@@ -893,6 +903,9 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
     const Eigen::Vector2d pred = t.kf.state().head<2>();
     for (int j = 0; j < num_obs; ++j) {
       dist(a, j) = obs[j].valid ? Distance(pred, obs[j]) : kForbidden;
+      if (dist(a, j) != kForbidden && !WithinReach(t, frame, dist(a, j), obs[j])) {
+        dist(a, j) = kForbidden;
+      }
     }
   }
   std::vector<int> obs_target(num_obs, -1);  // live index matched to each observation
@@ -1036,6 +1049,8 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
         const int j = entering[e];
         const double d = std::max(Distance(pred, obs[j]), kMinDistanceM);
         if (d / (gap * obs[j].wd) >= options_.tau_p_m) continue;
+        // The time floor must not let a target lost a frame ago jump metres.
+        if (!WithinReach(t, frame, d, obs[j])) continue;
         const double s = options_.use_appearance ? Similarity(t, frame, j, obs) : 1.0;
         const double sr = s * gap * obs[j].wd / d;
         MOANA_LOG(DEBUG) << "reid frame " << frame.frame_index << " track " << t.id << " det " << j

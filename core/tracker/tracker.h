@@ -167,6 +167,15 @@ struct TrackerOptions {
   // stops the search radius from growing without end.
   double reid_min_gap_s = 1.0;
   double reid_max_gap_s = 1e9;
+  // Reach: an observation farther from a target's prediction than a
+  // person can move at max_speed_mps since the target was last seen, plus
+  // reach_slack_m of measurement noise (both in units of the observation's
+  // w_D; pseudo-metres in 2D), is not that target's, in association and in
+  // re-identification alike. tau_P (and the re-identification floor
+  // reid_min_gap_s) are radii for any time step: a target seen a frame ago
+  // could otherwise take a person 2 m away, entering as it is missed.
+  double max_speed_mps = 8.0;
+  double reach_slack_m = 0.5;
   // Non-maximum suppression of the input: a detection overlapping a
   // higher-scoring one by more than this IoU is a duplicate and is rejected
   // (public detectors give several boxes per person). 1 disables it.

@@ -394,6 +394,13 @@ std::vector<OptionField> BuildTable() {
       Num<Top<&O::reid_max_gap_s>>("reid_max_gap_s", "reid-max-gap",
                                    "ceiling of the time term of eq. 12 (s; 1e9 = none)",
                                    Closed(0, 1e9), 1e9),
+      Num<Top<&O::max_speed_mps>>("max_speed_mps", "max-speed",
+                                  "a target moves at most this fast between observations "
+                                  "(m/s, pseudo-m/s in 2D; 1e9 = no limit)",
+                                  OpenClosed(0, 1e9), 8.0),
+      Num<Top<&O::reach_slack_m>>("reach_slack_m", "reach-slack",
+                                  "measurement noise added to that reach (m at w_D = 1)",
+                                  Closed(0, 1e9), 0.5),
       Num<Top<&O::nms_iou>>("nms_iou", "nms",
                             "drop detections overlapping a better one by more IoU (1 = off)",
                             OpenClosed(0, 1), 0.4),

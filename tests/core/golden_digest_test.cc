@@ -36,9 +36,9 @@ using core::appearance_internal::Kernel;
 struct Digests {
   uint64_t seed1, seed2;
 };
-constexpr Digests kFull = {0x06a6d9b0fb6ab9c7ULL, 0xec9cd2ef2b711193ULL};
-constexpr Digests kMotion = {0x06a6d9b0fb6ab9c7ULL, 0x7c74969eca76ab7dULL};
-constexpr Digests kPaper = {0xe94da579746b8648ULL, 0xb596a4a1dc982f1dULL};
+constexpr Digests kFull = {0x42096ccd47907d18ULL, 0xec9cd2ef2b711193ULL};
+constexpr Digests kMotion = {0x42096ccd47907d18ULL, 0x7c74969eca76ab7dULL};
+constexpr Digests kPaper = {0xd96dd36f8905eeb1ULL, 0xb596a4a1dc982f1dULL};
 
 uint64_t Fnv1a64(const std::string& bytes) {
   uint64_t h = 0xcbf29ce484222325ULL;

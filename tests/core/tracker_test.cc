@@ -252,6 +252,29 @@ TEST(TrackerTest, ReidentifiesAfterMissedDetectionsAndInterpolatesTheGap) {
   EXPECT_EQ(r.points, 50);
 }
 
+// A walker leaves (its last detection is frame 20, at 10 fps) and, the
+// next frame, someone appears 2.4 m beyond where it would be: inside tau_P
+// and the re-identification floor's radius (2 m x w_D, w_D 1.4 at 12 m),
+// but 1.7 m x w_D in a tenth of a second is beyond 8 m/s x 0.1 s + 0.5 m:
+// within the reach they are two people; with no
+// speed limit the newcomer inherits the walker's id.
+TEST(TrackerTest, NoTargetTakesSomeoneBeyondTheReachOfAPerson) {
+  const std::vector<Walker> walkers = {{-3, 12, 1.0, 0.0, 1, 20, {}},
+                                       {-3 + 2.0 + 2.4, 12, 1.0, 0.0, 21, 40, {}}};
+  auto shared = [](const RunResult& r) {
+    int n = 0;
+    for (int64_t id : r.ids_of_walker.at(1)) n += r.ids_of_walker.at(0).count(id);
+    return n;
+  };
+  const RunResult reach = RunWalkers(walkers, 40, Options());
+  EXPECT_EQ(shared(reach), 0);
+  EXPECT_EQ(reach.reidentified, 0);
+  TrackerOptions unlimited = Options();
+  unlimited.max_speed_mps = 1e9;
+  const RunResult r = RunWalkers(walkers, 40, unlimited);
+  EXPECT_EQ(shared(r), 1) << "the test's newcomer must be within tau_P of the walker";
+}
+
 TEST(TrackerTest, WithoutReidentificationAGapGivesANewId) {
   std::set<int> missed;
   for (int f = 20; f < 27; ++f) missed.insert(f);
