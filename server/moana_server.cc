@@ -43,6 +43,8 @@ absl::StatusOr<std::unique_ptr<MoanaServer>> MoanaServer::Start(const ServerOpti
   storage::SqliteTrackStoreOptions so;
   so.path = options.db_path;
   so.enqueue_wait = absl::ZeroDuration();  // the sink runs on worker threads: never wait
+  so.query_time_limit = absl::Seconds(options.db_query_time_limit_s);
+  so.query_time_limit_name = "--db-query-time-limit / db_query_time_limit_s";
   absl::StatusOr<std::unique_ptr<storage::SqliteTrackStore>> db =
       storage::SqliteTrackStore::Open(so);
   if (!db.ok()) return db.status();

@@ -7,7 +7,8 @@
 //                [--max-streams-per-site N] [--detached-release-s S] [--write-timeout-s S]
 //                [--shutdown-deadline S] [--stream-window-bytes N]
 //                [--metrics-port P] [--metrics-address A]
-//                [--db PATH] [--snapshot-every N] [--close-streams-on-shutdown]
+//                [--db PATH] [--db-query-time-limit S] [--snapshot-every N]
+//                [--close-streams-on-shutdown]
 //                [--http-listen HOST:PORT|off] [--web-root DIR] [--http-threads N]
 //                [--cors-origin ORIGIN[,ORIGIN...]]
 //                [tracker flags: defaults for the streams' absent options]
@@ -61,6 +62,8 @@ void Usage() {
                "  --metrics-port P (-1: off) --metrics-address A (127.0.0.1)\n"
                "  --db PATH              trajectory database (SQLite; created when missing);\n"
                "                         without it nothing is kept and queries are refused\n"
+               "  --db-query-time-limit S (2; 0: none) a database query running longer is\n"
+               "                         stopped (HTTP 504, gRPC DEADLINE_EXCEEDED)\n"
                "  --snapshot-every N     with --db: store each stream's tracker state every N\n"
                "                         frames (50; 0: off), to resume streams after a crash\n"
                "  --close-streams-on-shutdown  SIGTERM closes the open streams; without it (and\n"
@@ -125,6 +128,8 @@ absl::Status ApplyFlags(moana::common::Args& args, ServerOptions* o) {
   o->metrics_port = static_cast<int>(v);
   o->metrics_address = args.GetString("metrics-address", o->metrics_address);
   o->db_path = args.GetString("db", o->db_path);
+  MOANA_ASSIGN_OR_RETURN(o->db_query_time_limit_s,
+                         args.GetDouble("db-query-time-limit", o->db_query_time_limit_s));
   MOANA_ASSIGN_OR_RETURN(v, args.GetInt("snapshot-every", o->snapshot_interval_frames));
   o->snapshot_interval_frames = static_cast<int>(v);
   if (args.GetBool("close-streams-on-shutdown")) o->close_streams_on_shutdown = true;

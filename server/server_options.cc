@@ -75,6 +75,10 @@ absl::Status ServerOptions::Validate() const {
   if (worker_threads < 0 || worker_threads > 1024) {
     return FieldError("worker_threads", absl::StrCat(worker_threads, ": must be in [0, 1024]"));
   }
+  if (!(db_query_time_limit_s >= 0 && db_query_time_limit_s <= 86400)) {
+    return FieldError("db_query_time_limit_s",
+                      absl::StrCat(db_query_time_limit_s, ": must be in [0, 86400] (0: no limit)"));
+  }
   if (!(shutdown_deadline_s >= 0)) {
     return FieldError("shutdown_deadline_s", absl::StrCat(shutdown_deadline_s, ": must be >= 0"));
   }
@@ -217,6 +221,9 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& source_
       o->metrics_port = static_cast<int>(i);
     } else if (key == "db_path") {
       o->db_path = value;
+    } else if (key == "db_query_time_limit_s") {
+      if (!absl::SimpleAtod(value, &d)) return bad("a number");
+      o->db_query_time_limit_s = d;
     } else if (key == "snapshot_interval_frames") {
       if (!get_int(&i)) return bad("an integer");
       o->snapshot_interval_frames = static_cast<int>(i);

@@ -17,6 +17,8 @@
 //   stream_window_bytes = 1048576  (flow-control window per call)
 //   metrics_address = 127.0.0.1   metrics_port = 9464   (-1: off)
 //   db_path = /var/lib/moana/lobby.db   (trajectory database; absent: none)
+//   db_query_time_limit_s = 2     (one database query longer than this is
+//                                  stopped: HTTP 504 / gRPC DEADLINE_EXCEEDED; 0: none)
 //   snapshot_interval_frames = 50  (tracker snapshot every N steps; 0: off)
 //   close_streams_on_shutdown = false  (true: a graceful stop closes the streams)
 //   http_listen = 127.0.0.1:8080  (web API and viewer; off: none)
@@ -118,6 +120,12 @@ struct ServerOptions {
   // server keeps nothing (NullResultSink) and the query RPCs answer
   // FAILED_PRECONDITION. Used by MoanaServer::Start(options).
   std::string db_path;
+  // With a store: each query of the web API and the query RPCs (one store
+  // call: a page of points, a track, ...) still running after this many
+  // seconds is interrupted (SqliteTrackStoreOptions::query_time_limit) and
+  // answered DEADLINE_EXCEEDED (HTTP 504) naming the limit; the server and
+  // the other queries go on. 0: no limit.
+  double db_query_time_limit_s = 2;
   // With a store: every this many tracked steps of a stream its tracker's
   // snapshot is stored (ResultSink::OnSnapshot), so that after a crash a
   // stream re-opened with the same id continues from the newest snapshot

@@ -183,7 +183,46 @@ absl::StatusOr<int64_t> Connection::QueryInt64(absl::string_view sql) {
 
 int64_t Connection::Changes() const { return sqlite3_changes64(db_); }
 
+void Connection::SetTimeLimit(absl::Duration limit, std::string name,
+                              std::function<absl::Time()> clock) {
+  time_limit_ = limit;
+  time_limit_name_ = std::move(name);
+  clock_ = std::move(clock);
+  deadline_ = absl::InfiniteFuture();
+  // Every 1000 virtual machine steps: about a microsecond of work, against
+  // some 30 ns for reading the clock.
+  if (limit > absl::ZeroDuration()) {
+    sqlite3_progress_handler(db_, 1000, &Connection::OnProgress, this);
+  } else {
+    sqlite3_progress_handler(db_, 0, nullptr, nullptr);
+  }
+}
+
+void Connection::StartTimeLimit() {
+  interrupted_ = false;
+  if (time_limit_ <= absl::ZeroDuration()) return;
+  deadline_ = (clock_ ? clock_() : absl::Now()) + time_limit_;
+}
+
+void Connection::StopTimeLimit() { deadline_ = absl::InfiniteFuture(); }
+
+int Connection::OnProgress(void* self) {
+  Connection* c = static_cast<Connection*>(self);
+  if (c->deadline_ == absl::InfiniteFuture()) return 0;
+  if ((c->clock_ ? c->clock_() : absl::Now()) <= c->deadline_) return 0;
+  c->interrupted_ = true;
+  return 1;  // sqlite3_step returns SQLITE_INTERRUPT
+}
+
 absl::Status Connection::Error(int rc, absl::string_view what) const {
+  // The SQL (`what`) is left out: the message goes to web clients.
+  if ((rc & 0xff) == SQLITE_INTERRUPT && interrupted_) {
+    return absl::DeadlineExceededError(absl::StrCat(
+        path_, ": query stopped: it ran longer than the per-query time limit of ",
+        absl::FormatDuration(time_limit_),
+        time_limit_name_.empty() ? "" : absl::StrCat(" (", time_limit_name_, ")"),
+        "; narrow the query (a shorter time window, one stream)"));
+  }
   const int sys = sqlite3_system_errno(db_);
   const char* detail = sqlite3_errmsg(db_);
   std::string message = absl::StrCat(path_, ": ", what, ": ", sqlite3_errstr(rc));

@@ -19,6 +19,7 @@
 #define MOANA_STORAGE_SQLITE_CONNECTION_H_
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 
@@ -129,17 +130,35 @@ class Connection {
   // PERMISSION_DENIED; BUSY, LOCKED -> UNAVAILABLE; CANTOPEN -> by errno;
   // CONSTRAINT, MISMATCH, RANGE -> INVALID_ARGUMENT; IOERR -> by errno
   // (ENOSPC, EFBIG, EDQUOT: RESOURCE_EXHAUSTED, else UNAVAILABLE); the rest
-  // -> INTERNAL. The message ends with the system error, when there is one.
+  // -> INTERNAL; INTERRUPT by the time limit -> DEADLINE_EXCEEDED. The
+  // message ends with the system error, when there is one.
   absl::Status Error(int rc, absl::string_view what) const;
 
   const std::string& path() const { return path_; }
   sqlite3* raw() const { return db_; }
 
+  // Per-query time limit (sqlite3_progress_handler): once armed by
+  // StartTimeLimit, a statement still running `limit` after it (by `clock`)
+  // is interrupted and fails with DEADLINE_EXCEEDED naming the limit and
+  // `name` (what configures it, e.g. the server flag). limit <= 0: none.
+  // `clock` null: absl::Now. The handler runs every 1000 virtual machine
+  // steps, so the limit is kept to within microseconds; statements between StopTimeLimit and the next
+  // StartTimeLimit are never interrupted.
+  void SetTimeLimit(absl::Duration limit, std::string name, std::function<absl::Time()> clock);
+  void StartTimeLimit();
+  void StopTimeLimit();
+
  private:
   Connection(sqlite3* db, std::string path) : db_(db), path_(std::move(path)) {}
+  static int OnProgress(void* self);
 
   sqlite3* db_;
   std::string path_;
+  absl::Duration time_limit_ = absl::ZeroDuration();
+  std::string time_limit_name_;
+  std::function<absl::Time()> clock_;
+  absl::Time deadline_ = absl::InfiniteFuture();
+  bool interrupted_ = false;  // the progress handler stopped the last statement
   absl::flat_hash_map<std::string, std::unique_ptr<Statement>> cache_;
 };
 

@@ -73,7 +73,35 @@ constexpr const char kV2[] = R"sql(
 ALTER TABLE streams ADD COLUMN self_calibration TEXT NOT NULL DEFAULT '';
 )sql";
 
-constexpr const char* const kAll[] = {kV1, kV2};
+// Version 3: per-track summaries of the stored points, so that listing
+// tracks reads no points (TrackStore::TrackSummaries). One row per (track,
+// plane): plane 0 the ground columns of every point, 1 the box foot point
+// of every point, 2 the ground columns of the points flagged metric (no row
+// when there are none). Kept by the writer in each batch; the migration
+// fills it from the stored points (SqliteTrackStore, after this SQL, in the
+// same transaction: FillTrackExtents).
+constexpr const char kV3[] = R"sql(
+CREATE TABLE track_extents(
+  stream INTEGER NOT NULL,
+  track_id INTEGER NOT NULL,
+  plane INTEGER NOT NULL,
+  point_count INTEGER NOT NULL,
+  first_us INTEGER NOT NULL,
+  last_us INTEGER NOT NULL,
+  path_length REAL NOT NULL,
+  first_x REAL NOT NULL,
+  first_y REAL NOT NULL,
+  last_x REAL NOT NULL,
+  last_y REAL NOT NULL,
+  min_x REAL NOT NULL,
+  min_y REAL NOT NULL,
+  max_x REAL NOT NULL,
+  max_y REAL NOT NULL,
+  max_speed REAL NOT NULL,
+  PRIMARY KEY(stream, track_id, plane)) WITHOUT ROWID;
+)sql";
+
+constexpr const char* const kAll[] = {kV1, kV2, kV3};
 
 }  // namespace
 

@@ -195,6 +195,198 @@ constexpr const char kStreamColumns[] =
     "stream_id, site, camera_id, calibration, options, frame_rate_hz, image_width, "
     "image_height, opened_at_us, closed_at_us, self_calibration";
 
+// ---------------------------------------------------------------------------
+// Track summaries (table track_extents, schema version 3).
+
+// What a point adds to its track's extents.
+struct ExtentPoint {
+  int64_t t_us = 0;
+  double ground_x = 0, ground_y = 0;  // the ground columns
+  double foot_x = 0, foot_y = 0;      // the box's foot point
+  bool metric = false;
+};
+
+ExtentPoint ExtentPointOf(const PointRecord& p) {
+  return {p.timestamp_us, p.ground_x_m, p.ground_y_m, p.box.foot_x(), p.box.foot_y(), p.metric};
+}
+
+// A track's extents in the three planes (TrackSummaryRecord);
+// plane[2].point_count == 0: no metric point.
+struct Extents {
+  TrackExtent plane[3];
+  void Add(const ExtentPoint& p) {
+    plane[0].Extend(p.t_us, p.ground_x, p.ground_y);
+    plane[1].Extend(p.t_us, p.foot_x, p.foot_y);
+    if (p.metric) plane[2].Extend(p.t_us, p.ground_x, p.ground_y);
+  }
+};
+
+// A batch's effect on one track: its summary row's update and the points
+// it wrote (for the extents).
+struct TrackAgg {
+  TrackInfo info;
+  std::vector<ExtentPoint> points;
+};
+using TrackAggMap = absl::flat_hash_map<std::pair<int64_t, int64_t>, TrackAgg>;
+
+constexpr const char kExtentColumns[] =
+    "plane, point_count, first_us, last_us, path_length, first_x, first_y, last_x, last_y, "
+    "min_x, min_y, max_x, max_y, max_speed";
+
+// Reads kExtentColumns starting at column `c`; returns the plane.
+int ReadExtent(const Statement& s, int c, TrackExtent* e) {
+  const int plane = static_cast<int>(s.ColumnInt64(c));
+  e->point_count = s.ColumnInt64(c + 1);
+  e->first_us = s.ColumnInt64(c + 2);
+  e->last_us = s.ColumnInt64(c + 3);
+  e->path_length = s.ColumnDouble(c + 4);
+  e->first_x = s.ColumnDouble(c + 5);
+  e->first_y = s.ColumnDouble(c + 6);
+  e->last_x = s.ColumnDouble(c + 7);
+  e->last_y = s.ColumnDouble(c + 8);
+  e->min_x = s.ColumnDouble(c + 9);
+  e->min_y = s.ColumnDouble(c + 10);
+  e->max_x = s.ColumnDouble(c + 11);
+  e->max_y = s.ColumnDouble(c + 12);
+  e->max_speed = s.ColumnDouble(c + 13);
+  return plane;
+}
+
+absl::Status LoadExtents(Connection& db, int64_t key, int64_t track, Extents* e) {
+  MOANA_ASSIGN_OR_RETURN(
+      Statement * s, db.Cached(absl::StrCat("SELECT ", kExtentColumns, " FROM track_extents "
+                                            "WHERE stream = ?1 AND track_id = ?2")));
+  StatementResetter reset(s);
+  s->BindInt64(1, key);
+  s->BindInt64(2, track);
+  for (;;) {
+    MOANA_ASSIGN_OR_RETURN(bool row, s->Step());
+    if (!row) break;
+    TrackExtent x;
+    const int plane = ReadExtent(*s, 0, &x);
+    if (plane >= 0 && plane < 3) e->plane[plane] = x;
+  }
+  return absl::OkStatus();
+}
+
+// Replaces the track's rows with `e` (a plane without points: no row).
+absl::Status StoreExtents(Connection& db, int64_t key, int64_t track, const Extents& e,
+                          bool may_shrink) {
+  MOANA_ASSIGN_OR_RETURN(
+      Statement * put,
+      db.Cached(absl::StrCat("INSERT OR REPLACE INTO track_extents(stream, track_id, ",
+                             kExtentColumns, ") VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, "
+                             "?10, ?11, ?12, ?13, ?14, ?15, ?16)")));
+  for (int plane = 0; plane < 3; ++plane) {
+    const TrackExtent& x = e.plane[plane];
+    if (x.point_count == 0) {
+      if (!may_shrink) continue;
+      MOANA_ASSIGN_OR_RETURN(Statement * del,
+                             db.Cached("DELETE FROM track_extents WHERE stream = ?1 AND "
+                                       "track_id = ?2 AND plane = ?3"));
+      del->BindInt64(1, key);
+      del->BindInt64(2, track);
+      del->BindInt64(3, plane);
+      MOANA_RETURN_IF_ERROR(del->Run());
+      continue;
+    }
+    put->BindInt64(1, key);
+    put->BindInt64(2, track);
+    put->BindInt64(3, plane);
+    put->BindInt64(4, x.point_count);
+    put->BindInt64(5, x.first_us);
+    put->BindInt64(6, x.last_us);
+    put->BindDouble(7, x.path_length);
+    put->BindDouble(8, x.first_x);
+    put->BindDouble(9, x.first_y);
+    put->BindDouble(10, x.last_x);
+    put->BindDouble(11, x.last_y);
+    put->BindDouble(12, x.min_x);
+    put->BindDouble(13, x.min_y);
+    put->BindDouble(14, x.max_x);
+    put->BindDouble(15, x.max_y);
+    put->BindDouble(16, x.max_speed);
+    MOANA_RETURN_IF_ERROR(put->Run());
+  }
+  return absl::OkStatus();
+}
+
+// Point columns of the extents: ts_us, track_id, box (4), ground (2), flags.
+constexpr const char kExtentPointColumns[] =
+    "ts_us, track_id, box_left, box_top, box_width, box_height, ground_x, ground_y, flags";
+
+ExtentPoint ReadExtentPoint(const Statement& s, int c) {
+  PointRecord p;
+  p.timestamp_us = s.ColumnInt64(c);
+  p.box.left = s.ColumnDouble(c + 2);
+  p.box.top = s.ColumnDouble(c + 3);
+  p.box.width = s.ColumnDouble(c + 4);
+  p.box.height = s.ColumnDouble(c + 5);
+  p.ground_x_m = s.ColumnDouble(c + 6);
+  p.ground_y_m = s.ColumnDouble(c + 7);
+  p.metric = (s.ColumnInt64(c + 8) & kFlagMetric) != 0;
+  return ExtentPointOf(p);
+}
+
+// The track's extents again from its stored points (after a point was
+// rewritten or came before the stored ones).
+absl::Status RecomputeExtents(Connection& db, int64_t key, int64_t track) {
+  MOANA_ASSIGN_OR_RETURN(
+      Statement * range, db.Cached("SELECT first_seen_us, last_seen_us FROM tracks "
+                                   "WHERE stream = ?1 AND track_id = ?2"));
+  int64_t first = kMinI64, last = kMaxI64;
+  {
+    StatementResetter reset(range);
+    range->BindInt64(1, key);
+    range->BindInt64(2, track);
+    MOANA_ASSIGN_OR_RETURN(bool row, range->Step());
+    if (row) {
+      first = range->ColumnInt64(0);
+      last = range->ColumnInt64(1);
+    }
+  }
+  MOANA_ASSIGN_OR_RETURN(
+      Statement * s,
+      db.Cached(absl::StrCat("SELECT ", kExtentPointColumns,
+                             " FROM points WHERE stream = ?1 AND ts_us >= ?3 AND ts_us <= ?4 "
+                             "AND track_id = ?2 ORDER BY ts_us")));
+  Extents e;
+  {
+    StatementResetter reset(s);
+    s->BindInt64(1, key);
+    s->BindInt64(2, track);
+    s->BindInt64(3, first);
+    s->BindInt64(4, last);
+    for (;;) {
+      MOANA_ASSIGN_OR_RETURN(bool row, s->Step());
+      if (!row) break;
+      e.Add(ReadExtentPoint(*s, 0));
+    }
+  }
+  return StoreExtents(db, key, track, e, /*may_shrink=*/true);
+}
+
+// Fills track_extents from every stored point (the migration to version 3),
+// in one pass in the table's order, inside the caller's transaction.
+absl::Status FillTrackExtents(Connection& db) {
+  MOANA_ASSIGN_OR_RETURN(
+      Statement * s, db.Cached(absl::StrCat("SELECT stream, ", kExtentPointColumns,
+                                            " FROM points ORDER BY stream, ts_us, track_id")));
+  absl::flat_hash_map<std::pair<int64_t, int64_t>, Extents> all;
+  {
+    StatementResetter reset(s);
+    for (;;) {
+      MOANA_ASSIGN_OR_RETURN(bool row, s->Step());
+      if (!row) break;
+      all[{s->ColumnInt64(0), s->ColumnInt64(2)}].Add(ReadExtentPoint(*s, 1));
+    }
+  }
+  for (const auto& [k, e] : all) {
+    MOANA_RETURN_IF_ERROR(StoreExtents(db, k.first, k.second, e, /*may_shrink=*/false));
+  }
+  return absl::OkStatus();
+}
+
 // One queued write.
 struct Op {
   enum class Kind {
@@ -257,6 +449,9 @@ absl::Status SqliteTrackStoreOptions::Validate() const {
     return bad("busy_timeout", absl::FormatDuration(busy_timeout), "must be >= 0");
   }
   if (cache_size_kib < 0) return bad("cache_size_kib", cache_size_kib, "must be >= 0");
+  if (query_time_limit < absl::ZeroDuration()) {
+    return bad("query_time_limit", absl::FormatDuration(query_time_limit), "must be >= 0");
+  }
   if (retention < absl::ZeroDuration()) {
     return bad("retention", absl::FormatDuration(retention), "must be >= 0");
   }
@@ -301,6 +496,7 @@ class SqliteTrackStore::Impl {
   absl::StatusOr<TrackInfo> GetTrack(absl::string_view stream_id, int64_t track_id);
   absl::StatusOr<std::vector<TrackInfo>> TracksActiveAt(absl::string_view stream_id,
                                                         int64_t timestamp_us);
+  absl::StatusOr<std::vector<TrackSummaryRecord>> TrackSummaries(absl::string_view stream_id);
   absl::StatusOr<std::vector<GalleryEntry>> GetGallery(absl::string_view stream_id,
                                                        int64_t track_id);
   absl::StatusOr<std::vector<StreamInfo>> ListStreams(absl::string_view site);
@@ -323,6 +519,7 @@ class SqliteTrackStore::Impl {
     }
     Lease& operator=(Lease&&) = delete;
     ~Lease() {
+      if (conn_ != nullptr) conn_->StopTimeLimit();
       if (conn_ != nullptr && !impl_->memory_) impl_->ReturnReader(conn_);
     }
     Connection* operator->() const { return conn_; }
@@ -364,9 +561,9 @@ class SqliteTrackStore::Impl {
                           absl::flat_hash_map<std::string, int64_t>* frames, int64_t* points);
   absl::Status ApplyOp(Op& op, std::vector<std::pair<Ticket, absl::Status>>* op_errors,
                        absl::flat_hash_map<std::string, int64_t>* frames, int64_t* points,
-                       absl::flat_hash_map<std::pair<int64_t, int64_t>, TrackInfo>* agg);
+                       TrackAggMap* agg);
   absl::Status WriteTrackSummaries(
-      absl::flat_hash_map<std::pair<int64_t, int64_t>, TrackInfo>* agg);
+      TrackAggMap* agg);
   absl::Status LoadStreamKeys();
   void RetentionStep();
   absl::StatusOr<int64_t> DeleteOldRows(int table, int64_t stream_key, int64_t cutoff_us);
@@ -401,7 +598,7 @@ class SqliteTrackStore::Impl {
   // fails with it.
   absl::Status file_moved_;
   struct RetentionWork {
-    int table = 0;  // 0 points, 1 galleries, 2 tracks
+    int table = 0;  // 0 points, 1 galleries, 2 tracks, 3 track_extents
     int64_t stream_key = 0;
   };
   std::vector<RetentionWork> retention_work_;
@@ -453,6 +650,12 @@ absl::Status SqliteTrackStore::Impl::Init() {
   MOANA_RETURN_IF_ERROR(CheckAndMigrate());
   MOANA_RETURN_IF_ERROR(ConfigureWriter());
   MOANA_RETURN_IF_ERROR(LoadStreamKeys());
+  // A :memory: store's queries use the writer's connection: the limit is
+  // armed only while a query holds it (Borrow .. ~Lease).
+  if (memory_) {
+    writer_->SetTimeLimit(options_.query_time_limit, options_.query_time_limit_name,
+                          options_.query_clock);
+  }
   if (!memory_) {
     for (int i = 0; i < options_.read_connections; ++i) {
       MOANA_ASSIGN_OR_RETURN(std::unique_ptr<Connection> reader,
@@ -460,6 +663,8 @@ absl::Status SqliteTrackStore::Impl::Init() {
                                               options_.busy_timeout));
       MOANA_RETURN_IF_ERROR(reader->Execute(absl::StrCat(
           "PRAGMA query_only = ON; PRAGMA cache_size = -", options_.cache_size_kib, ";")));
+      reader->SetTimeLimit(options_.query_time_limit, options_.query_time_limit_name,
+                           options_.query_clock);
       free_readers_.push_back(reader.get());
       readers_.push_back(std::move(reader));
     }
@@ -531,6 +736,9 @@ absl::Status SqliteTrackStore::Impl::CheckAndMigrate() {
   for (int64_t v = version + 1; v <= kSchemaVersion; ++v) {
     MOANA_RETURN_IF_ERROR(db.Execute("BEGIN IMMEDIATE"));
     absl::Status s = db.Execute(migrations[v - 1]);
+    // Version 3's table is filled from the stored points, which SQL alone
+    // cannot do in the writer's exact arithmetic.
+    if (s.ok() && v == 3) s = FillTrackExtents(db);
     if (s.ok()) {
       s = db.Execute(absl::StrCat("PRAGMA application_id = ", kApplicationId,
                                   "; PRAGMA user_version = ", v, ";"));
@@ -941,7 +1149,7 @@ absl::Status SqliteTrackStore::Impl::ApplyBatch(
   auto lock = LockWriterDb();
   Connection& db = *writer_;
   MOANA_RETURN_IF_ERROR(db.Execute("BEGIN IMMEDIATE"));
-  absl::flat_hash_map<std::pair<int64_t, int64_t>, TrackInfo> agg;
+  TrackAggMap agg;
   absl::Status status;
   for (Op& op : batch) {
     // A state change creates the summary when there is none: write the
@@ -981,8 +1189,7 @@ void BindPoint(Statement* s, int64_t key, const PointRecord& p) {
 
 }  // namespace
 
-absl::Status SqliteTrackStore::Impl::WriteTrackSummaries(
-    absl::flat_hash_map<std::pair<int64_t, int64_t>, TrackInfo>* agg) {
+absl::Status SqliteTrackStore::Impl::WriteTrackSummaries(TrackAggMap* agg) {
   absl::Status status;
   if (!agg->empty()) {
     absl::StatusOr<Statement*> s = writer_->Cached(
@@ -993,12 +1200,35 @@ absl::Status SqliteTrackStore::Impl::WriteTrackSummaries(
         "length = length + excluded.length");
     status = s.status();
     for (auto it = agg->begin(); status.ok() && it != agg->end(); ++it) {
-      (*s)->BindInt64(1, it->first.first);
-      (*s)->BindInt64(2, it->first.second);
-      (*s)->BindInt64(3, it->second.first_seen_us);
-      (*s)->BindInt64(4, it->second.last_seen_us);
-      (*s)->BindInt64(5, it->second.length);
+      const auto [key, track] = it->first;
+      TrackAgg& a = it->second;
+      (*s)->BindInt64(1, key);
+      (*s)->BindInt64(2, track);
+      (*s)->BindInt64(3, a.info.first_seen_us);
+      (*s)->BindInt64(4, a.info.last_seen_us);
+      (*s)->BindInt64(5, a.info.length);
       status = (*s)->Run();
+      if (!status.ok() || a.points.empty()) continue;
+      // The extents: extended by the batch's points when they all come
+      // after the stored ones (the usual case), else read again from the
+      // points. A point written again (a crash resume) is never after the
+      // stored ones, nor after its first write in this batch, so it is
+      // always read again: the count stays that of the stored points.
+      std::stable_sort(a.points.begin(), a.points.end(),
+                       [](const ExtentPoint& x, const ExtentPoint& y) { return x.t_us < y.t_us; });
+      bool recompute = false;
+      Extents e;
+      status = LoadExtents(*writer_, key, track, &e);
+      for (size_t i = 0; status.ok() && !recompute && i < a.points.size(); ++i) {
+        if (e.plane[0].point_count > 0 && a.points[i].t_us <= e.plane[0].last_us) {
+          recompute = true;
+        } else {
+          e.Add(a.points[i]);
+        }
+      }
+      if (!status.ok()) continue;
+      status = recompute ? RecomputeExtents(*writer_, key, track)
+                         : StoreExtents(*writer_, key, track, e, /*may_shrink=*/false);
     }
   }
   agg->clear();
@@ -1008,7 +1238,7 @@ absl::Status SqliteTrackStore::Impl::WriteTrackSummaries(
 absl::Status SqliteTrackStore::Impl::ApplyOp(
     Op& op, std::vector<std::pair<Ticket, absl::Status>>* op_errors,
     absl::flat_hash_map<std::string, int64_t>* frames, int64_t* points,
-    absl::flat_hash_map<std::pair<int64_t, int64_t>, TrackInfo>* agg) {
+    TrackAggMap* agg) {
   Connection& db = *writer_;
   int64_t key = 0;
   if (op.kind != Op::Kind::kOpenStream) {
@@ -1091,7 +1321,8 @@ absl::Status SqliteTrackStore::Impl::ApplyOp(
           MOANA_RETURN_IF_ERROR(update->Run());
         }
         auto [it, inserted] = agg->try_emplace({key, p.track_id});
-        TrackInfo& t = it->second;
+        TrackInfo& t = it->second.info;
+        it->second.points.push_back(ExtentPointOf(p));
         if (inserted) {
           t.first_seen_us = t.last_seen_us = p.timestamp_us;
         } else {
@@ -1177,6 +1408,9 @@ absl::StatusOr<int64_t> SqliteTrackStore::Impl::DeleteOldRows(int table, int64_t
       "updated_at_us < ?2 LIMIT ?3)",
       "DELETE FROM tracks WHERE rowid IN (SELECT rowid FROM tracks WHERE stream = ?1 AND "
       "last_seen_us < ?2 LIMIT ?3)",
+      // A track's summary rows go when its last point is older than the cutoff.
+      "DELETE FROM track_extents WHERE stream = ?1 AND track_id IN (SELECT track_id FROM "
+      "track_extents WHERE stream = ?1 AND plane = 0 AND last_us < ?2 LIMIT ?3)",
   };
   auto lock = LockWriterDb();
   Connection& db = *writer_;
@@ -1216,7 +1450,7 @@ void SqliteTrackStore::Impl::RetentionStep() {
     std::vector<int64_t> keys;
     for (const auto& [id, key] : stream_keys_) keys.push_back(key);
     std::sort(keys.begin(), keys.end());
-    for (int table = 0; table < 3; ++table) {
+    for (int table = 0; table < 4; ++table) {
       for (int64_t key : keys) retention_work_.push_back({table, key});
     }
     retention_next_ = 0;
@@ -1257,6 +1491,7 @@ absl::StatusOr<SqliteTrackStore::Impl::Lease> SqliteTrackStore::Impl::Borrow() {
     if (writer_ == nullptr) {
       return absl::UnavailableError(absl::StrCat(options_.path, ": the track store is closed"));
     }
+    writer_->StartTimeLimit();
     return Lease(this, writer_.get(), std::move(lock));
   }
   std::unique_lock<std::mutex> l(pool_mu_);
@@ -1266,6 +1501,7 @@ absl::StatusOr<SqliteTrackStore::Impl::Lease> SqliteTrackStore::Impl::Borrow() {
   }
   Connection* c = free_readers_.back();
   free_readers_.pop_back();
+  c->StartTimeLimit();
   return Lease(this, c, std::unique_lock<std::mutex>());
 }
 
@@ -1532,6 +1768,31 @@ absl::StatusOr<std::vector<TrackInfo>> SqliteTrackStore::Impl::TracksActiveAt(
   return tracks;
 }
 
+absl::StatusOr<std::vector<TrackSummaryRecord>> SqliteTrackStore::Impl::TrackSummaries(
+    absl::string_view stream_id) {
+  MOANA_ASSIGN_OR_RETURN(Lease conn, Borrow());
+  MOANA_ASSIGN_OR_RETURN(int64_t key, LookupKey(conn.get(), stream_id));
+  MOANA_ASSIGN_OR_RETURN(
+      Statement * s,
+      conn->Cached(absl::StrCat("SELECT track_id, ", kExtentColumns,
+                                " FROM track_extents WHERE stream = ?1 ORDER BY track_id, plane")));
+  StatementResetter reset(s);
+  s->BindInt64(1, key);
+  std::vector<TrackSummaryRecord> out;
+  for (;;) {
+    MOANA_ASSIGN_OR_RETURN(bool row, s->Step());
+    if (!row) break;
+    const int64_t track = s->ColumnInt64(0);
+    if (out.empty() || out.back().track_id != track) out.emplace_back().track_id = track;
+    TrackExtent e;
+    const int plane = ReadExtent(*s, 1, &e);
+    if (plane == 0) out.back().ground = e;
+    if (plane == 1) out.back().image = e;
+    if (plane == 2) out.back().metric = e;
+  }
+  return out;
+}
+
 absl::StatusOr<std::vector<GalleryEntry>> SqliteTrackStore::Impl::GetGallery(
     absl::string_view stream_id, int64_t track_id) {
   MOANA_ASSIGN_OR_RETURN(Lease conn, Borrow());
@@ -1756,6 +2017,10 @@ absl::StatusOr<TrackInfo> SqliteTrackStore::GetTrack(absl::string_view stream_id
 absl::StatusOr<std::vector<TrackInfo>> SqliteTrackStore::TracksActiveAt(
     absl::string_view stream_id, int64_t timestamp_us) {
   return impl_->TracksActiveAt(stream_id, timestamp_us);
+}
+absl::StatusOr<std::vector<TrackSummaryRecord>> SqliteTrackStore::TrackSummaries(
+    absl::string_view stream_id) {
+  return impl_->TrackSummaries(stream_id);
 }
 absl::StatusOr<std::vector<GalleryEntry>> SqliteTrackStore::GetGallery(
     absl::string_view stream_id, int64_t track_id) {

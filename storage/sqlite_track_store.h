@@ -57,7 +57,7 @@
 namespace moana::storage {
 
 // The schema version this build writes (PRAGMA user_version).
-inline constexpr int kSchemaVersion = 2;
+inline constexpr int kSchemaVersion = 3;
 // PRAGMA application_id of our files ("MOAN").
 inline constexpr int32_t kApplicationId = 0x4D4F414E;
 
@@ -93,6 +93,18 @@ struct SqliteTrackStoreOptions {
   // How long a statement waits on a locked database before failing with
   // UNAVAILABLE (another process holding the write lock, a checkpoint).
   absl::Duration busy_timeout = absl::Seconds(5);
+  // Per-query time limit on the query connections: one query call
+  // (QueryPoints page, GetTrackPoints, ...) still running after this long is
+  // interrupted (sqlite3_progress_handler) and fails with DEADLINE_EXCEEDED
+  // naming the limit and query_time_limit_name; the connection goes back to
+  // the pool and the next query runs normally. 0: no limit. Also applies to
+  // a ":memory:" store's queries (not to its writes).
+  absl::Duration query_time_limit = absl::Seconds(2);
+  // What configures the limit, for the error message (the server sets its
+  // flag's name).
+  std::string query_time_limit_name = "SqliteTrackStoreOptions::query_time_limit";
+  // The clock of the time limit; null: absl::Now. For tests.
+  std::function<absl::Time()> query_clock;
   // SQLite page cache per connection (KiB).
   int32_t cache_size_kib = 16 * 1024;
 
@@ -154,6 +166,8 @@ class SqliteTrackStore : public TrackStore {
   absl::StatusOr<TrackInfo> GetTrack(absl::string_view stream_id, int64_t track_id) override;
   absl::StatusOr<std::vector<TrackInfo>> TracksActiveAt(absl::string_view stream_id,
                                                         int64_t timestamp_us) override;
+  absl::StatusOr<std::vector<TrackSummaryRecord>> TrackSummaries(
+      absl::string_view stream_id) override;
   absl::StatusOr<std::vector<GalleryEntry>> GetGallery(absl::string_view stream_id,
                                                        int64_t track_id) override;
   absl::StatusOr<std::vector<StreamInfo>> ListStreams(absl::string_view site) override;

@@ -39,6 +39,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/strings/str_cat.h"
 #include "absl/strings/string_view.h"
 #include "absl/time/time.h"
 #include "absl/types/span.h"
@@ -105,6 +106,36 @@ struct TrackInfo {
   int64_t last_seen_us = 0;   // latest stored point (or first state change)
   TrackState state = TrackState::kActive;
   int64_t length = 0;         // points written for the track (a rewritten point counts again)
+};
+
+// The extent of a track's points in one plane (see TrackSummaryRecord), kept
+// by the store as points are written, so that listing tracks reads no points.
+struct TrackExtent {
+  int64_t point_count = 0;              // stored points (a rewritten point counts once)
+  int64_t first_us = 0, last_us = 0;    // their first and last time stamps
+  double path_length = 0;               // sum of the steps between consecutive points
+  double first_x = 0, first_y = 0, last_x = 0, last_y = 0;
+  double min_x = 0, min_y = 0, max_x = 0, max_y = 0;  // bounding box
+  // The fastest step: step length / step time, over steps whose time > 0
+  // (units per second; 0 for one point).
+  double max_speed = 0;
+
+  // Adds a point later than every point so far (t_us > last_us when
+  // point_count > 0): the path grows by the step from the last point, as a
+  // sum in time order.
+  void Extend(int64_t t_us, double x, double y);
+};
+
+// A track's summary over its stored points, in the three planes a reader
+// may view them in (which one applies depends on the stream, and may change
+// with its self-calibration, so the store keeps all three).
+struct TrackSummaryRecord {
+  int64_t track_id = 0;
+  TrackExtent ground;  // ground_x_m / ground_y_m of every point
+  TrackExtent image;   // the box's foot point (Box::foot_x/foot_y) of every point
+  // ground_x_m / ground_y_m of the points with `metric` set; none when no
+  // point has it.
+  std::optional<TrackExtent> metric;
 };
 
 // One stored appearance model of a track (re-identification gallery entry).
@@ -276,6 +307,15 @@ class TrackStore {
   /// ordered by track id.
   virtual absl::StatusOr<std::vector<TrackInfo>> TracksActiveAt(absl::string_view stream_id,
                                                                 int64_t timestamp_us) = 0;
+
+  /// Per-track summaries of a stream's stored points, ordered by track id;
+  /// only tracks with at least one point. UNIMPLEMENTED when the store keeps
+  /// none (the default): callers then read the points.
+  virtual absl::StatusOr<std::vector<TrackSummaryRecord>> TrackSummaries(
+      absl::string_view stream_id) {
+    return absl::UnimplementedError(
+        absl::StrCat("this track store keeps no track summaries (stream ", stream_id, ")"));
+  }
 
   /// Gallery entries of a track, oldest first (empty when none).
   virtual absl::StatusOr<std::vector<GalleryEntry>> GetGallery(absl::string_view stream_id,

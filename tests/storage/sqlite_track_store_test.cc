@@ -394,7 +394,8 @@ TEST_P(SqliteTrackStoreTest, RetentionDeletesOldRowsOnly) {
   ASSERT_OK(store->Flush(Deadline()));
 
   ASSERT_OK_AND_ASSIGN(int64_t deleted, store->RunRetention(Deadline()));
-  EXPECT_EQ(deleted, 50 + 1 + 50);  // points, gallery entry, track summaries
+  // Points, gallery entry, track summaries, and their extents (two planes each).
+  EXPECT_EQ(deleted, 50 + 1 + 50 + 2 * 50);
   PointQuery q;
   q.stream_ids = {"s"};
   std::vector<StoredPoint> left = QueryAll(*store, q);
@@ -406,7 +407,10 @@ TEST_P(SqliteTrackStoreTest, RetentionDeletesOldRowsOnly) {
   EXPECT_THAT(g101, SizeIs(1));
   EXPECT_THAT(store->GetTrack("s", 1), StatusIs(absl::StatusCode::kNotFound, HasSubstr("1")));
   EXPECT_OK(store->GetTrack("s", 101).status());
-  EXPECT_EQ(store->health().retention_deleted_rows, 101);
+  EXPECT_EQ(store->health().retention_deleted_rows, 201);
+  ASSERT_OK_AND_ASSIGN(std::vector<TrackSummaryRecord> summaries, store->TrackSummaries("s"));
+  ASSERT_THAT(summaries, SizeIs(50));
+  EXPECT_EQ(summaries.front().track_id, 101);
   // Inserts still work after a pass.
   ASSERT_OK(store->AppendPoints("s", {Point(7, new_us + 1000)}).status());
   EXPECT_OK(store->Flush(Deadline()));
@@ -508,6 +512,145 @@ TEST_P(SqliteTrackStoreTest, ConcurrentQueriesDuringInserts) {
   PointQuery q;
   q.stream_ids = {"s"};
   EXPECT_THAT(QueryAll(*store, q), SizeIs(kFrames * 5));
+}
+
+// A track's extents as the test computes them from its points (in time
+// order): what TrackSummaries must report.
+TrackSummaryRecord ExpectedSummary(int64_t track, const std::vector<PointRecord>& points) {
+  TrackSummaryRecord r;
+  r.track_id = track;
+  for (const PointRecord& p : points) {
+    r.ground.Extend(p.timestamp_us, p.ground_x_m, p.ground_y_m);
+    r.image.Extend(p.timestamp_us, p.box.foot_x(), p.box.foot_y());
+    if (p.metric) {
+      if (!r.metric.has_value()) r.metric.emplace();
+      r.metric->Extend(p.timestamp_us, p.ground_x_m, p.ground_y_m);
+    }
+  }
+  return r;
+}
+
+void ExpectSameExtent(const TrackExtent& a, const TrackExtent& b, const std::string& what) {
+  EXPECT_EQ(a.point_count, b.point_count) << what;
+  EXPECT_EQ(a.first_us, b.first_us) << what;
+  EXPECT_EQ(a.last_us, b.last_us) << what;
+  EXPECT_EQ(a.path_length, b.path_length) << what;
+  EXPECT_EQ(a.first_x, b.first_x) << what;
+  EXPECT_EQ(a.first_y, b.first_y) << what;
+  EXPECT_EQ(a.last_x, b.last_x) << what;
+  EXPECT_EQ(a.last_y, b.last_y) << what;
+  EXPECT_EQ(a.min_x, b.min_x) << what;
+  EXPECT_EQ(a.min_y, b.min_y) << what;
+  EXPECT_EQ(a.max_x, b.max_x) << what;
+  EXPECT_EQ(a.max_y, b.max_y) << what;
+  EXPECT_EQ(a.max_speed, b.max_speed) << what;
+}
+
+void ExpectSameSummary(const TrackSummaryRecord& a, const TrackSummaryRecord& b) {
+  const std::string what = absl::StrCat("track ", a.track_id);
+  EXPECT_EQ(a.track_id, b.track_id);
+  ExpectSameExtent(a.ground, b.ground, what + " ground");
+  ExpectSameExtent(a.image, b.image, what + " image");
+  ASSERT_EQ(a.metric.has_value(), b.metric.has_value()) << what;
+  if (a.metric.has_value()) ExpectSameExtent(*a.metric, *b.metric, what + " metric");
+}
+
+// Tracks written as a crash-resumed stream writes them: in several
+// batches, with points written again (moved), one out of time order, and a
+// self-calibration's metric points from some point on.
+void WriteAwkwardTracks(TrackStore& store) {
+  ASSERT_OK(store.OpenStream(Stream("s")).status());
+  for (int frame = 0; frame < 40; ++frame) {
+    std::vector<PointRecord> pts;
+    for (int64_t track = 1; track <= 3; ++track) {
+      if (track == 3 && frame % 3 == 1) continue;  // a gap
+      PointRecord p = Point(track, kT0 + frame * 100'000, frame * 0.3 * track, 5 - frame * 0.1);
+      p.box = {100.0 + frame * track, 50.0 + frame, 20.0 + track, 40};
+      p.metric = track == 2 && frame >= 25;
+      pts.push_back(p);
+    }
+    ASSERT_OK(store.AppendPoints("s", pts).status());
+    if (frame % 10 == 9) {
+      ASSERT_OK(store.Flush(Deadline()));
+    }
+  }
+  ASSERT_OK(store.Flush(Deadline()));
+  // Resumed from frame 30: frames 30..34 written again, track 1 elsewhere.
+  for (int frame = 30; frame < 35; ++frame) {
+    PointRecord p = Point(1, kT0 + frame * 100'000, 100 + frame, 7);
+    ASSERT_OK(store.AppendPoints("s", {p}).status());
+  }
+  // A late point of track 3 before its stored ones, and a track of one point.
+  ASSERT_OK(store.AppendPoints("s", {Point(3, kT0 + 150'000, -4, -4), Point(4, kT0, 9, 9)})
+                .status());
+  ASSERT_OK(store.Flush(Deadline()));
+}
+
+TEST_P(SqliteTrackStoreTest, TrackSummariesMatchTheStoredPoints) {
+  auto store = OpenOrDie(Options());
+  ASSERT_NE(store, nullptr);
+  WriteAwkwardTracks(*store);
+  ASSERT_OK_AND_ASSIGN(std::vector<TrackSummaryRecord> got, store->TrackSummaries("s"));
+  ASSERT_THAT(got, SizeIs(4));
+  for (int64_t track = 1; track <= 4; ++track) {
+    ASSERT_OK_AND_ASSIGN(std::vector<PointRecord> points, store->GetTrackPoints("s", track));
+    ASSERT_OK_AND_ASSIGN(TrackInfo info, store->GetTrack("s", track));
+    EXPECT_EQ(info.length, static_cast<int64_t>(points.size())) << "track " << track;
+    ExpectSameSummary(got[track - 1], ExpectedSummary(track, points));
+  }
+  EXPECT_EQ(got[0].ground.point_count, 40);
+  EXPECT_EQ(got[0].ground.last_x, 39 * 0.3);
+  EXPECT_EQ(got[0].ground.max_x, 134);  // written again at frame 34
+  EXPECT_FALSE(got[0].metric.has_value());
+  ASSERT_TRUE(got[1].metric.has_value());
+  EXPECT_EQ(got[1].metric->point_count, 15);
+  EXPECT_EQ(got[1].metric->first_us, kT0 + 25 * 100'000);
+  EXPECT_EQ(got[2].ground.min_x, -4);
+  EXPECT_EQ(got[3].ground.point_count, 1);
+  EXPECT_EQ(got[3].ground.path_length, 0);
+  EXPECT_THAT(store->TrackSummaries("nope"), StatusIs(absl::StatusCode::kNotFound, HasSubstr("nope")));
+}
+
+// A query running past query_time_limit is interrupted with
+// DEADLINE_EXCEEDED naming the limit, and the next one runs normally. The
+// limit's clock is the test's: each reading advances it by `step_us`, so the
+// first progress-handler call after the limit stops the query whatever
+// the machine's speed.
+TEST_P(SqliteTrackStoreTest, QueryPastTheTimeLimitIsStoppedAndTheNextOneRuns) {
+  std::atomic<int64_t> now_us{0};
+  std::atomic<int64_t> step_us{0};
+  SqliteTrackStoreOptions o = Options();
+  o.query_time_limit = absl::Seconds(2);
+  o.query_time_limit_name = "--test-limit";
+  o.query_clock = [&] { return absl::FromUnixMicros(now_us.fetch_add(step_us.load())); };
+  auto store = OpenOrDie(o);
+  ASSERT_NE(store, nullptr);
+  ASSERT_OK(store->OpenStream(Stream("s")).status());
+  std::vector<PointRecord> points;
+  for (int i = 0; i < 5000; ++i) points.push_back(Point(1 + i % 7, kT0 + i * 1000, i, -i));
+  ASSERT_OK(store->AppendPoints("s", points).status());
+  ASSERT_OK(store->Flush(Deadline()));
+  PointQuery q;
+  q.stream_ids = {"s"};
+  q.page_size = 10000;
+  ASSERT_OK_AND_ASSIGN(PointPage page, store->QueryPoints(q));
+  EXPECT_EQ(page.points.size(), 5000u);
+
+  step_us = 10'000'000;  // every look at the clock: 10 s later
+  EXPECT_THAT(store->QueryPoints(q),
+              StatusIs(absl::StatusCode::kDeadlineExceeded,
+                       ::testing::AllOf(HasSubstr("time limit of 2s"), HasSubstr("--test-limit"))));
+  EXPECT_THAT(store->GetTrackPoints("s", 3), StatusIs(absl::StatusCode::kDeadlineExceeded, ::testing::_));
+  // The writer is not limited: it still commits.
+  ASSERT_OK(store->AppendPoints("s", {Point(9, kT0 + 10'000'000)}).status());
+  ASSERT_OK(store->Flush(Deadline()));
+
+  step_us = 0;
+  ASSERT_OK_AND_ASSIGN(page, store->QueryPoints(q));
+  EXPECT_EQ(page.points.size(), 5001u);
+  ASSERT_OK_AND_ASSIGN(std::vector<PointRecord> track, store->GetTrackPoints("s", 3));
+  EXPECT_THAT(track, SizeIs(714));
+  EXPECT_OK(store->GetTrack("s", 9).status());
 }
 
 INSTANTIATE_TEST_SUITE_P(FileAndMemory, SqliteTrackStoreTest, ::testing::Bool(),
@@ -625,6 +768,35 @@ TEST_F(SqliteTrackStoreFileTest, MigratesAVersionOneDatabaseAndStoresTheSelfCali
   EXPECT_THAT(store->PutSelfCalibration("fresh", std::string((1 << 20) + 1, 'x')),
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("self_calibration")));
   ASSERT_OK(store->Close(Deadline()));
+}
+
+// A version-2 database (points but no track_extents) is migrated: the
+// summaries are filled from its points and equal what the writer keeps.
+TEST_F(SqliteTrackStoreFileTest, MigratesAVersionTwoDatabaseAndFillsTheTrackSummaries) {
+  SqliteTrackStoreOptions o;
+  o.path = dir_ + "/v2.db";
+  std::vector<TrackSummaryRecord> written;
+  {
+    auto store = OpenOrDie(o);
+    ASSERT_NE(store, nullptr);
+    WriteAwkwardTracks(*store);
+    ASSERT_OK_AND_ASSIGN(written, store->TrackSummaries("s"));
+    ASSERT_OK(store->Close(Deadline()));
+  }
+  // What the version-2 build left: the same tables without track_extents.
+  RawExec(o.path, "DROP TABLE track_extents; PRAGMA user_version = 2;");
+  auto store = OpenOrDie(o);
+  ASSERT_NE(store, nullptr);
+  ASSERT_OK_AND_ASSIGN(std::vector<TrackSummaryRecord> migrated, store->TrackSummaries("s"));
+  ASSERT_EQ(migrated.size(), written.size());
+  for (size_t i = 0; i < migrated.size(); ++i) ExpectSameSummary(migrated[i], written[i]);
+  // And the writer goes on from the filled rows.
+  ASSERT_OK(store->AppendPoints("s", {Point(4, kT0 + 1'000'000, 12, 13)}).status());
+  ASSERT_OK(store->Flush(Deadline()));
+  ASSERT_OK_AND_ASSIGN(std::vector<PointRecord> points, store->GetTrackPoints("s", 4));
+  ASSERT_OK_AND_ASSIGN(migrated, store->TrackSummaries("s"));
+  ExpectSameSummary(migrated[3], ExpectedSummary(4, points));
+  EXPECT_EQ(migrated[3].ground.path_length, 5);  // (9, 9) to (12, 13)
 }
 
 TEST_F(SqliteTrackStoreFileTest, RefusesForeignDatabases) {
