@@ -567,6 +567,13 @@ class SqliteTrackStore::Impl {
   absl::Status LoadStreamKeys();
   void RetentionStep();
   absl::StatusOr<int64_t> DeleteOldRows(int table, int64_t stream_key, int64_t cutoff_us);
+  // Makes again, in one transaction, the summaries of up to
+  // retention_batch_rows tracks of the stream after *after_track (by id)
+  // that have points on both sides of the cutoff (those before it just
+  // deleted); advances *after_track; returns how many.
+  absl::StatusOr<int64_t> ResummarizeCutTracks(int64_t stream_key, int64_t cutoff_us,
+                                               int64_t* after_track);
+  static constexpr int kResummarize = 4;
   bool RetentionDueLocked() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void RecordErrorLocked(const absl::Status& s) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   absl::Status FailureSinceLocked(Ticket after, Ticket through) const
@@ -598,8 +605,11 @@ class SqliteTrackStore::Impl {
   // fails with it.
   absl::Status file_moved_;
   struct RetentionWork {
-    int table = 0;  // 0 points, 1 galleries, 2 tracks, 3 track_extents
+    // 0 points, 1 galleries, 2 tracks, 3 track_extents, kResummarize: the
+    // summaries of tracks whose older points were deleted, made again.
+    int table = 0;
     int64_t stream_key = 0;
+    int64_t after_track = 0;  // kResummarize: the last track done
   };
   std::vector<RetentionWork> retention_work_;
   size_t retention_next_ = 0;
@@ -1399,6 +1409,45 @@ absl::Status SqliteTrackStore::Impl::ApplyOp(
   return absl::InternalError("unknown write kind");
 }
 
+absl::StatusOr<int64_t> SqliteTrackStore::Impl::ResummarizeCutTracks(int64_t stream_key,
+                                                                     int64_t cutoff_us,
+                                                                     int64_t* after_track) {
+  auto lock = LockWriterDb();
+  Connection& db = *writer_;
+  MOANA_RETURN_IF_ERROR(db.Execute("BEGIN IMMEDIATE"));
+  absl::Status status;
+  std::vector<int64_t> cut;
+  {
+    absl::StatusOr<Statement*> s =
+        db.Cached("SELECT track_id FROM track_extents WHERE stream = ?1 AND plane = 0 AND "
+                  "first_us < ?2 AND last_us >= ?2 AND track_id > ?4 ORDER BY track_id LIMIT ?3");
+    status = s.status();
+    if (status.ok()) {
+      StatementResetter reset(*s);
+      (*s)->BindInt64(1, stream_key);
+      (*s)->BindInt64(2, cutoff_us);
+      (*s)->BindInt64(3, options_.retention_batch_rows);
+      (*s)->BindInt64(4, *after_track);
+      for (;;) {
+        absl::StatusOr<bool> row = (*s)->Step();
+        if (!row.ok()) status = row.status();
+        if (!row.ok() || !*row) break;
+        cut.push_back((*s)->ColumnInt64(0));
+      }
+    }
+  }
+  for (size_t i = 0; status.ok() && i < cut.size(); ++i) {
+    status = RecomputeExtents(db, stream_key, cut[i]);
+  }
+  if (status.ok()) status = db.Execute("COMMIT");
+  if (!status.ok()) {
+    (void)db.Execute("ROLLBACK");
+    return status;
+  }
+  if (!cut.empty()) *after_track = cut.back();
+  return static_cast<int64_t>(cut.size());
+}
+
 absl::StatusOr<int64_t> SqliteTrackStore::Impl::DeleteOldRows(int table, int64_t stream_key,
                                                               int64_t cutoff_us) {
   static constexpr const char* kSql[] = {
@@ -1450,7 +1499,7 @@ void SqliteTrackStore::Impl::RetentionStep() {
     std::vector<int64_t> keys;
     for (const auto& [id, key] : stream_keys_) keys.push_back(key);
     std::sort(keys.begin(), keys.end());
-    for (int table = 0; table < 4; ++table) {
+    for (int table = 0; table <= kResummarize; ++table) {
       for (int64_t key : keys) retention_work_.push_back({table, key});
     }
     retention_next_ = 0;
@@ -1458,9 +1507,16 @@ void SqliteTrackStore::Impl::RetentionStep() {
   }
   absl::Status status;
   if (retention_next_ < retention_work_.size()) {
-    const RetentionWork& w = retention_work_[retention_next_];
-    absl::StatusOr<int64_t> deleted = DeleteOldRows(w.table, w.stream_key, retention_cutoff_us_);
-    if (deleted.ok()) {
+    RetentionWork& w = retention_work_[retention_next_];
+    absl::StatusOr<int64_t> deleted =
+        w.table == kResummarize
+            ? ResummarizeCutTracks(w.stream_key, retention_cutoff_us_, &w.after_track)
+            : DeleteOldRows(w.table, w.stream_key, retention_cutoff_us_);
+    if (deleted.ok() && w.table == kResummarize) {
+      // Summaries made again, not rows deleted; the cursor (track id) goes
+      // through the stream's tracks once.
+      if (*deleted < options_.retention_batch_rows) ++retention_next_;
+    } else if (deleted.ok()) {
       retention_pass_deleted_ += *deleted;
       if (*deleted < options_.retention_batch_rows) ++retention_next_;
     } else {

@@ -81,4 +81,8 @@ if(MOANA_BUILD_BENCHMARKS)
     target_include_directories(${_name} PRIVATE ${PROJECT_SOURCE_DIR})
     target_compile_definitions(${_name} PRIVATE MOANA_DATA_DIR="${MOANA_DATA_DIR}")
   endforeach()
+  # storage_bench also times the web API's `tracks` (server/http/).
+  if(TARGET storage_bench AND TARGET moana_http)
+    target_link_libraries(storage_bench PRIVATE moana::http)
+  endif()
 endif()

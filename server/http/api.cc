@@ -427,6 +427,51 @@ ViewSummary SummarizeForView(StreamSpace space, const std::string& stream_id,
   return v;
 }
 
+TrackSummary SummaryOfExtent(const std::string& stream_id, int64_t track_id,
+                             const storage::TrackExtent& e) {
+  TrackSummary s;
+  s.stream_id = stream_id;
+  s.track_id = track_id;
+  s.start_us = e.first_us;
+  s.end_us = e.last_us;
+  s.point_count = e.point_count;
+  s.path_length_m = e.path_length;
+  s.first_x_m = e.first_x;
+  s.first_y_m = e.first_y;
+  s.last_x_m = e.last_x;
+  s.last_y_m = e.last_y;
+  s.min_x_m = e.min_x;
+  s.min_y_m = e.min_y;
+  s.max_x_m = e.max_x;
+  s.max_y_m = e.max_y;
+  if (s.end_us > s.start_us) s.mean_speed_mps = s.path_length_m / s.duration_s();
+  return s;
+}
+
+// SummarizeForView from the store's per-track summary instead of the
+// points: the same figures (the store sums the steps in the same order).
+ViewSummary ViewOfRecord(StreamSpace space, const std::string& stream_id,
+                         const storage::TrackSummaryRecord& rec) {
+  if (space == StreamSpace::kGround) {
+    return {SummaryOfExtent(stream_id, rec.track_id, rec.ground), nullptr};
+  }
+  if (space == StreamSpace::kImage) {
+    return {SummaryOfExtent(stream_id, rec.track_id, rec.image), nullptr};
+  }
+  if (!rec.metric.has_value()) {
+    return {SummaryOfExtent(stream_id, rec.track_id, rec.image), kImageSpace};
+  }
+  if (rec.metric->point_count == rec.ground.point_count) {
+    return {SummaryOfExtent(stream_id, rec.track_id, rec.ground), kGroundSpace};
+  }
+  // Both kinds: extent in time of every point, space of the ground part.
+  ViewSummary v{SummaryOfExtent(stream_id, rec.track_id, *rec.metric), kMixedSpace};
+  v.summary.start_us = rec.ground.first_us;
+  v.summary.end_us = rec.ground.last_us;
+  v.summary.point_count = rec.ground.point_count;
+  return v;
+}
+
 json SummaryJson(const TrackSummary& s, const char* space = nullptr) {
   json j;
   j["id"] = TrackKey(s.stream_id, s.track_id);
@@ -735,6 +780,7 @@ Api::Api(ApiOptions options, storage::TrackStore* store, UpdateHub* hub,
   add("/api/v1/snapshot", "/api/v1/snapshot", &Api::Snapshot);
   add("/api/v1/stats/occupancy", "/api/v1/stats/occupancy", &Api::Occupancy);
   add("/api/v1/stats/heatmap", "/api/v1/stats/heatmap", &Api::HeatmapStats);
+  add("/api/v1/stats/quality", "/api/v1/stats/quality", &Api::Quality);
   add("/api/v1/export/tracks\\.ndjson", "/api/v1/export/tracks.ndjson", &Api::ExportNdjson);
   add("/api/v1/export/tracks\\.csv", "/api/v1/export/tracks.csv", &Api::ExportCsv);
   add("/api/v1/export/mot\\.txt", "/api/v1/export/mot.txt", &Api::ExportMot);
@@ -887,26 +933,79 @@ ApiResponse Api::Tracks(const ApiRequest& r) const {
   StoreReader reader(store_, r, options_);
   absl::StatusOr<std::vector<storage::StreamInfo>> streams = reader.Streams();
   if (!streams.ok()) return Error(streams.status());
-  // Summaries are of whole tracks, so every point is read; the window and
-  // the box then select tracks (overlap, any point inside).
-  absl::StatusOr<std::vector<TrackRun>> tracks =
-      reader.ScanTracks(*streams, Window{}, std::nullopt, *only_metric);
-  if (!tracks.ok()) return Error(tracks.status());
   std::vector<std::pair<ViewSummary, int>> selected;  // summary, stream position
-  for (const TrackRun& t : *tracks) {
-    ViewSummary v = SummarizeForView(SpaceOf((*streams)[t.stream_index]), t.stream_id, t.points);
-    const TrackSummary& s = v.summary;
-    if (s.end_us < w->start_us || s.start_us >= w->end_us) continue;
-    if (s.duration_s() < *min_duration) continue;
-    if (bbox->has_value()) {
-      const storage::GroundRect& b = **bbox;
-      const bool inside = std::any_of(t.points.begin(), t.points.end(), [&](const auto& p) {
-        return p.ground_x_m >= b.min_x_m && p.ground_x_m <= b.max_x_m && p.ground_y_m >= b.min_y_m &&
-               p.ground_y_m <= b.max_y_m;
-      });
-      if (!inside) continue;
+  auto keep = [&](const TrackSummary& s) {
+    return !(s.end_us < w->start_us || s.start_us >= w->end_us) &&
+           s.duration_s() >= *min_duration;
+  };
+  auto inside = [&](const storage::PointRecord& p) {
+    const storage::GroundRect& b = **bbox;
+    return p.ground_x_m >= b.min_x_m && p.ground_x_m <= b.max_x_m && p.ground_y_m >= b.min_y_m &&
+           p.ground_y_m <= b.max_y_m;
+  };
+  for (size_t i = 0; i < streams->size(); ++i) {
+    const storage::StreamInfo& stream = (*streams)[i];
+    const StreamSpace space = SpaceOf(stream);
+    if (only_metric->has_value() && space != StreamSpace::kMixed &&
+        **only_metric != (space == StreamSpace::kGround)) {
+      continue;  // none of its points is in that space
     }
-    selected.push_back({std::move(v), t.stream_index});
+    // The store's per-track summaries, where it keeps them and they answer
+    // exactly: not for a mixed stream's part (space=) or its box test,
+    // whose points are in two spaces.
+    const bool exact = options_.use_track_summaries &&
+                       (space != StreamSpace::kMixed ||
+                        (!only_metric->has_value() && !bbox->has_value()));
+    absl::StatusOr<std::vector<storage::TrackSummaryRecord>> records =
+        exact ? store_->TrackSummaries(stream.stream_id)
+              : absl::UnimplementedError("not exact for this request");
+    if (records.ok()) {
+      for (const storage::TrackSummaryRecord& rec : *records) {
+        ViewSummary v = ViewOfRecord(space, stream.stream_id, rec);
+        if (!keep(v.summary)) continue;
+        if (bbox->has_value()) {
+          const storage::GroundRect& b = **bbox;
+          const TrackSummary& s = v.summary;
+          if (s.max_x_m < b.min_x_m || s.min_x_m > b.max_x_m || s.max_y_m < b.min_y_m ||
+              s.min_y_m > b.max_y_m) {
+            continue;  // no point inside
+          }
+          if (s.min_x_m < b.min_x_m || s.max_x_m > b.max_x_m || s.min_y_m < b.min_y_m ||
+              s.max_y_m > b.max_y_m) {
+            // Partly inside: is any point?
+            absl::StatusOr<std::vector<storage::PointRecord>> points =
+                store_->GetTrackPoints(stream.stream_id, rec.track_id);
+            if (!points.ok()) return Error(points.status());
+            bool any = false;
+            for (storage::PointRecord& p : *points) {
+              ToViewSpace(space, &p);
+              if (inside(p)) {
+                any = true;
+                break;
+              }
+            }
+            if (!any) continue;
+          }
+        }
+        selected.push_back({std::move(v), static_cast<int>(i)});
+      }
+      continue;
+    }
+    if (records.status().code() != absl::StatusCode::kUnimplemented) {
+      return Error(records.status());
+    }
+    // From the points: summaries are of whole tracks, so every point is
+    // read; the window and the box then select tracks (overlap, any point
+    // inside).
+    absl::StatusOr<std::vector<TrackRun>> tracks =
+        reader.ScanTracks({stream}, Window{}, std::nullopt, *only_metric);
+    if (!tracks.ok()) return Error(tracks.status());
+    for (const TrackRun& t : *tracks) {
+      ViewSummary v = SummarizeForView(space, t.stream_id, t.points);
+      if (!keep(v.summary)) continue;
+      if (bbox->has_value() && !std::any_of(t.points.begin(), t.points.end(), inside)) continue;
+      selected.push_back({std::move(v), static_cast<int>(i)});
+    }
   }
   auto page = PageByTrack(r, "tracks", selected, *streams, static_cast<int>(*size),
                           [](const std::pair<ViewSummary, int>& s) {
@@ -1152,6 +1251,86 @@ ApiResponse Api::Occupancy(const ApiRequest& r) const {
     rows.push_back({{"t_ms", ToMillis(start + static_cast<int64_t>(i) * bin_us)}, {"tracks", counts[i]}});
   }
   return ListResponse(r, std::move(rows), *columns, "", json{{"bin_s", *bin_s}});
+}
+
+ApiResponse Api::Quality(const ApiRequest& r) const {
+  absl::StatusOr<Window> w = WindowParams(r);
+  if (!w.ok()) return Error(w.status());
+  absl::StatusOr<int64_t> size = IntParam(r, "_size", kDefaultSize, 0, kMaxSize);
+  if (!size.ok()) return Error(size.status());
+  QualityOptions o;
+  absl::StatusOr<int64_t> short_points = IntParam(r, "short_points", o.short_points, 1, 1'000'000);
+  if (!short_points.ok()) return Error(short_points.status());
+  o.short_points = *short_points;
+  for (auto [name, field] : std::initializer_list<std::pair<const char*, double*>>{
+           {"gap_s", &o.gap_s},
+           {"max_speed_mps", &o.max_speed_mps},
+           {"max_speed_heights", &o.max_speed_heights},
+           {"switch_gap_s", &o.switch_gap_s},
+           {"switch_dist_m", &o.switch_dist_m},
+           {"switch_dist_heights", &o.switch_dist_heights}}) {
+    absl::StatusOr<double> v = DoubleParam(r, name, *field, 0, 1e9);
+    if (!v.ok()) return Error(v.status());
+    *field = *v;
+  }
+  StoreReader reader(store_, r, options_);
+  absl::StatusOr<std::vector<storage::StreamInfo>> streams = reader.Streams();
+  if (!streams.ok()) return Error(streams.status());
+  absl::StatusOr<std::vector<TrackRun>> runs = reader.ScanTracks(*streams, *w, std::nullopt);
+  if (!runs.ok()) return Error(runs.status());
+  std::vector<QualityTrack> tracks;
+  int64_t points = 0;
+  tracks.reserve(runs->size());
+  for (const TrackRun& t : *runs) {
+    tracks.push_back({t.stream_id, t.track_id, t.points});
+    points += static_cast<int64_t>(t.points.size());
+  }
+  const QualityReport q = AssessQuality(tracks, o);
+  const auto key = [](const QualityTrack* t) { return TrackKey(t->stream_id, t->track_id); };
+  const auto space = [](bool metric) { return metric ? kGroundSpace : kImageSpace; };
+  const auto list = [&](size_t count, auto&& row_of, size_t n) {
+    json rows = json::array();
+    for (size_t i = 0; i < n && static_cast<int64_t>(i) < *size; ++i) rows.push_back(row_of(i));
+    return json{{"count", count}, {"rows", std::move(rows)}};
+  };
+  json j;
+  j["ok"] = true;
+  j["thresholds"] = {{"short_points", o.short_points},
+                     {"gap_s", o.gap_s},
+                     {"max_speed_mps", o.max_speed_mps},
+                     {"max_speed_heights", o.max_speed_heights},
+                     {"switch_gap_s", o.switch_gap_s},
+                     {"switch_dist_m", o.switch_dist_m},
+                     {"switch_dist_heights", o.switch_dist_heights}};
+  j["tracks"] = tracks.size();
+  j["points"] = points;
+  j["short_tracks"] = list(q.short_tracks.size(), [&](size_t i) {
+    const QualityTrack* t = q.short_tracks[i].track;
+    return json{{"id", key(t)},
+                {"point_count", t->points.size()},
+                {"duration_s", (t->points.back().timestamp_us - t->points.front().timestamp_us) / 1e6}};
+  }, q.short_tracks.size());
+  std::set<const QualityTrack*> fragmented;
+  for (const auto& f : q.fragments) fragmented.insert(f.track);
+  j["fragments"] = list(q.fragments.size(), [&](size_t i) {
+    const auto& f = q.fragments[i];
+    return json{{"id", key(f.track)}, {"kind", f.kind}, {"from_ms", ToMillis(f.from_us)},
+                {"to_ms", ToMillis(f.to_us)}, {"gap_s", (f.to_us - f.from_us) / 1e6}};
+  }, q.fragments.size());
+  j["fragments"]["tracks"] = fragmented.size();
+  j["jumps"] = list(q.jumps.size(), [&](size_t i) {
+    const auto& x = q.jumps[i];
+    return json{{"id", key(x.track)}, {"from_ms", ToMillis(x.from_us)}, {"to_ms", ToMillis(x.to_us)},
+                {"space", space(x.metric)}, {"distance", x.distance}, {"speed", x.speed},
+                {"speed_unit", x.metric ? "m/s" : "box heights/s"}};
+  }, q.jumps.size());
+  j["id_switches"] = list(q.switches.size(), [&](size_t i) {
+    const auto& x = q.switches[i];
+    return json{{"ended", key(x.ended)}, {"started", key(x.started)}, {"space", space(x.metric)},
+                {"gap_s", x.gap_s}, {"distance", x.distance},
+                {"distance_unit", x.metric ? "m" : "box heights"}};
+  }, q.switches.size());
+  return JsonResponse(j);
 }
 
 ApiResponse Api::HeatmapStats(const ApiRequest& r) const {

@@ -76,6 +76,10 @@ struct ApiOptions {
   // query API takes no deadline, so one page may run past it. Exports are
   // streamed at the client's pace and not limited.
   absl::Duration query_time_limit = absl::Seconds(10);
+  // `tracks` from the store's per-track summaries (TrackStore::TrackSummaries)
+  // where they answer the request; false: always from the points (as before
+  // schema version 3), for comparisons.
+  bool use_track_summaries = true;
   // Interpolation of snapshot?t= does not bridge gaps longer than this.
   double snapshot_max_gap_s = 2;
 };
@@ -114,6 +118,7 @@ class Api {
   ApiResponse Snapshot(const ApiRequest& r) const;
   ApiResponse Occupancy(const ApiRequest& r) const;
   ApiResponse HeatmapStats(const ApiRequest& r) const;
+  ApiResponse Quality(const ApiRequest& r) const;
   ApiResponse ExportNdjson(const ApiRequest& r) const;
   ApiResponse ExportCsv(const ApiRequest& r) const;
   ApiResponse ExportMot(const ApiRequest& r) const;

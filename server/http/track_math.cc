@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <set>
+#include <string_view>
+#include <utility>
 
 namespace moana::http {
 
@@ -115,6 +117,78 @@ Heatmap MakeHeatmap(absl::Span<const storage::StoredPoint> points, const storage
     ++h.counts[static_cast<size_t>(row) * h.cols + col];
   }
   return h;
+}
+
+namespace {
+
+double BoxHeight(const storage::PointRecord& p) { return std::max(1.0, p.box.height); }
+
+}  // namespace
+
+QualityReport AssessQuality(absl::Span<const QualityTrack> tracks, const QualityOptions& o) {
+  QualityReport r;
+  const int64_t gap_us = static_cast<int64_t>(std::llround(o.gap_s * 1e6));
+  for (const QualityTrack& t : tracks) {
+    const auto& pts = t.points;
+    if (static_cast<int64_t>(pts.size()) < o.short_points) r.short_tracks.push_back({&t});
+    size_t bridged_from = pts.size();  // start of the current run of interpolated points
+    for (size_t i = 0; i < pts.size(); ++i) {
+      const storage::PointRecord& b = pts[i];
+      if (b.interpolated && bridged_from == pts.size()) bridged_from = i;
+      if (!b.interpolated && bridged_from != pts.size()) {
+        // The run's neighbours: the last point before it and this one.
+        const int64_t from = pts[bridged_from > 0 ? bridged_from - 1 : 0].timestamp_us;
+        r.fragments.push_back({&t, "bridged", from, b.timestamp_us});
+        bridged_from = pts.size();
+      }
+      if (i == 0) continue;
+      const storage::PointRecord& a = pts[i - 1];
+      const int64_t dt_us = b.timestamp_us - a.timestamp_us;
+      if (dt_us > gap_us) r.fragments.push_back({&t, "gap", a.timestamp_us, b.timestamp_us});
+      if (dt_us <= 0 || a.metric != b.metric) continue;
+      const double d = std::hypot(b.ground_x_m - a.ground_x_m, b.ground_y_m - a.ground_y_m);
+      const double dt_s = dt_us / 1e6;
+      const double speed = a.metric ? d / dt_s : d / ((BoxHeight(a) + BoxHeight(b)) / 2) / dt_s;
+      if (speed > (a.metric ? o.max_speed_mps : o.max_speed_heights)) {
+        r.jumps.push_back({&t, a.timestamp_us, b.timestamp_us, a.metric, d, speed});
+      }
+    }
+  }
+  const int64_t switch_us = static_cast<int64_t>(std::llround(o.switch_gap_s * 1e6));
+  // Tracks by (stream, end time): the candidates for a started track are
+  // the range that ended within switch_gap_s before its first point.
+  std::vector<const QualityTrack*> by_end;
+  by_end.reserve(tracks.size());
+  for (const QualityTrack& t : tracks) by_end.push_back(&t);
+  const auto end_key = [](const QualityTrack* t) {
+    return std::make_pair(std::string_view(t->stream_id), t->points.back().timestamp_us);
+  };
+  std::sort(by_end.begin(), by_end.end(),
+            [&](const QualityTrack* a, const QualityTrack* b) { return end_key(a) < end_key(b); });
+  for (const QualityTrack& b : tracks) {
+    const storage::PointRecord& first = b.points.front();
+    const std::pair<std::string_view, int64_t> lo{b.stream_id, first.timestamp_us - switch_us};
+    auto it = std::lower_bound(by_end.begin(), by_end.end(), lo,
+                               [&](const QualityTrack* t, const std::pair<std::string_view, int64_t>& k) {
+                                 return end_key(t) < k;
+                               });
+    bool found = false;
+    QualityReport::Switch best{};
+    for (; it != by_end.end() && (*it)->stream_id == b.stream_id; ++it) {
+      const QualityTrack& a = **it;
+      const storage::PointRecord& last = a.points.back();
+      const int64_t gap = first.timestamp_us - last.timestamp_us;
+      if (gap <= 0) break;  // sorted by end: the rest ended later
+      if (gap > switch_us || last.metric != first.metric) continue;
+      double d = std::hypot(first.ground_x_m - last.ground_x_m, first.ground_y_m - last.ground_y_m);
+      if (!last.metric) d /= BoxHeight(last);
+      if (d > (last.metric ? o.switch_dist_m : o.switch_dist_heights)) continue;
+      if (!found || d < best.distance) best = {&a, &b, last.metric, gap / 1e6, d};
+      found = true;
+    }
+    if (found) r.switches.push_back(best);
+  }
+  return r;
 }
 
 }  // namespace moana::http

@@ -61,6 +61,68 @@ struct Heatmap {
 Heatmap MakeHeatmap(absl::Span<const storage::StoredPoint> points, const storage::GroundRect& rect,
                     double cell_m);
 
+// Tracking-quality findings over tracks' points (stats/quality). Points
+// are in view space: `metric` says whether a point is ground metres or
+// image pixels (the image foot point); steps and distances are only taken
+// between points of the same space. In image space, distances are measured
+// in box heights (a person's height in the image), so that one threshold
+// fits near and far.
+struct QualityOptions {
+  int64_t short_points = 10;       // a track with fewer points is short
+  double gap_s = 1.0;              // a step longer than this is a gap (a fragment break)
+  double max_speed_mps = 7.0;      // ground: a faster step is a jump (a sprint is ~7 m/s)
+  double max_speed_heights = 4.0;  // image: box heights per second (7 m/s of a 1.75 m person)
+  double switch_gap_s = 2.0;       // a track starting this soon after another ended ...
+  double switch_dist_m = 2.0;      // ... this close (ground) ...
+  double switch_dist_heights = 1.0;  // ... or this many of the ended track's last box heights
+};
+
+struct QualityTrack {
+  std::string stream_id;
+  int64_t track_id = 0;
+  absl::Span<const storage::PointRecord> points;  // in time order, view space, non-empty
+};
+
+struct QualityReport {
+  struct Short {
+    const QualityTrack* track;
+  };
+  // A break inside a track: a step longer than gap_s (kind "gap"), or a
+  // run of interpolated points (kind "bridged": the tracker lost the person
+  // and re-identified them, filling the gap).
+  struct Fragment {
+    const QualityTrack* track;
+    const char* kind;
+    int64_t from_us, to_us;
+  };
+  // A step faster than the speed limit.
+  struct Jump {
+    const QualityTrack* track;
+    int64_t from_us, to_us;
+    bool metric;
+    double distance;  // metres or pixels
+    double speed;     // m/s, or box heights per second
+  };
+  // `ended`'s last point and `started`'s first point close in space and
+  // time: perhaps one person whose identity changed.
+  struct Switch {
+    const QualityTrack* ended;
+    const QualityTrack* started;
+    bool metric;
+    double gap_s;
+    double distance;  // metres or box heights
+  };
+  std::vector<Short> short_tracks;
+  std::vector<Fragment> fragments;
+  std::vector<Jump> jumps;
+  std::vector<Switch> switches;
+};
+
+// Findings over `tracks` (which must outlive the report). Switches are
+// looked for within a stream; each started track is matched to at most one
+// ended track (the nearest).
+QualityReport AssessQuality(absl::Span<const QualityTrack> tracks, const QualityOptions& options);
+
 }  // namespace moana::http
 
 #endif  // MOANA_SERVER_HTTP_TRACK_MATH_H_

@@ -9,7 +9,12 @@
 //   - after the load: first-page latency (p50/p99) of a one-hour window
 //     query on one stream (page 1000), the throughput of streaming that whole
 //     window page by page, the latency of a region (rectangle) query, and
-//     database bytes per point.
+//     database bytes per point;
+//   - with --web=1 (default), the web API's `tracks` (every track summary of
+//     the site, and of one stream) answered from the store's per-track
+//     summaries and, as before schema version 3, from every point (medians
+//     of --web_reps requests, 3 for the points), and whether both answers
+//     are the same bytes.
 //
 // Synthetic data: each stream has --tracks people (default 10) seen at 10 Hz,
 // walking in a 50 m x 50 m area; timestamps start 2023-11-14.
@@ -36,6 +41,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "server/http/api.h"
 #include "storage/sqlite_track_store.h"
 
 namespace moana::storage {
@@ -53,6 +59,8 @@ struct Flags {
   int queries = 200;
   int query_interval_ms = 0;  // pause between queries of a query thread (0: back to back)
   std::string dir = "/tmp";
+  bool web = true;
+  int web_reps = 20;
 };
 
 bool ParseFlag(const char* arg, const char* name, std::string* value) {
@@ -124,6 +132,7 @@ int Run(const Flags& f) {
     info.image_width = 768;
     info.image_height = 576;
     info.opened_at_us = kT0;
+    info.calibration = "bench";  // a camera: the web API reports metres
     if (!store->OpenStream(info).ok()) return 1;
   }
   if (!store->Flush(absl::Now() + absl::Seconds(30)).ok()) return 1;
@@ -281,6 +290,42 @@ int Run(const Flags& f) {
               Percentile(region_first_ms, 0.5), Percentile(region_first_ms, 0.99),
               Percentile(region_all_ms, 0.5), region_points / 20.0);
 
+  if (f.web) {
+    http::ApiOptions from_summaries;
+    http::ApiOptions from_points;
+    from_points.use_track_summaries = false;
+    from_points.max_scan_points = INT64_MAX;
+    from_points.query_time_limit = absl::Hours(1);
+    const http::Api summaries_api(from_summaries, store.get(), nullptr, nullptr);
+    const http::Api points_api(from_points, store.get(), nullptr, nullptr);
+    for (const bool one_stream : {false, true}) {
+      http::ApiRequest r;
+      r.path = "/api/v1/tracks";
+      r.params.emplace("_size", "1000");
+      if (one_stream) r.params.emplace("stream", StreamName(0));
+      std::string bodies[2];
+      double medians[2];
+      for (int k = 0; k < 2; ++k) {
+        const http::Api& api = k == 0 ? summaries_api : points_api;
+        std::vector<double> ms;
+        const int reps = k == 0 ? f.web_reps : 3;
+        for (int i = 0; i < reps; ++i) {
+          const auto t0 = std::chrono::steady_clock::now();
+          http::ApiResponse resp = api.Handle(r);
+          ms.push_back(Seconds(std::chrono::steady_clock::now() - t0) * 1e3);
+          if (resp.status != 200) std::fprintf(stderr, "tracks: %d %s\n", resp.status, resp.body.c_str());
+          bodies[k] = std::move(resp.body);
+        }
+        medians[k] = Percentile(ms, 0.5);
+      }
+      std::printf("%stracks?%s_size=1000: from the track summaries %.2f ms, from the points "
+                  "%.1f ms (%.0fx); %zu bytes; same answer: %s\n",
+                  one_stream ? "" : "\n", one_stream ? "stream=cam-0&" : "", medians[0],
+                  medians[1], medians[1] / std::max(1e-9, medians[0]), bodies[0].size(),
+                  bodies[0] == bodies[1] ? "yes" : "NO");
+    }
+  }
+
   absl::Status closed = store->Close(absl::Now() + absl::Minutes(5));
   if (!closed.ok()) std::fprintf(stderr, "close: %s\n", closed.ToString().c_str());
   int64_t bytes = 0;
@@ -315,10 +360,15 @@ int main(int argc, char** argv) {
       f.query_interval_ms = std::atoi(v.c_str());
     } else if (moana::storage::ParseFlag(argv[i], "--dir", &v)) {
       f.dir = v;
+    } else if (moana::storage::ParseFlag(argv[i], "--web", &v)) {
+      f.web = v != "0" && v != "false";
+    } else if (moana::storage::ParseFlag(argv[i], "--web_reps", &v)) {
+      f.web_reps = std::max(1, std::atoi(v.c_str()));
     } else {
       std::fprintf(stderr,
                    "usage: storage_bench [--points=N] [--streams=N] [--tracks=N] "
-                   "[--query_threads=N] [--query_interval_ms=N] [--queries=N] [--dir=PATH]\n");
+                   "[--query_threads=N] [--query_interval_ms=N] [--queries=N] [--dir=PATH] "
+                   "[--web=0|1] [--web_reps=N]\n");
       return 2;
     }
   }

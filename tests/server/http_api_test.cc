@@ -409,7 +409,8 @@ TEST_F(HttpApiTest, ReadsPastTheTimeOrPointLimitAreRefused) {
   options.query_time_limit = absl::ZeroDuration();
   const http::Api slow(options, server_->store(), nullptr, nullptr);
   http::ApiRequest request;
-  request.path = "/api/v1/tracks";
+  // trajectories reads points (tracks reads the store's track summaries).
+  request.path = "/api/v1/trajectories";
   http::ApiResponse r = slow.Handle(request);
   EXPECT_EQ(r.status, 504);
   EXPECT_THAT(r.body, HasSubstr("start/end"));

@@ -52,6 +52,19 @@ TEST(ServerOptionsTest, ReducedDecodeIsReadAndValidated) {
                                      HasSubstr("reduced_decode_min_ratio")));
 }
 
+TEST(ServerOptionsTest, DbQueryTimeLimitIsReadAndValidated) {
+  ServerOptions o;
+  EXPECT_EQ(o.db_query_time_limit_s, 2);
+  ASSERT_OK(ApplyConfigText("db_query_time_limit_s = 0.25\n", "q.conf", &o));
+  EXPECT_DOUBLE_EQ(o.db_query_time_limit_s, 0.25);
+  EXPECT_OK(o.Validate());
+  o.db_query_time_limit_s = -1;
+  EXPECT_THAT(o.Validate(), StatusIs(absl::StatusCode::kInvalidArgument,
+                                     HasSubstr("db_query_time_limit_s")));
+  EXPECT_THAT(ApplyConfigText("db_query_time_limit_s = soon\n", "q.conf", &o),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("db_query_time_limit_s")));
+}
+
 TEST(ServerOptionsTest, ConfigTextSetsEveryKey) {
   ServerOptions o;
   ASSERT_OK(ApplyConfigText(
