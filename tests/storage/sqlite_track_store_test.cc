@@ -611,6 +611,37 @@ TEST_P(SqliteTrackStoreTest, TrackSummariesMatchTheStoredPoints) {
   EXPECT_THAT(store->TrackSummaries("nope"), StatusIs(absl::StatusCode::kNotFound, HasSubstr("nope")));
 }
 
+// Retention deleting the older points of a track makes its summary again
+// from the points left.
+TEST_P(SqliteTrackStoreTest, RetentionSummarizesCutTracksAgain) {
+  SqliteTrackStoreOptions o = Options();
+  o.retention = absl::Hours(1);
+  o.retention_batch_rows = 3;
+  const absl::Time now = absl::FromUnixMicros(kT0) + absl::Hours(10);
+  o.clock = [now] { return now; };
+  auto store = OpenOrDie(o);
+  ASSERT_NE(store, nullptr);
+  ASSERT_OK(store->OpenStream(Stream("s")).status());
+  const int64_t cutoff_us = absl::ToUnixMicros(now - absl::Hours(1));
+  std::vector<PointRecord> pts;
+  for (int64_t track = 1; track <= 5; ++track) {
+    for (int i = -10; i < 10; ++i) {
+      pts.push_back(Point(track, cutoff_us + i * 60'000'000, i * 1.5, track));
+    }
+  }
+  ASSERT_OK(store->AppendPoints("s", pts).status());
+  ASSERT_OK(store->Flush(Deadline()));
+  ASSERT_OK(store->RunRetention(Deadline()).status());
+  ASSERT_OK_AND_ASSIGN(std::vector<TrackSummaryRecord> got, store->TrackSummaries("s"));
+  ASSERT_THAT(got, SizeIs(5));
+  for (const TrackSummaryRecord& r : got) {
+    ASSERT_OK_AND_ASSIGN(std::vector<PointRecord> left, store->GetTrackPoints("s", r.track_id));
+    ASSERT_THAT(left, SizeIs(10));
+    ExpectSameSummary(r, ExpectedSummary(r.track_id, left));
+    EXPECT_EQ(r.ground.first_us, cutoff_us);
+  }
+}
+
 // A query running past query_time_limit is interrupted with
 // DEADLINE_EXCEEDED naming the limit, and the next one runs normally. The
 // limit's clock is the test's: each reading advances it by `step_us`, so the
