@@ -600,6 +600,12 @@ class SqliteTrackStore::Impl {
   // resume from an older snapshot tracks and writes them again. Cleared when
   // the stream's close is committed (it then starts afresh).
   absl::flat_hash_map<std::string, int64_t> lost_from_frame_;
+  // Writer thread only. The committed extents of recently written tracks
+  // (what track_extents holds for them), so that a batch need not read
+  // them back; cleared when a transaction rolls back or retention changes
+  // the table, and when it reaches kMaxCachedExtents tracks.
+  absl::flat_hash_map<std::pair<int64_t, int64_t>, Extents> extents_cache_;
+  static constexpr size_t kMaxCachedExtents = 100'000;
   // Writer thread only. Not OK once the file at options_.path is no longer
   // the database the writer has open (CheckFileInPlace): every later batch
   // fails with it.
@@ -1172,6 +1178,8 @@ absl::Status SqliteTrackStore::Impl::ApplyBatch(
   if (status.ok()) status = db.Execute("COMMIT");
   if (!status.ok()) {
     (void)db.Execute("ROLLBACK");
+    // What the cache took from the rolled-back transaction is gone again.
+    extents_cache_.clear();
     // Keys handed out inside the rolled-back transaction are gone again.
     absl::Status reload = LoadStreamKeys();
     if (!reload.ok()) MOANA_LOG(ERROR) << reload.ToString();
@@ -1228,7 +1236,11 @@ absl::Status SqliteTrackStore::Impl::WriteTrackSummaries(TrackAggMap* agg) {
                        [](const ExtentPoint& x, const ExtentPoint& y) { return x.t_us < y.t_us; });
       bool recompute = false;
       Extents e;
-      status = LoadExtents(*writer_, key, track, &e);
+      if (auto cached = extents_cache_.find(it->first); cached != extents_cache_.end()) {
+        e = cached->second;
+      } else {
+        status = LoadExtents(*writer_, key, track, &e);
+      }
       for (size_t i = 0; status.ok() && !recompute && i < a.points.size(); ++i) {
         if (e.plane[0].point_count > 0 && a.points[i].t_us <= e.plane[0].last_us) {
           recompute = true;
@@ -1237,8 +1249,14 @@ absl::Status SqliteTrackStore::Impl::WriteTrackSummaries(TrackAggMap* agg) {
         }
       }
       if (!status.ok()) continue;
-      status = recompute ? RecomputeExtents(*writer_, key, track)
-                         : StoreExtents(*writer_, key, track, e, /*may_shrink=*/false);
+      if (recompute) {
+        extents_cache_.erase(it->first);
+        status = RecomputeExtents(*writer_, key, track);
+      } else {
+        status = StoreExtents(*writer_, key, track, e, /*may_shrink=*/false);
+        if (extents_cache_.size() >= kMaxCachedExtents) extents_cache_.clear();
+        if (status.ok()) extents_cache_[it->first] = e;
+      }
     }
   }
   agg->clear();
@@ -1445,6 +1463,7 @@ absl::StatusOr<int64_t> SqliteTrackStore::Impl::ResummarizeCutTracks(int64_t str
     return status;
   }
   if (!cut.empty()) *after_track = cut.back();
+  extents_cache_.clear();
   return static_cast<int64_t>(cut.size());
 }
 
@@ -1479,6 +1498,7 @@ absl::StatusOr<int64_t> SqliteTrackStore::Impl::DeleteOldRows(int table, int64_t
     (void)db.Execute("ROLLBACK");
     return status;
   }
+  if (table == 3 && deleted > 0) extents_cache_.clear();
   return deleted;
 }
 
