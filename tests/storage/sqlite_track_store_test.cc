@@ -642,6 +642,35 @@ TEST_P(SqliteTrackStoreTest, RetentionSummarizesCutTracksAgain) {
   }
 }
 
+// A batch that fails after the writer summarized some tracks (before a
+// state change in the same batch) leaves no trace of them: the writer's
+// cache of summaries is dropped with the transaction.
+TEST_P(SqliteTrackStoreTest, ARolledBackBatchLeavesNoSummaryBehind) {
+  SqliteTrackStoreOptions o = Options();
+  o.max_page_count = 40;  // 40 x 4 KiB: the 20,000 points below do not fit
+  o.max_batch_attempts = 1;  // (a retry would read the summary again)
+  o.batch_max_points = 100'000;           // one batch for the three writes ...
+  o.batch_max_delay = absl::Seconds(30);  // ... committed by the Flush
+  auto store = OpenOrDie(o);
+  ASSERT_NE(store, nullptr);
+  ASSERT_OK(store->OpenStream(Stream("s")).status());
+  ASSERT_OK(store->Flush(Deadline()));
+  ASSERT_OK(store->AppendPoints("s", {Point(1, kT0, 0, 0), Point(1, kT0 + 10, 3, 4)}).status());
+  ASSERT_OK(store->UpdateTrackState("s", 1, TrackState::kLost, kT0 + 10).status());
+  std::vector<PointRecord> big;
+  for (int i = 1; i <= 20000; ++i) big.push_back(Point(2, kT0 + 100 + i));
+  ASSERT_OK(store->AppendPoints("s", big).status());
+  EXPECT_THAT(store->Flush(Deadline()), StatusIs(absl::StatusCode::kResourceExhausted, ::testing::_));
+
+  ASSERT_OK(store->AppendPoints("s", {Point(1, kT0 + 20, 6, 8)}).status());
+  ASSERT_OK(store->Flush(Deadline()));
+  ASSERT_OK_AND_ASSIGN(std::vector<TrackSummaryRecord> got, store->TrackSummaries("s"));
+  ASSERT_THAT(got, SizeIs(1));
+  ASSERT_OK_AND_ASSIGN(std::vector<PointRecord> points, store->GetTrackPoints("s", 1));
+  ASSERT_THAT(points, SizeIs(1));
+  ExpectSameSummary(got[0], ExpectedSummary(1, points));
+}
+
 // A query running past query_time_limit is interrupted with
 // DEADLINE_EXCEEDED naming the limit, and the next one runs normally. The
 // limit's clock is the test's: each reading advances it by `step_us`, so the
