@@ -81,8 +81,9 @@ if(MOANA_BUILD_BENCHMARKS)
     target_include_directories(${_name} PRIVATE ${PROJECT_SOURCE_DIR})
     target_compile_definitions(${_name} PRIVATE MOANA_DATA_DIR="${MOANA_DATA_DIR}")
   endforeach()
-  # storage_bench also times the web API's `tracks` (server/http/).
+  # storage_bench also times the web API's `tracks` (server/http/) and the v2 -> v3
+  # migration (it makes a version-2 file with sqlite3 itself).
   if(TARGET storage_bench AND TARGET moana_http)
-    target_link_libraries(storage_bench PRIVATE moana::http)
+    target_link_libraries(storage_bench PRIVATE moana::http SQLite::SQLite3)
   endif()
 endif()

@@ -14,7 +14,11 @@
 //     the site, and of one stream) answered from the store's per-track
 //     summaries and, as before schema version 3, from every point (medians
 //     of --web_reps requests, 3 for the points), and whether both answers
-//     are the same bytes.
+//     are the same bytes;
+//   - with --migrate=1 (default), the time to open the database as a
+//     version-2 file (track_extents dropped, user_version 2): the migration
+//     fills the summaries from every point; and whether they equal the
+//     writer's.
 //
 // Synthetic data: each stream has --tracks people (default 10) seen at 10 Hz,
 // walking in a 50 m x 50 m area; timestamps start 2023-11-14.
@@ -23,6 +27,7 @@
 //   storage_bench --points=1000000 --dir=/tmp
 //
 // A plain main (not Google Benchmark): the figures are of one long run.
+#include <sqlite3.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -61,6 +66,7 @@ struct Flags {
   std::string dir = "/tmp";
   bool web = true;
   int web_reps = 20;
+  bool migrate = true;
 };
 
 bool ParseFlag(const char* arg, const char* name, std::string* value) {
@@ -99,6 +105,28 @@ PointRecord MakePoint(int64_t frame, int track, int stream) {
   p.confidence = 0.8;
   p.interpolated = (frame % 50) == 7;
   return p;
+}
+
+bool SameExtent(const TrackExtent& a, const TrackExtent& b) {
+  return a.point_count == b.point_count && a.first_us == b.first_us && a.last_us == b.last_us &&
+         a.path_length == b.path_length && a.first_x == b.first_x && a.first_y == b.first_y &&
+         a.last_x == b.last_x && a.last_y == b.last_y && a.min_x == b.min_x &&
+         a.min_y == b.min_y && a.max_x == b.max_x && a.max_y == b.max_y &&
+         a.max_speed == b.max_speed;
+}
+
+// Every stream's track summaries, flat.
+std::vector<TrackSummaryRecord> AllSummaries(TrackStore& store, int streams) {
+  std::vector<TrackSummaryRecord> all;
+  for (int s = 0; s < streams; ++s) {
+    absl::StatusOr<std::vector<TrackSummaryRecord>> r = store.TrackSummaries(StreamName(s));
+    if (!r.ok()) {
+      std::fprintf(stderr, "summaries: %s\n", r.status().ToString().c_str());
+      continue;
+    }
+    all.insert(all.end(), r->begin(), r->end());
+  }
+  return all;
 }
 
 int Run(const Flags& f) {
@@ -326,6 +354,42 @@ int Run(const Flags& f) {
     }
   }
 
+  if (f.migrate) {
+    const std::vector<TrackSummaryRecord> written = AllSummaries(*store, f.streams);
+    absl::Status st = store->Close(absl::Now() + absl::Minutes(5));
+    if (!st.ok()) std::fprintf(stderr, "close: %s\n", st.ToString().c_str());
+    store.reset();
+    sqlite3* raw = nullptr;
+    char* err = nullptr;
+    if (sqlite3_open(path.c_str(), &raw) != SQLITE_OK ||
+        sqlite3_exec(raw, "DROP TABLE track_extents; PRAGMA user_version = 2;", nullptr, nullptr,
+                     &err) != SQLITE_OK) {
+      std::fprintf(stderr, "making a version-2 file: %s\n", err != nullptr ? err : "open failed");
+    }
+    sqlite3_free(err);
+    sqlite3_close(raw);
+    const auto t0 = std::chrono::steady_clock::now();
+    auto reopened = SqliteTrackStore::Open(options);
+    const double open_s = Seconds(std::chrono::steady_clock::now() - t0);
+    if (!reopened.ok()) {
+      std::fprintf(stderr, "reopen: %s\n", reopened.status().ToString().c_str());
+      return 1;
+    }
+    store = std::move(*reopened);
+    const std::vector<TrackSummaryRecord> migrated = AllSummaries(*store, f.streams);
+    bool same = written.size() == migrated.size();
+    for (size_t i = 0; same && i < written.size(); ++i) {
+      const TrackSummaryRecord& a = written[i];
+      const TrackSummaryRecord& b = migrated[i];
+      same = a.track_id == b.track_id && SameExtent(a.ground, b.ground) &&
+             SameExtent(a.image, b.image) && a.metric.has_value() == b.metric.has_value() &&
+             (!a.metric.has_value() || SameExtent(*a.metric, *b.metric));
+    }
+    std::printf("\nopened as a version-2 file (migration filling %zu track summaries from %" PRId64
+                " points): %.1f s; the same summaries as the writer's: %s\n",
+                migrated.size(), total, open_s, same ? "yes" : "NO");
+  }
+
   absl::Status closed = store->Close(absl::Now() + absl::Minutes(5));
   if (!closed.ok()) std::fprintf(stderr, "close: %s\n", closed.ToString().c_str());
   int64_t bytes = 0;
@@ -362,13 +426,15 @@ int main(int argc, char** argv) {
       f.dir = v;
     } else if (moana::storage::ParseFlag(argv[i], "--web", &v)) {
       f.web = v != "0" && v != "false";
+    } else if (moana::storage::ParseFlag(argv[i], "--migrate", &v)) {
+      f.migrate = v != "0" && v != "false";
     } else if (moana::storage::ParseFlag(argv[i], "--web_reps", &v)) {
       f.web_reps = std::max(1, std::atoi(v.c_str()));
     } else {
       std::fprintf(stderr,
                    "usage: storage_bench [--points=N] [--streams=N] [--tracks=N] "
                    "[--query_threads=N] [--query_interval_ms=N] [--queries=N] [--dir=PATH] "
-                   "[--web=0|1] [--web_reps=N]\n");
+                   "[--web=0|1] [--web_reps=N] [--migrate=0|1]\n");
       return 2;
     }
   }
