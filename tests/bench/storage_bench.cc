@@ -9,7 +9,16 @@
 //   - after the load: first-page latency (p50/p99) of a one-hour window
 //     query on one stream (page 1000), the throughput of streaming that whole
 //     window page by page, the latency of a region (rectangle) query, and
-//     database bytes per point.
+//     database bytes per point;
+//   - with --web=1 (default), the web API's `tracks` (every track summary of
+//     the site, and of one stream) answered from the store's per-track
+//     summaries and, as before schema version 3, from every point (medians
+//     of --web_reps requests, 3 for the points), and whether both answers
+//     are the same bytes;
+//   - with --migrate=1 (default), the time to open the database as a
+//     version-2 file (track_extents dropped, user_version 2): the migration
+//     fills the summaries from every point; and whether they equal the
+//     writer's.
 //
 // Synthetic data: each stream has --tracks people (default 10) seen at 10 Hz,
 // walking in a 50 m x 50 m area; timestamps start 2023-11-14.
@@ -18,6 +27,7 @@
 //   storage_bench --points=1000000 --dir=/tmp
 //
 // A plain main (not Google Benchmark): the figures are of one long run.
+#include <sqlite3.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -36,6 +46,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "server/http/api.h"
 #include "storage/sqlite_track_store.h"
 
 namespace moana::storage {
@@ -53,6 +64,9 @@ struct Flags {
   int queries = 200;
   int query_interval_ms = 0;  // pause between queries of a query thread (0: back to back)
   std::string dir = "/tmp";
+  bool web = true;
+  int web_reps = 20;
+  bool migrate = true;
 };
 
 bool ParseFlag(const char* arg, const char* name, std::string* value) {
@@ -93,6 +107,28 @@ PointRecord MakePoint(int64_t frame, int track, int stream) {
   return p;
 }
 
+bool SameExtent(const TrackExtent& a, const TrackExtent& b) {
+  return a.point_count == b.point_count && a.first_us == b.first_us && a.last_us == b.last_us &&
+         a.path_length == b.path_length && a.first_x == b.first_x && a.first_y == b.first_y &&
+         a.last_x == b.last_x && a.last_y == b.last_y && a.min_x == b.min_x &&
+         a.min_y == b.min_y && a.max_x == b.max_x && a.max_y == b.max_y &&
+         a.max_speed == b.max_speed;
+}
+
+// Every stream's track summaries, flat.
+std::vector<TrackSummaryRecord> AllSummaries(TrackStore& store, int streams) {
+  std::vector<TrackSummaryRecord> all;
+  for (int s = 0; s < streams; ++s) {
+    absl::StatusOr<std::vector<TrackSummaryRecord>> r = store.TrackSummaries(StreamName(s));
+    if (!r.ok()) {
+      std::fprintf(stderr, "summaries: %s\n", r.status().ToString().c_str());
+      continue;
+    }
+    all.insert(all.end(), r->begin(), r->end());
+  }
+  return all;
+}
+
 int Run(const Flags& f) {
   const std::string dir =
       absl::StrCat(f.dir, "/moana_storage_bench_", getpid());
@@ -124,6 +160,7 @@ int Run(const Flags& f) {
     info.image_width = 768;
     info.image_height = 576;
     info.opened_at_us = kT0;
+    info.calibration = "bench";  // a camera: the web API reports metres
     if (!store->OpenStream(info).ok()) return 1;
   }
   if (!store->Flush(absl::Now() + absl::Seconds(30)).ok()) return 1;
@@ -281,6 +318,78 @@ int Run(const Flags& f) {
               Percentile(region_first_ms, 0.5), Percentile(region_first_ms, 0.99),
               Percentile(region_all_ms, 0.5), region_points / 20.0);
 
+  if (f.web) {
+    http::ApiOptions from_summaries;
+    http::ApiOptions from_points;
+    from_points.use_track_summaries = false;
+    from_points.max_scan_points = INT64_MAX;
+    from_points.query_time_limit = absl::Hours(1);
+    const http::Api summaries_api(from_summaries, store.get(), nullptr, nullptr);
+    const http::Api points_api(from_points, store.get(), nullptr, nullptr);
+    for (const bool one_stream : {false, true}) {
+      http::ApiRequest r;
+      r.path = "/api/v1/tracks";
+      r.params.emplace("_size", "1000");
+      if (one_stream) r.params.emplace("stream", StreamName(0));
+      std::string bodies[2];
+      double medians[2];
+      for (int k = 0; k < 2; ++k) {
+        const http::Api& api = k == 0 ? summaries_api : points_api;
+        std::vector<double> ms;
+        const int reps = k == 0 ? f.web_reps : 3;
+        for (int i = 0; i < reps; ++i) {
+          const auto t0 = std::chrono::steady_clock::now();
+          http::ApiResponse resp = api.Handle(r);
+          ms.push_back(Seconds(std::chrono::steady_clock::now() - t0) * 1e3);
+          if (resp.status != 200) std::fprintf(stderr, "tracks: %d %s\n", resp.status, resp.body.c_str());
+          bodies[k] = std::move(resp.body);
+        }
+        medians[k] = Percentile(ms, 0.5);
+      }
+      std::printf("%stracks?%s_size=1000: from the track summaries %.2f ms, from the points "
+                  "%.1f ms (%.0fx); %zu bytes; same answer: %s\n",
+                  one_stream ? "" : "\n", one_stream ? "stream=cam-0&" : "", medians[0],
+                  medians[1], medians[1] / std::max(1e-9, medians[0]), bodies[0].size(),
+                  bodies[0] == bodies[1] ? "yes" : "NO");
+    }
+  }
+
+  if (f.migrate) {
+    const std::vector<TrackSummaryRecord> written = AllSummaries(*store, f.streams);
+    absl::Status st = store->Close(absl::Now() + absl::Minutes(5));
+    if (!st.ok()) std::fprintf(stderr, "close: %s\n", st.ToString().c_str());
+    store.reset();
+    sqlite3* raw = nullptr;
+    char* err = nullptr;
+    if (sqlite3_open(path.c_str(), &raw) != SQLITE_OK ||
+        sqlite3_exec(raw, "DROP TABLE track_extents; PRAGMA user_version = 2;", nullptr, nullptr,
+                     &err) != SQLITE_OK) {
+      std::fprintf(stderr, "making a version-2 file: %s\n", err != nullptr ? err : "open failed");
+    }
+    sqlite3_free(err);
+    sqlite3_close(raw);
+    const auto t0 = std::chrono::steady_clock::now();
+    auto reopened = SqliteTrackStore::Open(options);
+    const double open_s = Seconds(std::chrono::steady_clock::now() - t0);
+    if (!reopened.ok()) {
+      std::fprintf(stderr, "reopen: %s\n", reopened.status().ToString().c_str());
+      return 1;
+    }
+    store = std::move(*reopened);
+    const std::vector<TrackSummaryRecord> migrated = AllSummaries(*store, f.streams);
+    bool same = written.size() == migrated.size();
+    for (size_t i = 0; same && i < written.size(); ++i) {
+      const TrackSummaryRecord& a = written[i];
+      const TrackSummaryRecord& b = migrated[i];
+      same = a.track_id == b.track_id && SameExtent(a.ground, b.ground) &&
+             SameExtent(a.image, b.image) && a.metric.has_value() == b.metric.has_value() &&
+             (!a.metric.has_value() || SameExtent(*a.metric, *b.metric));
+    }
+    std::printf("\nopened as a version-2 file (migration filling %zu track summaries from %" PRId64
+                " points): %.1f s; the same summaries as the writer's: %s\n",
+                migrated.size(), total, open_s, same ? "yes" : "NO");
+  }
+
   absl::Status closed = store->Close(absl::Now() + absl::Minutes(5));
   if (!closed.ok()) std::fprintf(stderr, "close: %s\n", closed.ToString().c_str());
   int64_t bytes = 0;
@@ -315,10 +424,17 @@ int main(int argc, char** argv) {
       f.query_interval_ms = std::atoi(v.c_str());
     } else if (moana::storage::ParseFlag(argv[i], "--dir", &v)) {
       f.dir = v;
+    } else if (moana::storage::ParseFlag(argv[i], "--web", &v)) {
+      f.web = v != "0" && v != "false";
+    } else if (moana::storage::ParseFlag(argv[i], "--migrate", &v)) {
+      f.migrate = v != "0" && v != "false";
+    } else if (moana::storage::ParseFlag(argv[i], "--web_reps", &v)) {
+      f.web_reps = std::max(1, std::atoi(v.c_str()));
     } else {
       std::fprintf(stderr,
                    "usage: storage_bench [--points=N] [--streams=N] [--tracks=N] "
-                   "[--query_threads=N] [--query_interval_ms=N] [--queries=N] [--dir=PATH]\n");
+                   "[--query_threads=N] [--query_interval_ms=N] [--queries=N] [--dir=PATH] "
+                   "[--web=0|1] [--web_reps=N] [--migrate=0|1]\n");
       return 2;
     }
   }
