@@ -42,8 +42,10 @@ void Usage() {
                "         --crops: decode each frame here and send every detection's 64x64\n"
                "         template patch instead of the frame (same result as moana track --crops)\n"
                "         --reconnect S: when the server restarts (or crashes) during the\n"
-               "         replay, reconnect for up to S seconds and resume the stream after\n"
-               "         the frame the server kept; the result is that of an unbroken run\n"
+               "         replay, or refuses the open for now (the stream still attached to a\n"
+               "         call being torn down, the server full), retry with backoff for up\n"
+               "         to S seconds and resume the stream after the frame the server kept;\n"
+               "         the result is that of an unbroken run\n"
                "       moana-client streams|status|metrics --server ADDR\n"
                "       moana-client describe|close STREAM_ID --server ADDR\n"
                "       moana-client query --server ADDR [--stream ID] [--from-us N] [--to-us N]\n"
@@ -244,6 +246,10 @@ absl::Status Run(const std::string& command, common::Args& args) {
                  pct(0.99) * 1e3,
                  static_cast<double>(r.frame_bytes_sent) / std::max<int64_t>(r.frames_sent, 1),
                  r.rows.size(), output.c_str());
+    if (r.open_retries > 0) {
+      std::fprintf(stderr, "moana-client: %d opens retried after a transient refusal\n",
+                   r.open_retries);
+    }
     if (r.reconnects > 0) {
       std::string after;
       for (int64_t f : r.resumed_after) absl::StrAppend(&after, after.empty() ? "" : ", ", f);

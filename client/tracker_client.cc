@@ -3,10 +3,14 @@
 #include <algorithm>
 #include <chrono>
 #include <fstream>
+#include <functional>
 #include <optional>
+#include <random>
 #include <sstream>
 #include <thread>
 
+#include "absl/strings/cord.h"
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "google/protobuf/util/json_util.h"
@@ -57,7 +61,59 @@ absl::Status AddCrops(const core::FeatureExtractor& crop_maker, const std::strin
   return absl::OkStatus();
 }
 
+// `status` with the server's retry hint (trailing metadata
+// kRetryAfterMetadata of the ended call in `context`) as its payload.
+absl::Status WithRetryHint(absl::Status status, const grpc::ClientContext& context) {
+  if (status.ok()) return status;
+  const auto& trailing = context.GetServerTrailingMetadata();
+  auto it = trailing.find(kRetryAfterMetadata);
+  if (it == trailing.end()) return status;
+  int64_t ms = -1;
+  if (absl::SimpleAtoi(absl::string_view(it->second.data(), it->second.size()), &ms) && ms >= 0) {
+    status.SetPayload(kRetryAfterPayload, absl::Cord(absl::StrCat(ms)));
+  }
+  return status;
+}
+
+// A factor in [0.8, 1.2): spreads the retries of many clients refused at
+// once (a server restart) so that they do not come back in lockstep.
+double Jitter() {
+  thread_local std::minstd_rand random(static_cast<unsigned>(
+      std::hash<std::thread::id>()(std::this_thread::get_id()) ^
+      static_cast<size_t>(Clock::now().time_since_epoch().count())));
+  return std::uniform_real_distribution<double>(0.8, 1.2)(random);
+}
+
 }  // namespace
+
+bool IsTransientTrackStatus(const absl::Status& status, TrackPhase phase) {
+  switch (status.code()) {
+    case absl::StatusCode::kUnavailable:
+    case absl::StatusCode::kDeadlineExceeded:
+      return true;
+    case absl::StatusCode::kAborted:
+      return phase == TrackPhase::kOpen;
+    case absl::StatusCode::kResourceExhausted:
+      return phase == TrackPhase::kOpen && RetryAfterMs(status) >= 0;
+    default:
+      return false;
+  }
+}
+
+int64_t RetryAfterMs(const absl::Status& status) {
+  const auto hint = status.GetPayload(kRetryAfterPayload);
+  int64_t ms = -1;
+  if (!hint.has_value() || !absl::SimpleAtoi(std::string(*hint), &ms) || ms < 0) return -1;
+  return ms;
+}
+
+double RetryBackoffSeconds(int retry, int64_t retry_after_ms) {
+  double seconds = 0.1;
+  for (int i = 1; i < retry && seconds < 2.0; ++i) seconds *= 2;
+  seconds = std::min(seconds, 2.0);
+  if (retry_after_ms >= 0) seconds = std::max(seconds, std::min(10.0, retry_after_ms / 1000.0));
+  return seconds;
+}
 
 absl::Status FromGrpcStatus(const grpc::Status& status) {
   if (status.ok()) return absl::OkStatus();
@@ -261,7 +317,7 @@ TrackStream::~TrackStream() {
 absl::Status TrackStream::EndWithStatus() {
   if (!finished_) {
     finished_ = true;
-    final_status_ = FromGrpcStatus(call_->Finish());
+    final_status_ = WithRetryHint(FromGrpcStatus(call_->Finish()), *context_);
     if (final_status_.ok()) {
       final_status_ = absl::UnknownError("Track: the server ended the call without a reply");
     }
@@ -293,7 +349,7 @@ absl::Status TrackStream::Finish() {
   while (call_->Read(&extra)) {
   }
   finished_ = true;
-  final_status_ = FromGrpcStatus(call_->Finish());
+  final_status_ = WithRetryHint(FromGrpcStatus(call_->Finish()), *context_);
   return final_status_;
 }
 
@@ -416,17 +472,21 @@ absl::StatusOr<ReplayResult> ReplaySequence(TrackerClient& client, const core::S
   const bool reconnect = options.reconnect_timeout_s > 0;
   const auto reconnect_window = std::chrono::duration_cast<Clock::duration>(
       std::chrono::duration<double>(options.reconnect_timeout_s));
-  // Opens the stream; with `reconnect`, an UNAVAILABLE open (the server is
-  // stopping, starting, or not there) is retried until the window has passed
-  // since `since`.
+  // Opens the stream; with `reconnect`, a transiently refused open (the
+  // server is stopping, starting, or not there; the stream is still attached
+  // to a call being torn down; the server is full for now) is retried with
+  // backoff until the window has passed since `since`.
   auto open_stream = [&](Clock::time_point since) -> absl::StatusOr<std::unique_ptr<TrackStream>> {
-    for (;;) {
+    for (int retry = 1;; ++retry) {
       absl::StatusOr<std::unique_ptr<TrackStream>> s = client.OpenStream(open);
-      if (s.ok() || !reconnect || !absl::IsUnavailable(s.status()) ||
-          Clock::now() - since >= reconnect_window) {
-        return s;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      if (s.ok() || !reconnect || !IsTransientTrackStatus(s.status(), TrackPhase::kOpen)) return s;
+      const Clock::duration left = since + reconnect_window - Clock::now();
+      if (left <= Clock::duration::zero()) return s;
+      ++result.open_retries;
+      if (options.on_retry) options.on_retry(s.status(), retry);
+      const auto wait = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(
+          RetryBackoffSeconds(retry, RetryAfterMs(s.status())) * Jitter()));
+      std::this_thread::sleep_for(std::min(wait, left));
     }
   };
   absl::StatusOr<std::unique_ptr<TrackStream>> stream = open_stream(start);
@@ -491,10 +551,11 @@ absl::StatusOr<ReplayResult> ReplaySequence(TrackerClient& client, const core::S
     const int64_t frame_bytes = static_cast<int64_t>(frame.ByteSizeLong());
     const auto t0 = Clock::now();
     absl::StatusOr<v1::FrameResult> reply = (*stream)->Send(frame);
-    if (!reply.ok() && reconnect && absl::IsUnavailable(reply.status())) {
+    if (!reply.ok() && reconnect && IsTransientTrackStatus(reply.status(), TrackPhase::kFrames)) {
       // The server went away (a restart: its message says the stream is
-      // kept; or a crash). Open the stream again and go on after the last
-      // frame the server has.
+      // kept; or a crash), or ended a call it had to give up on (the stream
+      // is detached). Open the stream again and go on after the last frame
+      // the server has.
       stream = open_stream(Clock::now());
       if (!stream.ok()) {
         return absl::Status(stream.status().code(),

@@ -159,19 +159,71 @@ struct ReplayOptions {
   bool progress = false;     // one-line progress on stderr
   bool close_at_end = true;  // CloseStream after the last frame
   int64_t stop_after_frames = 0;  // > 0: stop (half-close) after sending this many
-  // > 0: when the call ends with UNAVAILABLE (the server is restarting, has
-  // crashed or cannot be reached), open the stream again, retrying for up to
-  // this many seconds, and go on after the frame the server says it has
-  // (StreamOpened.last_frame_index): after a graceful restart that is the
-  // last frame it answered, after a crash its newest snapshot. Replies to
-  // frames after it are dropped from the result (those frames are sent and
-  // answered again), so the result is that of an uninterrupted run. 0: the
-  // replay fails with the call's status.
+  // > 0: when the open is refused, or the call ends, with a transient
+  // status (IsTransientTrackStatus: the server is restarting, has crashed,
+  // cannot be reached, still holds the stream for a call being torn down, is
+  // full for now), open the stream again with bounded exponential backoff
+  // (RetryBackoffSeconds), retrying for up to this many seconds, and go on
+  // after the frame the server says it has (StreamOpened.last_frame_index):
+  // after a graceful restart that is the last frame it answered, after a
+  // crash its newest snapshot. Replies to frames after it are dropped from
+  // the result (those frames are sent and answered again), so the result is
+  // that of an uninterrupted run. A final status (INVALID_ARGUMENT,
+  // PERMISSION_DENIED, UNAUTHENTICATED, FAILED_PRECONDITION, ...) is never
+  // retried. 0: the replay fails with the first non-OK status.
   double reconnect_timeout_s = 0;
   // Called before each frame is sent (again for a frame resent after a
   // reconnect); returning false cancels the call (tests).
   std::function<bool(int64_t frame_index)> before_frame;
+  // Called (with reconnect_timeout_s) for each refused open that is retried:
+  // the refusal and the number of the retry (1, 2, ...), before the backoff
+  // (tests, logs).
+  std::function<void(const absl::Status& status, int retry)> on_retry;
 };
+
+// Where a Track call's status came from: the open (the call ended before
+// StreamOpened) or a later frame (the call ended after the stream opened).
+enum class TrackPhase { kOpen, kFrames };
+
+// The statuses a reconnecting replay treats as transient (the stream is
+// opened again and resumed after the server's last frame); every other
+// status is final and ends the replay.
+//
+//   UNAVAILABLE        open and frames: the server is shutting down,
+//                      starting, unreachable or cannot read its store.
+//   DEADLINE_EXCEEDED  open and frames: the server ended a call whose reply
+//                      waited too long for the client (write_timeout_s; the
+//                      stream is detached and resumable), or the open did
+//                      not complete in time.
+//   ABORTED            open only: the stream is still attached to another
+//                      Track call (e.g. this client's previous call, which
+//                      the server is still tearing down) or is being closed;
+//                      both end by themselves. A call that ends with ABORTED
+//                      after the open (the stream was closed by CloseStream
+//                      under it) is final: the stream is gone.
+//   RESOURCE_EXHAUSTED open only, and only with the server's retry hint
+//                      (trailing metadata kRetryAfterMetadata, RetryAfterMs
+//                      >= 0): max_streams or max_streams_per_site is full for
+//                      now. Without the hint (a message over a size limit)
+//                      it is final.
+//
+// Never transient: OK, CANCELLED, UNKNOWN, INVALID_ARGUMENT, NOT_FOUND,
+// ALREADY_EXISTS, PERMISSION_DENIED, UNAUTHENTICATED, FAILED_PRECONDITION,
+// OUT_OF_RANGE, UNIMPLEMENTED, INTERNAL, DATA_LOSS.
+bool IsTransientTrackStatus(const absl::Status& status, TrackPhase phase);
+
+// The server's retry hint: the trailing metadata "moana-retry-after-ms" of a
+// refused call, which TrackStream / OpenStream carry into the status as the
+// payload kRetryAfterPayload. Milliseconds, or -1 when there is none.
+inline constexpr char kRetryAfterMetadata[] = "moana-retry-after-ms";
+inline constexpr char kRetryAfterPayload[] = "type.moana/retry-after-ms";
+int64_t RetryAfterMs(const absl::Status& status);
+
+// The wait before retry number `retry` (1, 2, ...) of a refused open:
+// 100 ms doubling per retry up to 2 s, at least the server's hint (capped at
+// 10 s); the caller adds jitter. Bounded: a replay retries only within its
+// reconnect_timeout_s.
+double RetryBackoffSeconds(int retry, int64_t retry_after_ms);
 
 struct ReplayResult {
   std::vector<core::MotRow> rows;       // sorted as `moana track` writes them
@@ -182,7 +234,8 @@ struct ReplayResult {
   int64_t frame_bytes_sent = 0;         // serialized Frame messages, summed
   std::vector<std::string> errors;      // their messages
   std::vector<double> reply_latency_s;  // per frame: send to reply
-  int reconnects = 0;                   // calls re-opened after UNAVAILABLE
+  int reconnects = 0;                   // calls re-opened after a transient end
+  int open_retries = 0;                 // opens retried after a transient refusal
   // Per reconnect: the frame the server resumed after (0: it started the
   // stream afresh, e.g. one closed on shutdown; the replay then began again
   // at frame 1).
@@ -198,8 +251,8 @@ struct ReplayResult {
 // when the stream id already has a session (or a stored one after a server
 // restart), and with reconnect_timeout_s across a server restart during the
 // replay. Errors: the sequence's (camera, missing frame), or the call's
-// final status when it ends early (UNAVAILABLE only once reconnecting has
-// failed for reconnect_timeout_s).
+// final status when it ends early (a transient one only once reconnecting
+// has failed for reconnect_timeout_s).
 absl::StatusOr<ReplayResult> ReplaySequence(TrackerClient& client, const core::Sequence& seq,
                                             const ReplayOptions& options);
 

@@ -22,3 +22,13 @@ if(MOANA_BUILD_BENCHMARKS AND EXISTS ${PROJECT_SOURCE_DIR}/tests/bench/load/load
   add_executable(load_bench ${PROJECT_SOURCE_DIR}/tests/bench/load/load_bench.cc)
   target_link_libraries(load_bench PRIVATE moana::server moana::client moana::synth)
 endif()
+
+# The soak benchmark (tests/bench/soak/): N streams through a moana-server
+# child process with --db for hours of stream time; memory, descriptors and
+# database size sampled over the run (BENCHMARKS.md section 13).
+if(MOANA_BUILD_BENCHMARKS AND EXISTS ${PROJECT_SOURCE_DIR}/tests/bench/soak/soak_bench.cc)
+  add_executable(soak_bench ${PROJECT_SOURCE_DIR}/tests/bench/soak/soak_bench.cc)
+  target_link_libraries(soak_bench PRIVATE moana::client moana::synth)
+  target_compile_definitions(soak_bench PRIVATE MOANA_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  add_dependencies(soak_bench moana-server)
+endif()

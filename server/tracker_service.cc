@@ -20,8 +20,9 @@ namespace moana::server {
 // task that points to it; OnDone deletes it.
 class TrackReactor final : public grpc::ServerBidiReactor<v1::TrackRequest, v1::TrackResponse> {
  public:
-  TrackReactor(TrackerServiceImpl* service, std::string caller_site)
-      : service_(service), caller_site_(std::move(caller_site)) {
+  TrackReactor(TrackerServiceImpl* service, grpc::CallbackServerContext* context,
+               std::string caller_site)
+      : service_(service), context_(context), caller_site_(std::move(caller_site)) {
     service_->ReactorStarted(this);
     {
       std::lock_guard<std::mutex> lock(mu_);
@@ -225,6 +226,13 @@ class TrackReactor final : public grpc::ServerBidiReactor<v1::TrackRequest, v1::
       absl::StatusOr<SessionRegistry::Attached> a =
           service_->registry_->OpenAndAttach(request_.open(), caller_site_);
       if (!a.ok()) {
+        // RESOURCE_EXHAUSTED here is max_streams / max_streams_per_site:
+        // room comes back when a stream closes, so tell the client when it
+        // may try again (client::IsTransientTrackStatus). Before Finish, by
+        // the one thread that owns the call now.
+        if (absl::IsResourceExhausted(a.status())) {
+          context_->AddTrailingMetadata(kRetryAfterMetadata, absl::StrCat(kRetryAfterMs));
+        }
         *fatal = ToGrpcStatus(a.status());
         return;
       }
@@ -308,7 +316,13 @@ class TrackReactor final : public grpc::ServerBidiReactor<v1::TrackRequest, v1::
     Finish(status);
   }
 
+  // The retry hint of a refused open when the server is full (the client's
+  // kRetryAfterMetadata).
+  static constexpr char kRetryAfterMetadata[] = "moana-retry-after-ms";
+  static constexpr int kRetryAfterMs = 1000;
+
   TrackerServiceImpl* const service_;
+  grpc::CallbackServerContext* const context_;
   const std::string caller_site_;
   v1::TrackRequest request_;
   v1::TrackResponse response_;
@@ -380,7 +394,7 @@ grpc::ServerBidiReactor<v1::TrackRequest, v1::TrackResponse>* TrackerServiceImpl
     return new RejectedTrack(
         grpc::Status(grpc::StatusCode::UNAVAILABLE, "server is shutting down"));
   }
-  return new TrackReactor(this, *std::move(site));
+  return new TrackReactor(this, context, *std::move(site));
 }
 
 grpc::ServerUnaryReactor* TrackerServiceImpl::FinishUnary(grpc::CallbackServerContext* context,
