@@ -4,9 +4,10 @@
 // time), until every stream has covered --stream-hours of stream time (its
 // frames' timestamps) or --max-wall-s has passed. While they run it samples
 // the server's memory (VmRSS, VmHWM from /proc/PID/status), its open file
-// descriptors (/proc/PID/fd), its threads, and the database's size on disk
-// (the file and its -wal), and prints one table row per sample; at the end
-// the database's growth per stream-hour.
+// descriptors (/proc/PID/fd), its threads, the database's size on disk
+// (the file and its -wal) and the store's write queue (GetServerStatus),
+// and prints one table row per sample; at the end the database's growth per
+// stream-hour.
 //
 //   soak_bench [--streams 32] [--stream-hours 2] [--max-wall-s 1800]
 //              [--samples 24] [--preset pets] [--loop-frames 2000]
@@ -282,6 +283,7 @@ int Main(int argc, char** argv) {
     int64_t frames, points, db_bytes, wal_bytes;
     long rss_kb, hwm_kb;
     int fds, threads;
+    int64_t queued_items, queued_points;  // the store's write queue (GetServerStatus)
   };
   std::vector<Sample> table;
   std::vector<StreamCounters> counters(streams);
@@ -299,21 +301,26 @@ int Main(int argc, char** argv) {
     s.hwm_kb = StatusKb(pid, "VmHWM");
     s.fds = CountEntries(absl::StrCat("/proc/", pid, "/fd"));
     s.threads = CountEntries(absl::StrCat("/proc/", pid, "/task"));
+    absl::StatusOr<v1::ServerStatus> status = (*c)->GetServerStatus();
+    s.queued_items = status.ok() ? status->store().queued_items() : -1;
+    s.queued_points = status.ok() ? status->store().queued_points() : -1;
     return s;
   };
   auto print_header = [] {
     std::printf("| wall s | stream-h (per stream) | frames/s | x real time | points | VmRSS MB | "
-                "VmHWM MB | fds | threads | db MB | wal MB |\n");
-    std::printf("|---|---|---|---|---|---|---|---|---|---|---|\n");
+                "VmHWM MB | fds | threads | db MB | wal MB | store queue: items (points) |\n");
+    std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   };
   auto print_row = [&](const Sample& s, const Sample* prev) {
     const double dt = prev ? s.wall_s - prev->wall_s : s.wall_s;
     const double fps = dt > 0 ? (s.frames - (prev ? prev->frames : 0)) / dt : 0;
-    std::printf("| %.0f | %.2f (%.3f) | %.0f | %.0f | %lld | %.1f | %.1f | %d | %d | %.1f | %.1f |\n",
+    std::printf("| %.0f | %.2f (%.3f) | %.0f | %.0f | %lld | %.1f | %.1f | %d | %d | %.1f | %.1f | "
+                "%lld (%lld) |\n",
                 s.wall_s, s.stream_hours, s.stream_hours / streams, fps,
                 s.wall_s > 0 ? s.stream_hours * 3600 / s.wall_s : 0.0,
                 static_cast<long long>(s.points), s.rss_kb / 1024.0, s.hwm_kb / 1024.0, s.fds,
-                s.threads, s.db_bytes / 1048576.0, s.wal_bytes / 1048576.0);
+                s.threads, s.db_bytes / 1048576.0, s.wal_bytes / 1048576.0,
+                static_cast<long long>(s.queued_items), static_cast<long long>(s.queued_points));
     std::fflush(stdout);
   };
 
