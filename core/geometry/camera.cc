@@ -118,7 +118,7 @@ absl::StatusOr<std::unique_ptr<Camera>> ParseCamera(const std::string& text,
       for (const char* k : known) ok = ok || key == k;
       if (!ok) {
         return absl::InvalidArgumentError(absl::StrCat(source_name, ":", section.line,
-                                                       ": unknown key '", key, "' for a ",
+                                                       ": unknown key ", geometry_internal::Quoted(key), " for a ",
                                                        t.model, " camera"));
       }
     }
@@ -163,8 +163,8 @@ absl::StatusOr<std::unique_ptr<Camera>> ParseCamera(const std::string& text,
     return cam;
   }
   return absl::InvalidArgumentError(absl::StrCat(source_name, ":", t.model_line,
-                                                 ": unknown camera model '", t.model,
-                                                 "' (expected projection, tsai or brown)"));
+                                                 ": unknown camera model ", geometry_internal::Quoted(t.model),
+                                                 " (expected projection, tsai or brown)"));
 }
 
 absl::StatusOr<std::unique_ptr<Camera>> LoadCamera(const std::string& path) {

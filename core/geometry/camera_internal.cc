@@ -8,8 +8,14 @@
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/string_view.h"
 
 namespace moana::core::geometry_internal {
+
+std::string Quoted(absl::string_view text) {
+  if (text.size() <= kQuotedBytes) return absl::StrCat("'", text, "'");
+  return absl::StrCat("'", text.substr(0, kQuotedBytes), "...' (", text.size(), " bytes)");
+}
 
 std::string FormatNumber(double v) {
   char buf[64];
@@ -57,7 +63,7 @@ absl::StatusOr<MoanaCameraText> ParseMoanaCameraText(const std::string& text,
     if (!seen_header) {
       if (words.size() != 2 || words[0] != "moana-camera" || words[1] != "v1") {
         return absl::InvalidArgumentError(absl::StrCat(
-            source_name, ":", line_no, ": expected the header 'moana-camera v1', got '", line, "'"));
+            source_name, ":", line_no, ": expected the header 'moana-camera v1', got ", Quoted(line)));
       }
       seen_header = true;
       continue;
@@ -65,7 +71,7 @@ absl::StatusOr<MoanaCameraText> ParseMoanaCameraText(const std::string& text,
     if (!seen_size) {
       if (words.size() != 3 || words[0] != "image_size") {
         return absl::InvalidArgumentError(absl::StrCat(
-            source_name, ":", line_no, ": expected 'image_size <W> <H>', got '", line, "'"));
+            source_name, ":", line_no, ": expected 'image_size <W> <H>', got ", Quoted(line)));
       }
       const auto w = ParseNumber(words[1]);
       const auto h = ParseNumber(words[2]);
@@ -73,7 +79,7 @@ absl::StatusOr<MoanaCameraText> ParseMoanaCameraText(const std::string& text,
           *w > kMaxImageSide || *h > kMaxImageSide) {
         return absl::InvalidArgumentError(absl::StrCat(
             source_name, ":", line_no, ": image_size needs two integers in [0, ",
-            kMaxImageSide, "], got '", line, "'"));
+            kMaxImageSide, "], got ", Quoted(line)));
       }
       out.width = static_cast<int>(*w);
       out.height = static_cast<int>(*h);
@@ -85,7 +91,7 @@ absl::StatusOr<MoanaCameraText> ParseMoanaCameraText(const std::string& text,
       if (words.size() != 1 || !IsKeyword(words[0])) {
         return absl::InvalidArgumentError(absl::StrCat(
             source_name, ":", line_no,
-            ": expected the model keyword (projection, tsai or brown), got '", line, "'"));
+            ": expected the model keyword (projection, tsai or brown), got ", Quoted(line)));
       }
       out.model = words[0];
       out.model_line = line_no;
@@ -99,21 +105,21 @@ absl::StatusOr<MoanaCameraText> ParseMoanaCameraText(const std::string& text,
       current_key = words[0];
       if (out.sections.count(current_key)) {
         return absl::InvalidArgumentError(
-            absl::StrCat(source_name, ":", line_no, ": '", current_key, "' appears twice"));
+            absl::StrCat(source_name, ":", line_no, ": ", Quoted(current_key), " appears twice"));
       }
       out.sections[current_key].line = line_no;
       first = 1;
     }
     if (current_key.empty()) {
       return absl::InvalidArgumentError(
-          absl::StrCat(source_name, ":", line_no, ": numbers before any keyword: '", line, "'"));
+          absl::StrCat(source_name, ":", line_no, ": numbers before any keyword: ", Quoted(line)));
     }
     for (size_t i = first; i < words.size(); ++i) {
       const auto v = ParseNumber(words[i]);
       if (!v) {
-        return absl::InvalidArgumentError(absl::StrCat(source_name, ":", line_no, ": field '",
-                                                       current_key, "': '", words[i],
-                                                       "' is not a finite number"));
+        return absl::InvalidArgumentError(absl::StrCat(source_name, ":", line_no, ": field ",
+                                                       Quoted(current_key), ": ", Quoted(words[i]),
+                                                       " is not a finite number"));
       }
       out.sections[current_key].values.push_back(*v);
     }

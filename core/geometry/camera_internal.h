@@ -3,6 +3,7 @@
 #ifndef MOANA_CORE_GEOMETRY_CAMERA_INTERNAL_H_
 #define MOANA_CORE_GEOMETRY_CAMERA_INTERNAL_H_
 
+#include <cstddef>
 #include <map>
 #include <optional>
 #include <string>
@@ -10,8 +11,17 @@
 
 #include "Eigen/Core"
 #include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
 
 namespace moana::core::geometry_internal {
+
+// A line or word of a camera text as an error message quotes it: in single
+// quotes, at most kQuotedBytes of it, with its length when cut, so that a
+// message never grows with the input (the service sends messages in a gRPC
+// trailer, which has an 8 KB limit; storage::QuoteInput is the service's
+// own, which core/ does not see).
+inline constexpr size_t kQuotedBytes = 64;
+std::string Quoted(absl::string_view text);
 
 // "%.10g".
 std::string FormatNumber(double v);

@@ -11,6 +11,7 @@
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "server/status_util.h"
 #include "core/mot/mot_io.h"
 #include "tests/server/server_test_util.h"
 #include "tests/testing/status_matchers.h"
@@ -294,6 +295,36 @@ TEST_F(RpcErrorsTest, AnInputOfManyKilobytesIsQuotedCutWithItsLength) {
   // Bytes that are not text are escaped.
   EXPECT_THAT(a->DescribeStream(std::string("a\nb\0c", 5)),
               StatusIs(kInvalid, HasSubstr("'a\\nb\\x00")));
+  // The calibration's parser quotes the line or word it refuses, cut too.
+  const auto cut = [](const std::string& field) {
+    return StatusIs(absl::StatusCode::kInvalidArgument,
+                    ::testing::AllOf(HasSubstr(field), HasSubstr(" bytes)"),
+                                     ::testing::Not(HasSubstr(std::string(65, 'x')))));
+  };
+  for (const std::string& calibration :
+       {absl::StrCat("moana-camera", big, "\n"),
+        absl::StrCat("moana-camera v1\nimage_size ", big, "\n"),
+        absl::StrCat("moana-camera v1\nimage_size 640 480\nprojection ", big, "\n"),
+        absl::StrCat("moana-camera v1\nimage_size 640 480\n1 ", big, "\n"),
+        absl::StrCat("moana-camera v1\nimage_size 640 480\n", big, "\n"),
+        absl::StrCat("moana-camera v1\nimage_size 640 480\nprojection\n1 ", big, "\n"),
+        absl::StrCat("moana-camera v1\nimage_size 640 480\nprojection\n1 2 3 4 5 6 7 8 9 10 11 12\n",
+                     big, " 1\n")}) {
+    open = MakeOpen("new-a");
+    open.set_calibration(calibration);
+    EXPECT_THAT(a->OpenStream(open), cut("open.calibration"));
+  }
+}
+
+// The backstop: a message over 1 KB, whatever its origin, is cut before it
+// goes into the trailer, keeping its code.
+TEST(ToGrpcStatusTest, AMessageOverOneKilobyteIsCutKeepingTheCode) {
+  const grpc::Status cut = server::ToGrpcStatus(absl::InvalidArgumentError(std::string(9000, 'y')));
+  EXPECT_EQ(cut.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_LE(cut.error_message().size(), server::kMaxStatusMessageBytes + 64);
+  EXPECT_THAT(cut.error_message(), HasSubstr("(message of 9000 bytes cut)"));
+  const grpc::Status kept = server::ToGrpcStatus(absl::NotFoundError(std::string(1024, 'y')));
+  EXPECT_EQ(kept.error_message(), std::string(1024, 'y'));
 }
 
 // Region queries take a simple polygon: crossing edges, zero area, repeated

@@ -91,6 +91,9 @@ pid_t StartServer(const std::string& binary, const std::vector<std::string>& arg
                   const std::string& log, int* port) {
   std::vector<std::string> argv_s = {binary, "--listen", "127.0.0.1:0", "--http-listen", "off"};
   argv_s.insert(argv_s.end(), args.begin(), args.end());
+  // Not an earlier run's startup line: the child's truncation may come after
+  // the first read below.
+  std::filesystem::remove(log);
   const pid_t pid = fork();
   if (pid < 0) return -1;
   if (pid == 0) {
