@@ -484,8 +484,12 @@ absl::StatusOr<ReplayResult> ReplaySequence(TrackerClient& client, const core::S
       if (left <= Clock::duration::zero()) return s;
       ++result.open_retries;
       if (options.on_retry) options.on_retry(s.status(), retry);
-      const auto wait = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(
-          RetryBackoffSeconds(retry, RetryAfterMs(s.status())) * Jitter()));
+      // Jittered, but never sooner than the server's hint.
+      const int64_t hint_ms = RetryAfterMs(s.status());
+      double wait_s = RetryBackoffSeconds(retry, hint_ms) * Jitter();
+      if (hint_ms >= 0) wait_s = std::max(wait_s, std::min(10.0, hint_ms / 1000.0));
+      const auto wait =
+          std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(wait_s));
       std::this_thread::sleep_for(std::min(wait, left));
     }
   };

@@ -221,8 +221,8 @@ int64_t RetryAfterMs(const absl::Status& status);
 
 // The wait before retry number `retry` (1, 2, ...) of a refused open:
 // 100 ms doubling per retry up to 2 s, at least the server's hint (capped at
-// 10 s); the caller adds jitter. Bounded: a replay retries only within its
-// reconnect_timeout_s.
+// 10 s). ReplaySequence spreads it by +-20 % (never below the hint), and
+// retries only within its reconnect_timeout_s.
 double RetryBackoffSeconds(int retry, int64_t retry_after_ms);
 
 struct ReplayResult {
