@@ -13,20 +13,9 @@ moana=$build/core/cli/moana
 server=$build/server/moana-server
 client=$build/client/moana-client
 backup=$src/deploy/moana-backup.sh
-work=$build/tests/tmp/deploy/backup_online
-rm -rf "$work"
-mkdir -p "$work"
-pids=()
-cleanup() {
-  for p in "${pids[@]}"; do kill -KILL "$p" 2> /dev/null || true; done
-  wait 2> /dev/null || true
-}
-trap cleanup EXIT
-fail() {
-  echo "FAIL: $*" >&2
-  for f in "$work"/*.log; do echo "----- $f" >&2; cat "$f" >&2; done
-  exit 1
-}
+# shellcheck source=tests/deploy/test_lib.sh
+source "$src/tests/deploy/test_lib.sh"
+test_setup backup_online KILL 0
 command -v sqlite3 > /dev/null || fail "sqlite3 (the CLI) is not installed"
 
 # Starts moana-server with the database $1, log $2; sets $port.

@@ -26,20 +26,9 @@ for tool in prometheus curl jq; do
     exit 77
   fi
 done
-work=$build/tests/tmp/deploy/prometheus_scrape
-rm -rf "$work"
-mkdir -p "$work"
-pids=()
-cleanup() {
-  for p in "${pids[@]}"; do kill -TERM "$p" 2> /dev/null || true; done
-  wait 2> /dev/null || true
-}
-trap cleanup EXIT
-fail() {
-  echo "FAIL: $*" >&2
-  for f in "$work"/*.log; do echo "----- $f" >&2; tail -n 40 "$f" >&2; done
-  exit 1
-}
+# shellcheck source=tests/deploy/test_lib.sh
+source "$src/tests/deploy/test_lib.sh"
+test_setup prometheus_scrape TERM 40
 frames=60
 token=scrape-test-token
 
