@@ -228,7 +228,8 @@ class MoanaTracker final : public Tracker {
   double Distance(const Eigen::Vector2d& prediction, const Obs& o) const;
   // Whether an observation at association distance d from target t's
   // prediction is within the reach of max_speed_mps since t was last seen
-  // (plus reach_slack_m, both in units of the observation's w_D).
+  // (plus reach_slack_m, both in units of the observation's w_D; in 2D
+  // in metres at its foot row, by the row model).
   bool WithinReach(const Target& t, const FrameInput& frame, double d, const Obs& o) const;
   const Observation* GetObservation(const FrameInput& frame, int j, std::vector<Obs>& obs);
   double Similarity(Target& t, const FrameInput& frame, int j, std::vector<Obs>& obs);
@@ -706,7 +707,11 @@ double MoanaTracker::Distance(const Eigen::Vector2d& prediction, const Obs& o) c
 bool MoanaTracker::WithinReach(const Target& t, const FrameInput& frame, double d,
                                const Obs& o) const {
   const double seen_s = std::max(frame.timestamp_s - t.last_t, 0.0);
-  return d / o.wd <= options_.max_speed_mps * seen_s + options_.reach_slack_m;
+  // 2D: pseudo-metres are pixels x one scale; at the observation's foot
+  // row a metre is o.height / o.size_h of them (the row model's expected
+  // height there against the assumed person height; 1 without the model).
+  const double metre = camera_ == nullptr && o.size_h > 0 ? o.height / o.size_h : 1.0;
+  return d / o.wd <= (options_.max_speed_mps * seen_s + options_.reach_slack_m) * metre;
 }
 
 void MoanaTracker::ComputeVisibility(const FrameInput& frame, std::vector<Obs>& obs) const {
