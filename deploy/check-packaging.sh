@@ -107,7 +107,17 @@ else
 fi
 
 say "install, edit, upgrade, remove in an overlay of / (nothing on this host changes)"
-if [[ $(id -u) -eq 0 ]] && unshare -m true 2> /dev/null; then
+# Can this host mount an overlay of / in a private mount namespace? (Not in
+# every container: an upper directory on overlayfs, or no CAP_SYS_ADMIN.)
+overlay_ok() {
+  [[ $(id -u) -eq 0 ]] || return 1
+  local probe=$work/ovl-probe
+  rm -rf "$probe"
+  mkdir -p "$probe/upper" "$probe/work" "$probe/root"
+  unshare -m --fork sh -c 'mount -t overlay overlay -o "lowerdir=/,upperdir=$1/upper,workdir=$1/work" "$1/root"' \
+    _ "$probe" 2> /dev/null
+}
+if overlay_ok; then
   # The upgrade: the same package as version+1 (control edited, files kept).
   repack=$work/repack
   dpkg-deb -R "$deb" "$repack"
@@ -141,7 +151,7 @@ if [[ $(id -u) -eq 0 ]] && unshare -m true 2> /dev/null; then
   ' _ "$work" || fail "install/upgrade in the overlay"
   rm -rf "$work/ovl"
 else
-  echo "skipped: needs root and mount namespaces (unshare -m)"
+  echo "skipped: needs root, mount namespaces (unshare -m) and an overlay of / (this host refuses one)"
 fi
 
 say "kustomize overlays"
