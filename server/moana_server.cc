@@ -45,6 +45,7 @@ absl::StatusOr<std::unique_ptr<MoanaServer>> MoanaServer::Start(const ServerOpti
   so.enqueue_wait = absl::ZeroDuration();  // the sink runs on worker threads: never wait
   so.query_time_limit = absl::Seconds(options.db_query_time_limit_s);
   so.query_time_limit_name = "--db-query-time-limit / db_query_time_limit_s";
+  so.max_queue_bytes = options.db_max_queue_mb << 20;
   absl::StatusOr<std::unique_ptr<storage::SqliteTrackStore>> db =
       storage::SqliteTrackStore::Open(so);
   if (!db.ok()) return db.status();

@@ -112,6 +112,7 @@ void TrackerServiceImpl::FillStoreStatus(v1::StoreStatus* out) const {
   if (!h.writer_status.ok()) out->set_writer_status(std::string(h.writer_status.message()));
   out->set_queued_items(h.queued_items);
   out->set_queued_points(h.queued_points);
+  out->set_queued_bytes(h.queued_bytes);
   out->set_committed_batches(h.committed_batches);
   out->set_committed_points(h.committed_points);
   out->set_failed_items(h.failed_items);

@@ -7,7 +7,8 @@
 //                [--max-streams-per-site N] [--detached-release-s S] [--write-timeout-s S]
 //                [--shutdown-deadline S] [--stream-window-bytes N]
 //                [--metrics-port P] [--metrics-address A]
-//                [--db PATH] [--db-query-time-limit S] [--snapshot-every N]
+//                [--db PATH] [--db-query-time-limit S] [--db-max-queue-mb N]
+//                [--snapshot-every N]
 //                [--close-streams-on-shutdown]
 //                [--http-listen HOST:PORT|off] [--web-root DIR] [--http-threads N]
 //                [--cors-origin ORIGIN[,ORIGIN...]]
@@ -64,6 +65,8 @@ void Usage() {
                "                         without it nothing is kept and queries are refused\n"
                "  --db-query-time-limit S (2; 0: none) a database query running longer is\n"
                "                         stopped (HTTP 504, gRPC DEADLINE_EXCEEDED)\n"
+               "  --db-max-queue-mb N    (256) memory bound of the database write queue;\n"
+               "                         writes beyond it are refused and counted\n"
                "  --snapshot-every N     with --db: store each stream's tracker state every N\n"
                "                         frames (50; 0: off), to resume streams after a crash\n"
                "  --close-streams-on-shutdown  SIGTERM closes the open streams; without it (and\n"
@@ -130,6 +133,7 @@ absl::Status ApplyFlags(moana::common::Args& args, ServerOptions* o) {
   o->db_path = args.GetString("db", o->db_path);
   MOANA_ASSIGN_OR_RETURN(o->db_query_time_limit_s,
                          args.GetDouble("db-query-time-limit", o->db_query_time_limit_s));
+  MOANA_ASSIGN_OR_RETURN(o->db_max_queue_mb, args.GetInt("db-max-queue-mb", o->db_max_queue_mb));
   MOANA_ASSIGN_OR_RETURN(v, args.GetInt("snapshot-every", o->snapshot_interval_frames));
   o->snapshot_interval_frames = static_cast<int>(v);
   if (args.GetBool("close-streams-on-shutdown")) o->close_streams_on_shutdown = true;

@@ -79,6 +79,10 @@ absl::Status ServerOptions::Validate() const {
     return FieldError("db_query_time_limit_s",
                       absl::StrCat(db_query_time_limit_s, ": must be in [0, 86400] (0: no limit)"));
   }
+  if (db_max_queue_mb < 1 || db_max_queue_mb > (int64_t{1} << 20)) {
+    return FieldError("db_max_queue_mb",
+                      absl::StrCat(db_max_queue_mb, ": must be in [1, 1048576]"));
+  }
   if (!(shutdown_deadline_s >= 0)) {
     return FieldError("shutdown_deadline_s", absl::StrCat(shutdown_deadline_s, ": must be >= 0"));
   }
@@ -224,6 +228,9 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& source_
     } else if (key == "db_query_time_limit_s") {
       if (!absl::SimpleAtod(value, &d)) return bad("a number");
       o->db_query_time_limit_s = d;
+    } else if (key == "db_max_queue_mb") {
+      if (!get_int(&i)) return bad("an integer");
+      o->db_max_queue_mb = i;
     } else if (key == "snapshot_interval_frames") {
       if (!get_int(&i)) return bad("an integer");
       o->snapshot_interval_frames = static_cast<int>(i);

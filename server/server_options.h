@@ -19,6 +19,7 @@
 //   db_path = /var/lib/moana/lobby.db   (trajectory database; absent: none)
 //   db_query_time_limit_s = 2     (one database query longer than this is
 //                                  stopped: HTTP 504 / gRPC DEADLINE_EXCEEDED; 0: none)
+//   db_max_queue_mb = 256         (memory bound of the store's write queue)
 //   snapshot_interval_frames = 50  (tracker snapshot every N steps; 0: off)
 //   close_streams_on_shutdown = false  (true: a graceful stop closes the streams)
 //   http_listen = 127.0.0.1:8080  (web API and viewer; off: none)
@@ -126,6 +127,13 @@ struct ServerOptions {
   // answered DEADLINE_EXCEEDED (HTTP 504) naming the limit; the server and
   // the other queries go on. 0: no limit.
   double db_query_time_limit_s = 2;
+  // With a store: the bytes its write queue may hold (points, gallery models,
+  // snapshots; SqliteTrackStoreOptions::max_queue_bytes), in MiB. Writes
+  // beyond it are refused like those beyond the queue's item and point
+  // bounds (RESOURCE_EXHAUSTED, counted as store write errors, the stream's
+  // later snapshots not stored), so the memory stays bounded when the writer
+  // falls behind.
+  int64_t db_max_queue_mb = 256;
   // With a store: every this many tracked steps of a stream its tracker's
   // snapshot is stored (ResultSink::OnSnapshot), so that after a crash a
   // stream re-opened with the same id continues from the newest snapshot

@@ -13,7 +13,8 @@ namespace {
 //    queries): the ground columns are metres (PointRecord::metric).
 //  - tracks: one summary per (stream, track_id); tracks_by_last_seen serves
 //    retention.
-//  - galleries: every stored appearance model, by (stream, track, time).
+//  - galleries: stored appearance models, by (stream, track, time); the
+//    writer keeps the newest max_gallery_entries_per_track per track.
 //  - snapshots: the newest per stream only.
 constexpr const char kV1[] = R"sql(
 CREATE TABLE streams(

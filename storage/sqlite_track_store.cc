@@ -409,7 +409,19 @@ struct Op {
   GalleryEntry gallery;
   SnapshotRecord snapshot;
   std::string text;  // kSelfCalibration
+  int64_t queued_bytes = 0;  // QueuedBytes(*this), set by Enqueue
 };
+
+// The approximate memory a queued write holds (SqliteTrackStoreOptions::
+// max_queue_bytes): the Op itself, its points and its strings and blobs.
+int64_t QueuedBytes(const Op& op) {
+  const size_t n = sizeof(Op) + op.points.size() * sizeof(PointRecord) + op.stream_id.size() +
+                   op.info.stream_id.size() + op.info.site.size() + op.info.camera_id.size() +
+                   op.info.calibration.size() + op.info.self_calibration.size() +
+                   op.info.options.size() + op.gallery.model.size() + op.snapshot.blob.size() +
+                   op.text.size();
+  return static_cast<int64_t>(n);
+}
 
 // RecordErrorLocked logs at most one error this often.
 constexpr absl::Duration kErrorLogInterval = absl::Seconds(10);
@@ -430,6 +442,10 @@ absl::Status SqliteTrackStoreOptions::Validate() const {
   if (path.empty()) return absl::InvalidArgumentError("SqliteTrackStoreOptions.path is empty");
   if (max_queue_points < 1) return bad("max_queue_points", max_queue_points, "must be >= 1");
   if (max_queue_items < 1) return bad("max_queue_items", max_queue_items, "must be >= 1");
+  if (max_queue_bytes < 1) return bad("max_queue_bytes", max_queue_bytes, "must be >= 1");
+  if (max_gallery_entries_per_track < 1) {
+    return bad("max_gallery_entries_per_track", max_gallery_entries_per_track, "must be >= 1");
+  }
   if (enqueue_wait < absl::ZeroDuration()) {
     return bad("enqueue_wait", absl::FormatDuration(enqueue_wait), "must be >= 0");
   }
@@ -630,6 +646,7 @@ class SqliteTrackStore::Impl {
   absl::CondVar durable_cv_;  // waiters: durable_through_ advanced, retention pass done
   std::deque<Op> queue_ ABSL_GUARDED_BY(mu_);
   int64_t queued_points_ ABSL_GUARDED_BY(mu_) = 0;
+  int64_t queued_bytes_ ABSL_GUARDED_BY(mu_) = 0;  // sum of the queued ops' queued_bytes
   Ticket next_ticket_ ABSL_GUARDED_BY(mu_) = 0;  // last issued
   Ticket durable_through_ ABSL_GUARDED_BY(mu_) = 0;
   Ticket flush_through_ ABSL_GUARDED_BY(mu_) = 0;
@@ -807,12 +824,15 @@ absl::StatusOr<Ticket> SqliteTrackStore::Impl::Enqueue(Op op, size_t weight) {
                                             " is not open in the track store"));
   }
   const int64_t w = static_cast<int64_t>(weight);
+  op.queued_bytes = QueuedBytes(op);
+  const int64_t b = op.queued_bytes;
   auto has_room = [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
     // An oversized write is admitted into an empty queue, so it is never
     // refused for good.
     return queue_.empty() ||
            (static_cast<int64_t>(queue_.size()) < options_.max_queue_items &&
-            queued_points_ + w <= options_.max_queue_points);
+            queued_points_ + w <= options_.max_queue_points &&
+            queued_bytes_ + b <= options_.max_queue_bytes);
   };
   if (!has_room() && options_.enqueue_wait > absl::ZeroDuration()) {
     const absl::Time deadline = absl::Now() + options_.enqueue_wait;
@@ -826,7 +846,9 @@ absl::StatusOr<Ticket> SqliteTrackStore::Impl::Enqueue(Op op, size_t weight) {
   if (!has_room()) {
     ++health_.rejected_full;
     std::string why = absl::StrCat(options_.path, ": the write queue is full (", queue_.size(),
-                                   " writes, ", queued_points_, " points waiting)");
+                                   " writes, ", queued_points_, " points, ", queued_bytes_,
+                                   " bytes waiting; max_queue_bytes ", options_.max_queue_bytes,
+                                   ")");
     if (!health_.last_error.ok()) {
       absl::StrAppend(&why, "; last write error: ", health_.last_error.message());
     }
@@ -837,6 +859,7 @@ absl::StatusOr<Ticket> SqliteTrackStore::Impl::Enqueue(Op op, size_t weight) {
   op.ticket = ++next_ticket_;
   const Ticket ticket = op.ticket;
   queued_points_ += w;
+  queued_bytes_ += b;
   queue_.push_back(std::move(op));
   if (was_empty || queued_points_ >= options_.batch_max_points ||
       static_cast<int64_t>(queue_.size()) >= options_.batch_max_items) {
@@ -957,6 +980,7 @@ StoreHealth SqliteTrackStore::Impl::health() const {
   StoreHealth h = health_;
   h.queued_items = static_cast<int64_t>(queue_.size());
   h.queued_points = queued_points_;
+  h.queued_bytes = queued_bytes_;
   h.durable_through = durable_through_;
   return h;
 }
@@ -1012,6 +1036,7 @@ void SqliteTrackStore::Impl::WriterLoop() {
         close_status_ = s;
         queue_.clear();
         queued_points_ = 0;
+        queued_bytes_ = 0;
         durable_through_ = hi;
         durable_cv_.SignalAll();
         break;
@@ -1030,6 +1055,7 @@ void SqliteTrackStore::Impl::WriterLoop() {
                 points + static_cast<int64_t>(queue_.front().points.size()) <=
                     options_.batch_max_points)) {
           points += static_cast<int64_t>(queue_.front().points.size());
+          queued_bytes_ -= queue_.front().queued_bytes;
           batch.push_back(std::move(queue_.front()));
           queue_.pop_front();
         }
@@ -1389,7 +1415,18 @@ absl::Status SqliteTrackStore::Impl::ApplyOp(
       s->BindInt64(3, op.gallery.updated_at_us);
       s->BindInt64(4, op.gallery.format_version);
       s->BindBlob(5, op.gallery.model);
-      return s->Run();
+      MOANA_RETURN_IF_ERROR(s->Run());
+      // Keep the newest max_gallery_entries_per_track entries of the track
+      // (the primary key (stream, track_id, updated_at_us) serves both).
+      MOANA_ASSIGN_OR_RETURN(
+          Statement * trim,
+          db.Cached("DELETE FROM galleries WHERE stream = ?1 AND track_id = ?2 AND "
+                    "updated_at_us < (SELECT updated_at_us FROM galleries WHERE stream = ?1 AND "
+                    "track_id = ?2 ORDER BY updated_at_us DESC LIMIT 1 OFFSET ?3)"));
+      trim->BindInt64(1, key);
+      trim->BindInt64(2, op.gallery.track_id);
+      trim->BindInt64(3, options_.max_gallery_entries_per_track - 1);
+      return trim->Run();
     }
     case Op::Kind::kSnapshot: {
       if (auto lost = lost_from_frame_.find(op.stream_id);

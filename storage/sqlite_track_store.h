@@ -67,10 +67,20 @@ struct SqliteTrackStoreOptions {
   // keeps two files beside it: <path>-wal and <path>-shm).
   std::string path;
 
-  // Queue bounds: write calls beyond either get RESOURCE_EXHAUSTED. Points
-  // bound the memory (about 100 bytes each); items bound the number of calls.
+  // Queue bounds: write calls beyond any of them get RESOURCE_EXHAUSTED.
+  // Points bound the point rows (about 100 bytes each); items bound the
+  // number of calls; bytes bound the memory of everything queued (points,
+  // gallery models, snapshots, texts; counted as QueuedBytes of each write),
+  // which gallery models dominate in appearance mode (about 300 KB each).
   int64_t max_queue_points = 1'000'000;
   int64_t max_queue_items = 100'000;
+  int64_t max_queue_bytes = int64_t{256} << 20;  // 256 MiB
+
+  // Gallery entries kept per track (>= 1): a PutGallery keeps the newest
+  // max_gallery_entries_per_track entries of its track (by updated_at_us) and
+  // deletes the older ones in the same transaction, so that a track's stored
+  // models take at most this many x one model's size.
+  int32_t max_gallery_entries_per_track = 3;
   // How long a write call may wait for room in a full queue. 0: never wait
   // (the server's reactions must not block).
   absl::Duration enqueue_wait = absl::ZeroDuration();

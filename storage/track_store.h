@@ -139,8 +139,9 @@ struct TrackSummaryRecord {
 };
 
 // One stored appearance model of a track (re-identification gallery entry).
-// A track may have many entries; one per (track, updated_at_us), a rewrite of
-// the same key replaces it.
+// A track may have several entries; one per (track, updated_at_us), a rewrite
+// of the same key replaces it. A store may keep only the newest few per track
+// (SqliteTrackStoreOptions::max_gallery_entries_per_track, 3 by default).
 struct GalleryEntry {
   int64_t track_id = 0;       // > 0
   int64_t updated_at_us = 0;
@@ -206,6 +207,7 @@ struct StoreHealth {
   absl::Status writer_status;
   int64_t queued_items = 0;      // write calls waiting in the queue
   int64_t queued_points = 0;     // points waiting in the queue
+  int64_t queued_bytes = 0;      // approximate memory of the queued writes
   int64_t committed_batches = 0;
   int64_t committed_points = 0;
   int64_t failed_items = 0;      // write calls whose data could not be stored
@@ -317,7 +319,8 @@ class TrackStore {
         absl::StrCat("this track store keeps no track summaries (stream ", stream_id, ")"));
   }
 
-  /// Gallery entries of a track, oldest first (empty when none).
+  /// Gallery entries of a track, oldest first (empty when none); the newest
+  /// (the track's latest model) is last. At most the store's per-track bound.
   virtual absl::StatusOr<std::vector<GalleryEntry>> GetGallery(absl::string_view stream_id,
                                                                int64_t track_id) = 0;
 

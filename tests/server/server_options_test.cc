@@ -65,6 +65,19 @@ TEST(ServerOptionsTest, DbQueryTimeLimitIsReadAndValidated) {
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("db_query_time_limit_s")));
 }
 
+TEST(ServerOptionsTest, DbMaxQueueMbIsReadAndValidated) {
+  ServerOptions o;
+  EXPECT_EQ(o.db_max_queue_mb, 256);
+  ASSERT_OK(ApplyConfigText("db_max_queue_mb = 16\n", "q.conf", &o));
+  EXPECT_EQ(o.db_max_queue_mb, 16);
+  EXPECT_OK(o.Validate());
+  o.db_max_queue_mb = 0;
+  EXPECT_THAT(o.Validate(),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("db_max_queue_mb")));
+  EXPECT_THAT(ApplyConfigText("db_max_queue_mb = lots\n", "q.conf", &o),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("db_max_queue_mb")));
+}
+
 TEST(ServerOptionsTest, ConfigTextSetsEveryKey) {
   ServerOptions o;
   ASSERT_OK(ApplyConfigText(

@@ -22,7 +22,10 @@ namespace {
 
 using ::moana::testing::IsOk;
 using ::moana::testing::StatusIs;
+using ::testing::AllOf;
 using ::testing::ElementsAre;
+using ::testing::Ge;
+using ::testing::Le;
 using ::testing::HasSubstr;
 using ::testing::SizeIs;
 
@@ -444,6 +447,43 @@ TEST_P(SqliteTrackStoreTest, FullDatabaseIsReportedNotSilentlyLost) {
   EXPECT_THAT(QueryAll(*store, q), SizeIs(1));
 }
 
+TEST_P(SqliteTrackStoreTest, GalleryKeepsTheNewestEntriesPerTrack) {
+  SqliteTrackStoreOptions o = Options();
+  ASSERT_EQ(o.max_gallery_entries_per_track, 3);  // the documented default
+  auto store = OpenOrDie(o);
+  ASSERT_NE(store, nullptr);
+  ASSERT_OK(store->OpenStream(Stream("s")).status());
+  // Track 1 lost 10 times, each loss storing its whole model (10 KB) again;
+  // track 2 lost twice.
+  const std::string big(10'000, 'x');
+  for (int i = 0; i < 10; ++i) {
+    ASSERT_OK(store->PutGallery("s", {1, kT0 + 100 * i, 1, absl::StrCat("m", i, big)}).status());
+  }
+  ASSERT_OK(store->PutGallery("s", {2, kT0 + 1, 1, "t2-a"}).status());
+  ASSERT_OK(store->PutGallery("s", {2, kT0 + 2, 1, "t2-b"}).status());
+  // A late entry older than the kept ones is not kept.
+  ASSERT_OK(store->PutGallery("s", {1, kT0 + 50, 1, "late"}).status());
+  ASSERT_OK(store->Flush(Deadline()));
+
+  ASSERT_OK_AND_ASSIGN(std::vector<GalleryEntry> g1, store->GetGallery("s", 1));
+  ASSERT_THAT(g1, SizeIs(3));
+  size_t bytes = 0;
+  for (const GalleryEntry& e : g1) bytes += e.model.size();
+  EXPECT_LE(bytes, 3 * (big.size() + 2));
+  EXPECT_EQ(g1[0].updated_at_us, kT0 + 700);  // oldest first
+  EXPECT_EQ(g1[1].updated_at_us, kT0 + 800);
+  EXPECT_EQ(g1[2].updated_at_us, kT0 + 900);
+  EXPECT_EQ(g1[2].model, absl::StrCat("m9", big));  // the latest model is last
+  ASSERT_OK_AND_ASSIGN(std::vector<GalleryEntry> g2, store->GetGallery("s", 2));
+  ASSERT_THAT(g2, SizeIs(2));
+  EXPECT_EQ(g2[1].model, "t2-b");
+
+  SqliteTrackStoreOptions one = o;
+  one.max_gallery_entries_per_track = 0;
+  EXPECT_THAT(one.Validate(), StatusIs(absl::StatusCode::kInvalidArgument,
+                                       HasSubstr("max_gallery_entries_per_track")));
+}
+
 TEST_P(SqliteTrackStoreTest, FullQueueReturnsResourceExhausted) {
   SqliteTrackStoreOptions o = Options();
   o.max_queue_items = 2;
@@ -464,6 +504,46 @@ TEST_P(SqliteTrackStoreTest, FullQueueReturnsResourceExhausted) {
   EXPECT_OK(store->Close(Deadline()));
   EXPECT_THAT(store->AppendPoints("s", {Point(1, kT0 + 100)}),
               StatusIs(absl::StatusCode::kUnavailable, HasSubstr("closed")));
+}
+
+TEST_P(SqliteTrackStoreTest, QueueBytesBoundRefusesLargeWrites) {
+  SqliteTrackStoreOptions o = Options();
+  o.max_queue_bytes = 50'000;
+  o.batch_max_delay = absl::Seconds(30);  // the writer holds its batch open
+  o.batch_max_items = 1000;
+  auto store = OpenOrDie(o);
+  ASSERT_NE(store, nullptr);
+  ASSERT_OK(store->OpenStream(Stream("s")).status());
+  // 20 KB models, one per track: far below the item and point bounds, so
+  // only the byte bound can refuse one.
+  const std::string model(20'000, 'm');
+  std::vector<int64_t> accepted;
+  absl::Status refused;
+  for (int64_t track = 1; track <= 10 && refused.ok(); ++track) {
+    refused = store->PutGallery("s", {track, kT0 + track, 1, model}).status();
+    if (refused.ok()) accepted.push_back(track);
+  }
+  EXPECT_THAT(refused, StatusIs(absl::StatusCode::kResourceExhausted,
+                                AllOf(HasSubstr("queue is full"), HasSubstr("max_queue_bytes"))));
+  EXPECT_THAT(accepted, SizeIs(AllOf(Ge(1), Le(3))));
+  StoreHealth h = store->health();
+  EXPECT_GE(h.rejected_full, 1);
+  EXPECT_GT(h.queued_bytes, 0);
+  EXPECT_LE(h.queued_bytes, o.max_queue_bytes);
+  // Everything acknowledged is committed; the queue's bytes return to 0.
+  ASSERT_OK(store->Flush(Deadline()));
+  EXPECT_EQ(store->health().queued_bytes, 0);
+  for (int64_t track : accepted) {
+    ASSERT_OK_AND_ASSIGN(std::vector<GalleryEntry> g, store->GetGallery("s", track));
+    ASSERT_THAT(g, SizeIs(1)) << track;
+    EXPECT_EQ(g[0].model, model);
+  }
+  // There is room again.
+  EXPECT_OK(store->PutGallery("s", {99, kT0, 1, model}).status());
+  SqliteTrackStoreOptions bad = o;
+  bad.max_queue_bytes = 0;
+  EXPECT_THAT(bad.Validate(),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("max_queue_bytes")));
 }
 
 TEST_P(SqliteTrackStoreTest, ConcurrentQueriesDuringInserts) {

@@ -287,6 +287,8 @@ int Main(int argc, char** argv) {
     long rss_kb, hwm_kb;
     int fds, threads;
     int64_t queued_items, queued_points;  // the store's write queue (GetServerStatus)
+    int64_t queued_bytes;                 // its approximate memory
+    int64_t sink_write_errors;            // writes the server could not queue
   };
   std::vector<Sample> table;
   std::vector<StreamCounters> counters(streams);
@@ -307,23 +309,26 @@ int Main(int argc, char** argv) {
     absl::StatusOr<v1::ServerStatus> status = (*c)->GetServerStatus();
     s.queued_items = status.ok() ? status->store().queued_items() : -1;
     s.queued_points = status.ok() ? status->store().queued_points() : -1;
+    s.queued_bytes = status.ok() ? status->store().queued_bytes() : -1;
+    s.sink_write_errors = status.ok() ? status->store().sink_write_errors() : -1;
     return s;
   };
   auto print_header = [] {
     std::printf("| wall s | stream-h (per stream) | frames/s | x real time | points | VmRSS MB | "
-                "VmHWM MB | fds | threads | db MB | wal MB | store queue: items (points) |\n");
+                "VmHWM MB | fds | threads | db MB | wal MB | store queue: items (points, MB) |\n");
     std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   };
   auto print_row = [&](const Sample& s, const Sample* prev) {
     const double dt = prev ? s.wall_s - prev->wall_s : s.wall_s;
     const double fps = dt > 0 ? (s.frames - (prev ? prev->frames : 0)) / dt : 0;
     std::printf("| %.0f | %.2f (%.3f) | %.0f | %.0f | %lld | %.1f | %.1f | %d | %d | %.1f | %.1f | "
-                "%lld (%lld) |\n",
+                "%lld (%lld, %.1f) |\n",
                 s.wall_s, s.stream_hours, s.stream_hours / streams, fps,
                 s.wall_s > 0 ? s.stream_hours * 3600 / s.wall_s : 0.0,
                 static_cast<long long>(s.points), s.rss_kb / 1024.0, s.hwm_kb / 1024.0, s.fds,
                 s.threads, s.db_bytes / 1048576.0, s.wal_bytes / 1048576.0,
-                static_cast<long long>(s.queued_items), static_cast<long long>(s.queued_points));
+                static_cast<long long>(s.queued_items), static_cast<long long>(s.queued_points),
+                s.queued_bytes / 1048576.0);
     std::fflush(stdout);
   };
 
@@ -427,6 +432,8 @@ int Main(int argc, char** argv) {
               half_h > 0 ? ((last.db_bytes + last.wal_bytes) - (mid.db_bytes + mid.wal_bytes)) /
                                1048576.0 / half_h
                          : 0.0);
+  std::printf("store: %lld writes refused (queue bounds: items, points, --db-max-queue-mb)\n",
+              static_cast<long long>(last.sink_write_errors));
   std::printf("memory: VmRSS %.1f MB at the midpoint, %.1f MB at the end of the load; fds %d -> %d\n",
               mid.rss_kb / 1024.0, table.back().rss_kb / 1024.0, mid.fds, table.back().fds);
   std::printf("per table: sqlite3 %s \"SELECT name, sum(pgsize) FROM dbstat GROUP BY name "
