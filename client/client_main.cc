@@ -22,6 +22,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "client/tracker_client.h"
 #include "core/cli/track_command.h"
@@ -53,6 +54,8 @@ void Usage() {
                "                    [--format table|mot|csv|json] [-o FILE]\n"
                "         stored points (server with --db) ordered by time, every page;\n"
                "         no --stream: all streams of the token's site; window [from, to) in us\n"
+               "         --server A,B,..: every site at once (--token T or T1,T2,..); table:\n"
+               "         a block per site, csv: a server column; a failed site exits 1\n"
                "       moana-client track --server ADDR --stream ID --track N [--format F] [-o FILE]\n"
                "       moana-client active --server ADDR --stream ID --at-us N\n"
                "       moana-client --version\n"
@@ -117,6 +120,106 @@ absl::Status WriteOutput(const std::string& text, const std::string& path) {
   return absl::OkStatus();
 }
 
+// The query request of `moana-client query`'s flags.
+absl::StatusOr<v1::QueryTrajectoriesRequest> MakeQuery(const std::string& stream, int64_t from_us,
+                                                       int64_t to_us, bool has_track,
+                                                       int64_t track, int64_t page_size,
+                                                       const std::string& rect) {
+  v1::QueryTrajectoriesRequest q;
+  q.set_stream_id(stream);
+  q.set_start_timestamp_us(from_us);
+  q.set_end_timestamp_us(to_us);
+  if (has_track) q.set_track_id(track);
+  q.set_page_size(static_cast<int32_t>(std::clamp<int64_t>(page_size, -1, INT32_MAX)));
+  if (!rect.empty()) {
+    std::vector<std::string> parts = absl::StrSplit(rect, ',');
+    double v[4];
+    if (parts.size() != 4 || !absl::SimpleAtod(parts[0], &v[0]) ||
+        !absl::SimpleAtod(parts[1], &v[1]) || !absl::SimpleAtod(parts[2], &v[2]) ||
+        !absl::SimpleAtod(parts[3], &v[3])) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("--rect '", rect, "': expected X0,Y0,X1,Y1 (metres)"));
+    }
+    v1::GroundRect* g = q.mutable_rect();
+    g->set_min_x_m(std::min(v[0], v[2]));
+    g->set_max_x_m(std::max(v[0], v[2]));
+    g->set_min_y_m(std::min(v[1], v[3]));
+    g->set_max_y_m(std::max(v[1], v[3]));
+  }
+  return q;
+}
+
+// `query --server A,B,...`: the same query to every site at once. --token
+// is one token for all, or one per server (comma-separated, same order).
+// Output: "table" gives a block per site under "== ADDRESS: N points";
+// "csv" one table with a leading "server" column. A site that fails is
+// reported (and makes the exit status 1) without hiding the others.
+absl::Status FanOutQuery(const std::vector<std::string>& servers,
+                         const client::ClientOptions& conn, const std::string& stream,
+                         int64_t from_us, int64_t to_us, bool has_track, int64_t track,
+                         int64_t page_size, const std::string& rect, const std::string& format,
+                         const std::string& output) {
+  if (format != "table" && format != "csv") {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--format ", format, " with several --server: use table or csv (one block or column "
+        "per site)"));
+  }
+  const std::vector<std::string> tokens = absl::StrSplit(conn.token, ',');
+  if (tokens.size() != 1 && tokens.size() != servers.size()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--token: ", tokens.size(), " tokens for ", servers.size(),
+        " servers: give one for all or one per server"));
+  }
+  std::vector<client::ClientOptions> sites;
+  for (size_t i = 0; i < servers.size(); ++i) {
+    if (servers[i].empty()) {
+      return absl::InvalidArgumentError(absl::StrCat("--server '", conn.address,
+                                                     "': empty address at position ", i + 1));
+    }
+    client::ClientOptions o = conn;
+    o.address = servers[i];
+    o.token = tokens.size() == 1 ? tokens[0] : tokens[i];
+    sites.push_back(std::move(o));
+  }
+  MOANA_ASSIGN_OR_RETURN(v1::QueryTrajectoriesRequest q,
+                         MakeQuery(stream, from_us, to_us, has_track, track, page_size, rect));
+  const std::vector<client::SiteAnswer> answers = client::QueryAcrossSites(sites, q);
+  std::string text;
+  std::vector<std::string> failed;
+  size_t total = 0;
+  for (const client::SiteAnswer& a : answers) {
+    if (!a.status.ok()) {
+      failed.push_back(absl::StrCat(a.address, ": ", a.status.ToString()));
+      std::fprintf(stderr, "moana-client: %s: %s\n", a.address.c_str(),
+                   a.status.ToString().c_str());
+      continue;
+    }
+    total += a.points.size();
+    MOANA_ASSIGN_OR_RETURN(std::string block, client::FormatPoints(a.points, format));
+    if (format == "table") {
+      absl::StrAppend(&text, "== ", a.address, ": ", a.points.size(), " points\n", block);
+      continue;
+    }
+    std::vector<std::string> lines = absl::StrSplit(block, '\n', absl::SkipEmpty());
+    for (size_t k = 0; k < lines.size(); ++k) {
+      if (k == 0) {
+        if (text.empty()) absl::StrAppend(&text, "server,", lines[0], "\n");
+        continue;
+      }
+      absl::StrAppend(&text, a.address, ",", lines[k], "\n");
+    }
+  }
+  MOANA_RETURN_IF_ERROR(WriteOutput(text, output));
+  std::fprintf(stderr, "moana-client: %zu points from %zu of %zu servers\n", total,
+               answers.size() - failed.size(), answers.size());
+  if (!failed.empty()) {
+    return absl::UnavailableError(absl::StrCat(failed.size(), " of ", answers.size(),
+                                               " servers failed: ",
+                                               absl::StrJoin(failed, "; ")));
+  }
+  return absl::OkStatus();
+}
+
 // query / track / active: the stored-trajectory commands.
 absl::Status RunQuery(const std::string& command, common::Args& args,
                       const client::ClientOptions& conn) {
@@ -135,6 +238,15 @@ absl::Status RunQuery(const std::string& command, common::Args& args,
   if (args.positionals().size() != 1) {
     return absl::InvalidArgumentError(
         absl::StrCat("unexpected argument '", args.positionals()[1], "'"));
+  }
+  const std::vector<std::string> servers = absl::StrSplit(conn.address, ',');
+  if (servers.size() > 1 && command != "query") {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--server '", conn.address, "': several servers only for query"));
+  }
+  if (servers.size() > 1) {
+    return FanOutQuery(servers, conn, stream, from_us, to_us, has_track, track, page_size,
+                       rect, format, output);
   }
   MOANA_ASSIGN_OR_RETURN(std::unique_ptr<client::TrackerClient> c,
                          client::TrackerClient::Connect(conn));
@@ -163,27 +275,8 @@ absl::Status RunQuery(const std::string& command, common::Args& args,
     MOANA_ASSIGN_OR_RETURN(v1::GetTrackResponse r, c->GetTrack(stream, track));
     points.assign(r.points().begin(), r.points().end());
   } else {
-    v1::QueryTrajectoriesRequest q;
-    q.set_stream_id(stream);
-    q.set_start_timestamp_us(from_us);
-    q.set_end_timestamp_us(to_us);
-    if (has_track) q.set_track_id(track);
-    q.set_page_size(static_cast<int32_t>(std::clamp<int64_t>(page_size, -1, INT32_MAX)));
-    if (!rect.empty()) {
-      std::vector<std::string> parts = absl::StrSplit(rect, ',');
-      double v[4];
-      if (parts.size() != 4 || !absl::SimpleAtod(parts[0], &v[0]) ||
-          !absl::SimpleAtod(parts[1], &v[1]) || !absl::SimpleAtod(parts[2], &v[2]) ||
-          !absl::SimpleAtod(parts[3], &v[3])) {
-        return absl::InvalidArgumentError(
-            absl::StrCat("--rect '", rect, "': expected X0,Y0,X1,Y1 (metres)"));
-      }
-      v1::GroundRect* g = q.mutable_rect();
-      g->set_min_x_m(std::min(v[0], v[2]));
-      g->set_max_x_m(std::max(v[0], v[2]));
-      g->set_min_y_m(std::min(v[1], v[3]));
-      g->set_max_y_m(std::max(v[1], v[3]));
-    }
+    MOANA_ASSIGN_OR_RETURN(v1::QueryTrajectoriesRequest q,
+                           MakeQuery(stream, from_us, to_us, has_track, track, page_size, rect));
     MOANA_ASSIGN_OR_RETURN(points, c->QueryAllPoints(q));
   }
   MOANA_ASSIGN_OR_RETURN(std::string text, client::FormatPoints(points, format));

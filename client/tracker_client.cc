@@ -418,6 +418,32 @@ absl::StatusOr<std::string> FormatPoints(const std::vector<v1::TrackPoint>& poin
       absl::StrCat("format '", format, "': must be table, mot, csv or json"));
 }
 
+std::vector<SiteAnswer> QueryAcrossSites(const std::vector<ClientOptions>& sites,
+                                         const v1::QueryTrajectoriesRequest& request) {
+  std::vector<SiteAnswer> answers(sites.size());
+  std::vector<std::thread> threads;
+  threads.reserve(sites.size());
+  for (size_t i = 0; i < sites.size(); ++i) {
+    threads.emplace_back([&sites, &request, &answers, i] {
+      SiteAnswer& a = answers[i];
+      a.address = sites[i].address;
+      absl::StatusOr<std::unique_ptr<TrackerClient>> c = TrackerClient::Connect(sites[i]);
+      if (!c.ok()) {
+        a.status = c.status();
+        return;
+      }
+      absl::StatusOr<std::vector<v1::TrackPoint>> points = (*c)->QueryAllPoints(request);
+      if (!points.ok()) {
+        a.status = points.status();
+        return;
+      }
+      a.points = *std::move(points);
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  return answers;
+}
+
 std::vector<core::MotRow> PointsToRows(std::vector<v1::TrackPoint> points) {
   std::sort(points.begin(), points.end(), [](const v1::TrackPoint& a, const v1::TrackPoint& b) {
     return a.frame_index() != b.frame_index() ? a.frame_index() < b.frame_index()

@@ -137,6 +137,20 @@ absl::StatusOr<std::string> FormatPoints(const std::vector<v1::TrackPoint>& poin
 // exactly as `moana track` does (world columns only with a camera).
 std::vector<core::MotRow> PointsToRows(std::vector<v1::TrackPoint> points);
 
+// One site's answer to a query fanned out across sites.
+struct SiteAnswer {
+  std::string address;
+  absl::Status status;                 // OK, or why this site answered nothing
+  std::vector<v1::TrackPoint> points;  // every page (QueryAllPoints)
+};
+
+// Sends `request` to every site at once (operators run one moana-server per
+// site; N sites are N servers): one connection and one thread per site, the
+// answers in the order of `sites`. A site that is down or refuses does not
+// stop the others: its answer carries the error and no points.
+std::vector<SiteAnswer> QueryAcrossSites(const std::vector<ClientOptions>& sites,
+                                         const v1::QueryTrajectoriesRequest& request);
+
 struct ReplayOptions {
   std::string stream_id;   // empty: the sequence's name
   std::string camera_id;   // empty: the sequence's name
