@@ -5,6 +5,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "core/common/median.h"
 
 namespace moana::core {
 
@@ -50,12 +51,7 @@ void CameraCheck::Add(const Camera& camera, const Box& box) {
 }
 
 void CameraCheck::Decide() {
-  double median = 0;
-  if (!heights_.empty()) {
-    std::vector<double> h = heights_;
-    std::nth_element(h.begin(), h.begin() + h.size() / 2, h.end());
-    median = h[h.size() / 2];
-  }
+  const double median = common::Median(heights_);
   const double share = static_cast<double>(plausible_) / seen_;
   const std::string figures = absl::StrFormat(
       "of the first %d boxes %d fall above the horizon or behind the camera, %d measure as "

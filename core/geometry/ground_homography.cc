@@ -7,11 +7,14 @@
 #include "Eigen/Dense"
 #include "Eigen/Geometry"
 #include "absl/strings/str_cat.h"
+#include "core/common/median.h"
 #include "core/common/random.h"
 #include "core/common/status_macros.h"
 
 namespace moana::core {
 namespace {
+
+using common::Median;
 
 using Matrix34d = Eigen::Matrix<double, 3, 4>;
 
@@ -38,13 +41,6 @@ std::optional<Eigen::Vector2d> Apply(const Eigen::Matrix3d& h, const Eigen::Vect
 double Residual(const Eigen::Matrix3d& h, const Eigen::Vector2d& src, const Eigen::Vector2d& dst) {
   const auto p = Apply(h, src);
   return p ? (*p - dst).norm() : std::numeric_limits<double>::infinity();
-}
-
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  const size_t mid = v.size() / 2;
-  std::nth_element(v.begin(), v.begin() + mid, v.end());
-  return v[mid];
 }
 
 // Rodrigues: rotation of angle |w| about w.

@@ -8,22 +8,18 @@
 
 #include "Eigen/Dense"
 #include "absl/strings/str_cat.h"
+#include "core/common/median.h"
 #include "core/common/random.h"
 #include "core/common/status_macros.h"
 
 namespace moana::core {
 namespace {
 
+using common::Median;
+
 using Matrix34d = Eigen::Matrix<double, 3, 4>;
 constexpr double kPi = 3.14159265358979323846;
 constexpr double kInvalidResidual = 1.0;
-
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  const size_t mid = v.size() / 2;
-  std::nth_element(v.begin(), v.begin() + mid, v.end());
-  return v[mid];
-}
 
 struct Pole {
   Eigen::Vector2d head;

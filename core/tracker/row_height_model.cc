@@ -3,14 +3,12 @@
 #include <algorithm>
 #include <cmath>
 
+#include "core/common/median.h"
+
 namespace moana::core {
 namespace {
 
-double Median(std::vector<double> v) {
-  const size_t m = v.size() / 2;
-  std::nth_element(v.begin(), v.begin() + m, v.end());
-  return v[m];
-}
+using common::Median;
 
 // Least squares h = a y + b over the samples with keep[i]; false when the
 // rows do not spread (a vertical line has no answer).
@@ -149,7 +147,6 @@ void RowHeightModel::Restore(const State& s) {
     rows_.push_back(s.samples[i].first);
     heights_.push_back(s.samples[i].second);
   }
-  if (rows_.size() == static_cast<size_t>(window_)) next_ = 0;
   since_fit_ = s.since_fit;
   fitted_ = s.fitted;
   a_ = s.a;

@@ -14,6 +14,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "core/common/logging.h"
+#include "core/common/median.h"
 #include "core/common/random.h"
 #include "core/common/status_macros.h"
 #include "core/common/assignment.h"
@@ -576,9 +577,7 @@ void MoanaTracker::SetPixelScale(const FrameInput& frame) {
       scale_heights_.push_back(d.box.height);
     }
   }
-  std::vector<double> heights = scale_heights_;
-  std::nth_element(heights.begin(), heights.begin() + heights.size() / 2, heights.end());
-  const double scale = options_.assumed_person_height_m / heights[heights.size() / 2];
+  const double scale = options_.assumed_person_height_m / common::Median(scale_heights_);
   if (pixel_scale_ != 0 && scale != pixel_scale_) RescaleTargets(scale / pixel_scale_);
   pixel_scale_ = scale;
 }
