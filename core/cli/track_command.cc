@@ -298,8 +298,14 @@ absl::StatusOr<OfflineRun> TrackFrames(const core::Sequence& seq,
                                        std::shared_ptr<const core::Camera> camera,
                                        const FrameSource& frames, bool progress,
                                        const FrameMode& mode) {
+  // The image size the stream declares, as a client's OpenStream does.
+  core::TrackerOptions with_size = options;
+  if (with_size.image_width == 0 && with_size.image_height == 0) {
+    with_size.image_width = std::max(seq.info.im_width, 0);
+    with_size.image_height = std::max(seq.info.im_height, 0);
+  }
   MOANA_ASSIGN_OR_RETURN(std::unique_ptr<core::Tracker> tracker,
-                         core::Tracker::Create(options, camera));
+                         core::Tracker::Create(with_size, camera));
   const bool reduced = mode.reduced_decode_max_factor > 1;
   const bool crops = (mode.crops || reduced) && frames && options.use_appearance;
   const cv::Size frame_size(seq.info.im_width, seq.info.im_height);

@@ -81,7 +81,8 @@ struct FrameMode {
 };
 
 // Tracks a whole loaded sequence with frames from `frames` (may be empty:
-// motion-only). Crops and reduced decoding need frames and the sequence's
+// motion-only). Options without an image size (0 x 0) get the sequence's
+// imWidth x imHeight, as a replay's OpenStream declares it. Crops and reduced decoding need frames and the sequence's
 // imWidth x imHeight (INVALID_ARGUMENT otherwise).
 absl::StatusOr<OfflineRun> TrackFrames(const core::Sequence& seq,
                                        const core::TrackerOptions& options,

@@ -232,6 +232,13 @@ class MoanaTracker final : public Tracker {
   // (plus reach_slack_m, both in units of the observation's w_D; in 2D
   // in metres at its foot row, by the row model).
   bool WithinReach(const Target& t, const FrameInput& frame, double d, const Obs& o) const;
+  // The image size of this frame: the options', else the frame's (image or
+  // crops); 0 x 0 when unknown.
+  cv::Size ImageSize(const FrameInput& frame) const;
+  // The image edges (EdgeBits) target t may have left the view through: those
+  // its last box reached within edge_exit_margin of its height while its
+  // image velocity pointed out of them. 0 when none, or the size is unknown.
+  int ExitEdges(const Target& t, const cv::Size& image) const;
   const Observation* GetObservation(const FrameInput& frame, int j, std::vector<Obs>& obs);
   double Similarity(Target& t, const FrameInput& frame, int j, std::vector<Obs>& obs);
   void Observe(Target& t, const FrameInput& frame, int j, std::vector<Obs>& obs,
@@ -713,6 +720,43 @@ bool MoanaTracker::WithinReach(const Target& t, const FrameInput& frame, double 
   return d / o.wd <= (options_.max_speed_mps * seen_s + options_.reach_slack_m) * metre;
 }
 
+cv::Size MoanaTracker::ImageSize(const FrameInput& frame) const {
+  if (options_.image_width > 0 && options_.image_height > 0) {
+    return {options_.image_width, options_.image_height};
+  }
+  if (frame.image != nullptr && !frame.image->empty()) return frame.image->size();
+  if (frame.image_size.width > 0 && frame.image_size.height > 0) return frame.image_size;
+  return {0, 0};
+}
+
+// Image edges as bits of a mask.
+enum EdgeBits { kEdgeLeft = 1, kEdgeRight = 2, kEdgeTop = 4, kEdgeBottom = 8 };
+
+// The edges of an image of size `image` that box `b` reaches within
+// `margin` px (a box past an edge reaches it).
+int EdgesReached(const Box& b, const cv::Size& image, double margin) {
+  int edges = 0;
+  if (b.left <= margin) edges |= kEdgeLeft;
+  if (b.left + b.width >= image.width - margin) edges |= kEdgeRight;
+  if (b.top <= margin) edges |= kEdgeTop;
+  if (b.top + b.height >= image.height - margin) edges |= kEdgeBottom;
+  return edges;
+}
+
+int MoanaTracker::ExitEdges(const Target& t, const cv::Size& image) const {
+  if (options_.edge_exit_margin <= 0 || image.width <= 0 || image.height <= 0) return 0;
+  int edges = EdgesReached(t.last_box, image, options_.edge_exit_margin * t.last_box.height);
+  if (edges == 0) return 0;
+  // Only the edges it was walking towards: someone standing at the edge, or
+  // a near person whose head the top edge cuts, has not left.
+  const Eigen::Vector2d v = ImageMotion(t).second;
+  if (!(v.x() < 0)) edges &= ~kEdgeLeft;
+  if (!(v.x() > 0)) edges &= ~kEdgeRight;
+  if (!(v.y() < 0)) edges &= ~kEdgeTop;
+  if (!(v.y() > 0)) edges &= ~kEdgeBottom;
+  return edges;
+}
+
 void MoanaTracker::ComputeVisibility(const FrameInput& frame, std::vector<Obs>& obs) const {
   // A detection is occluded by the valid detections closer to the camera
   // (foot point lower in the image) that could start a target themselves. Visibility is measured on a grid over
@@ -1041,6 +1085,8 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
     }
   }
   std::vector<bool> taken(entering.size(), false);
+  const cv::Size image = ImageSize(frame);
+  std::vector<int> exits(lost.size(), 0);  // ExitEdges of each lost target
   if (options_.reidentification && !lost.empty() && !entering.empty()) {
     Eigen::MatrixXd cost = Eigen::MatrixXd::Constant(lost.size(), entering.size(), kForbidden);
     bool any = false;
@@ -1049,12 +1095,19 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
       const Eigen::Vector2d pred = t.kf.state().head<2>();
       const double gap = std::clamp(frame.timestamp_s - t.last_t, options_.reid_min_gap_s,
                                     options_.reid_max_gap_s);
+      exits[l] = ExitEdges(t, image);
       for (size_t e = 0; e < entering.size(); ++e) {
         const int j = entering[e];
         const double d = std::max(Distance(pred, obs[j]), kMinDistanceM);
         if (d / (gap * obs[j].wd) >= options_.tau_p_m) continue;
         // The time floor must not let a target lost a frame ago jump metres.
         if (!WithinReach(t, frame, d, obs[j])) continue;
+        // Out of view: back only through the edge it left by.
+        const Box& b = frame.detections[j].box;
+        if (exits[l] != 0 &&
+            (EdgesReached(b, image, options_.edge_entry_margin * b.height) & exits[l]) == 0) {
+          continue;
+        }
         const double s = options_.use_appearance ? Similarity(t, frame, j, obs) : 1.0;
         const double sr = s * gap * obs[j].wd / d;
         MOANA_LOG(DEBUG) << "reid frame " << frame.frame_index << " track " << t.id << " det " << j
@@ -1081,7 +1134,7 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
         const double gap_s = std::min(frame.timestamp_s - t.last_t, options_.max_lost_s);
         const double fill_bound = std::min(2 * std::ceil(gap_s * options_.frame_rate_hz) + 1,
                                            static_cast<double>(kMaxInterpolatedFrames));
-        if (options_.interpolate_gaps &&
+        if (options_.interpolate_gaps && exits[l] == 0 &&
             static_cast<double>(f1) - static_cast<double>(f0) - 1 <= fill_bound) {
           for (int64_t f = f0 + 1; f < f1; ++f) {
             const double r = static_cast<double>(f - f0) / static_cast<double>(f1 - f0);

@@ -176,6 +176,16 @@ struct TrackerOptions {
   // could otherwise take a person 2 m away, entering as it is missed.
   double max_speed_mps = 8.0;
   double reach_slack_m = 0.5;
+  // Exits: a target lost while its box reached an image edge it was moving
+  // towards (within edge_exit_margin of its box height) may have walked out
+  // of view. It is re-identified only by an observation at that same edge
+  // (within edge_entry_margin of the observation's height: whoever comes
+  // back into view comes in there), and its gap is not interpolated (the
+  // person was out of the image). Needs the image size (image_width and
+  // image_height, else the frame's); without it the rule is off. A margin
+  // of 0 turns the rule off.
+  double edge_exit_margin = 0.05;
+  double edge_entry_margin = 0.25;
   // Non-maximum suppression of the input: a detection overlapping a
   // higher-scoring one by more than this IoU is a duplicate and is rejected
   // (public detectors give several boxes per person). 1 disables it.

@@ -401,6 +401,15 @@ std::vector<OptionField> BuildTable() {
       Num<Top<&O::reach_slack_m>>("reach_slack_m", "reach-slack",
                                   "measurement noise added to that reach (m at w_D = 1)",
                                   Closed(0, 1e9), 0.5),
+      Num<Top<&O::edge_exit_margin>>("edge_exit_margin", "edge-exit",
+                                     "a target lost this near an image edge it walked towards "
+                                     "(x its box height) is re-found only at that edge, gap not "
+                                     "filled (0 = off)",
+                                     Closed(0, 10), 0.05),
+      Num<Top<&O::edge_entry_margin>>("edge_entry_margin", "edge-entry",
+                                      "how near that edge (x the box height) its re-found "
+                                      "observation must be",
+                                      Closed(0, 10), 0.25),
       Num<Top<&O::nms_iou>>("nms_iou", "nms",
                             "drop detections overlapping a better one by more IoU (1 = off)",
                             OpenClosed(0, 1), 0.4),

@@ -30,15 +30,18 @@ namespace fs = std::filesystem;
 using core::appearance_internal::Kernel;
 
 // Measured at 589524b (main, before the options table), Release build, on
-// the AVX-512 machine; the scalar and AVX2 kernels gave the same bytes. On
+// the AVX-512 machine; the scalar and AVX2 kernels gave the same bytes.
+// Re-pinned for the reach (session 5) and for the edge-exit rule (session 6:
+// with --edge-exit 0 the tree still writes the previous digests, checked
+// with moana track). On
 // seed 1 full MOANA and motion-only write the same file (no target needs
 // its appearance there); seed 2 tells them apart.
 struct Digests {
   uint64_t seed1, seed2;
 };
-constexpr Digests kFull = {0x42096ccd47907d18ULL, 0xec9cd2ef2b711193ULL};
-constexpr Digests kMotion = {0x42096ccd47907d18ULL, 0x7c74969eca76ab7dULL};
-constexpr Digests kPaper = {0xd96dd36f8905eeb1ULL, 0xb596a4a1dc982f1dULL};
+constexpr Digests kFull = {0x537394eb0d403ae7ULL, 0xf021ae568520bb39ULL};
+constexpr Digests kMotion = {0x537394eb0d403ae7ULL, 0x81b4e15f6eacb993ULL};
+constexpr Digests kPaper = {0x78edc1d0401e98cdULL, 0xb596a4a1dc982f1dULL};
 
 uint64_t Fnv1a64(const std::string& bytes) {
   uint64_t h = 0xcbf29ce484222325ULL;

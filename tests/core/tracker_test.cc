@@ -481,6 +481,65 @@ TEST(TrackerTest, TwoDimensionalModeJudgesBoxSizesByTheirFootRow) {
   EXPECT_NE(OddBoxStatus(/*row_size=*/false), DetectionStatus::kRejected);
 }
 
+// 2D, 640x480 at 25 fps: one person walks out through the right edge
+// (boxes clipped by it); 10 frames later a second box turns up at
+// `return_left`, walking left. Returns {ids the two were given that are the
+// same, interpolated points}.
+std::pair<int, int> WalkOutAndSomeoneAppears(double return_left, double exit_margin) {
+  TrackerOptions o = Options(25);
+  o.use_appearance = false;
+  o.image_width = 640;
+  o.image_height = 480;
+  o.edge_exit_margin = exit_margin;
+  auto tracker = Tracker::Create(o, nullptr);
+  EXPECT_THAT(tracker, IsOk());
+  std::set<int64_t> first, second;
+  int interpolated = 0;
+  double left = 300;
+  int f = 1;
+  auto step = [&](const std::vector<Box>& boxes, std::set<int64_t>* ids) {
+    FrameInput in;
+    in.frame_index = f;
+    in.timestamp_s = (f - 1) / 25.0;
+    ++f;
+    for (const Box& b : boxes) in.detections.push_back({b, 60});
+    auto r = (*tracker)->Step(in);
+    EXPECT_THAT(r, IsOk());
+    for (const TrackPoint& p : r->points) {
+      if (p.interpolated) {
+        ++interpolated;
+      } else if (ids != nullptr) {
+        ids->insert(p.track_id);
+      }
+    }
+  };
+  for (; left < 600; left += 4) {  // clipped at x = 640 from left = 560 on
+    step({{left, 200, std::min(80.0, 640 - left), 200}}, &first);
+  }
+  for (int k = 0; k < 10; ++k) step({}, nullptr);
+  for (int k = 0; k < 20; ++k) {
+    const double l = return_left - 4 * k;
+    step({{l, 200, std::min(80.0, 640 - l), 200}}, &second);
+  }
+  int same = 0;
+  for (int64_t id : second) same += first.count(id);
+  return {same, interpolated};
+}
+
+TEST(TrackerTest, SomeoneWhoWalkedOutOfViewComesBackOnlyThroughThatEdge) {
+  // In the middle of the image, 180 px from where the first left: not them.
+  EXPECT_EQ(WalkOutAndSomeoneAppears(/*return_left=*/420, 0.05),
+            std::make_pair(0, 0));
+  // Without the rule the newcomer is taken for the one who left (this is
+  // what the test must be able to catch), and the gap between is filled.
+  const std::pair<int, int> off = WalkOutAndSomeoneAppears(420, 0);
+  EXPECT_EQ(off.first, 1);
+  EXPECT_GT(off.second, 0);
+  // Back in through the right edge: the same person, the gap out of view
+  // not filled.
+  EXPECT_EQ(WalkOutAndSomeoneAppears(/*return_left=*/590, 0.05), std::make_pair(1, 0));
+}
+
 TEST(TrackerTest, SameInputGivesSameOutput) {
   const std::vector<Walker> walkers = {{-4, 10, 1.2, 0.0, 1, 40, {10, 11}},
                                        {4, 10, -1.2, 0.0, 1, 40, {}}};
