@@ -17,7 +17,7 @@
 // it; shutdown flushes and closes the store. Every
 // options.snapshot_interval_frames steps a stream's tracker snapshot is
 // stored too, so that after a crash (kill -9) the stream, re-opened with the
-// same id and open message, continues from it (see stream_session.h); a
+// same id and open message, continues from it (see session_registry.h); a
 // graceful shutdown stores a final snapshot at each stream's last frame, so
 // after a routine restart streams continue exactly where they stopped.
 //
@@ -44,7 +44,7 @@
 #include "server/result_sink.h"
 #include "server/server_options.h"
 #include "server/sqlite_result_sink.h"
-#include "server/stream_session.h"
+#include "server/session_registry.h"
 #include "server/tracker_service.h"
 #include "server/worker_pool.h"
 #include "storage/track_store.h"

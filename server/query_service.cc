@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "server/access.h"
 #include "server/convert.h"
 #include "server/status_util.h"
 #include "server/tracker_service.h"
@@ -156,10 +157,8 @@ absl::StatusOr<storage::StreamInfo> TrackerServiceImpl::StoredStream(
         absl::StrCat("stream_id ", storage::QuoteInput(stream_id), ": unknown stream (no stored data)"));
   }
   if (!s.ok()) return s.status();
-  if (!caller_site.empty() && s->site != caller_site) {
-    return absl::PermissionDeniedError(
-        absl::StrCat("stream_id ", storage::QuoteInput(stream_id), " belongs to another site"));
-  }
+  absl::Status access = CheckStreamSite(stream_id, s->site, caller_site);
+  if (!access.ok()) return access;
   return s;
 }
 

@@ -6,7 +6,7 @@
 #include "absl/strings/str_cat.h"
 #include "core/common/logging.h"
 #include "core/tracker/tracker_options.h"
-#include "server/stream_session.h"
+#include "server/convert.h"
 #include "storage/core_records.h"
 
 namespace moana::server {

@@ -1,60 +1,34 @@
-// Stream sessions: one core::Tracker per camera stream, kept across client
-// reconnects, and the registry that owns them.
+// A stream session: one core::Tracker per camera stream and what the server
+// knows of it (its open record, counters, camera state), kept across client
+// reconnects by the SessionRegistry (session_registry.h), which owns it and
+// decides when it is attached, detached, released or closed.
 //
-// A session is created by the first Track call that opens its stream id and
-// is then "attached" to that call; when the call ends it is detached but kept,
-// so that a later call opening the same id resumes it (same tracker, frames
-// continue after the last processed one). A session detached for longer than
-// the idle timeout is closed, as is one named by CloseStream.
-//
-// Crash safety (with a store and ServerOptions::snapshot_interval_frames > 0):
-// every N-th step the tracker's snapshot goes to the sink (SnapshotDue,
-// Snapshot). Opening an id that has no session in memory but is stored, not
-// closed, with a snapshot, restores the tracker from the newest snapshot:
-// the open is answered resumed, last_frame_index = the snapshot's frame, and
-// the client sends the frames after it again (their points are rewritten
-// identically: the tracker is deterministic). A stream closed in the store
-// (CloseStream, idle timeout, a shutdown with close_streams_on_shutdown)
-// starts fresh, as it does within one process; so does one without a
-// snapshot.
-//
-// Graceful restart: on shutdown (with a store, without
-// close_streams_on_shutdown) KeepAllForResume stores a final snapshot of
-// every session at its last processed frame and leaves it open in the
-// store, so after the restart the stream resumes exactly there and no frame
-// is sent twice.
+// ProcessFrame takes one frame of the Track call it is attached to:
+// validates it against the stream (frame order, timestamps, limits, the
+// image's declared size), decodes its image or wraps its crops, steps the
+// tracker and fills the reply.
 //
 // Threading: a session's tracking state is only touched by the one call it is
-// attached to (ProcessFrame, on a worker thread), or by the closer once it is
-// detached. Everything else is thread-safe.
+// attached to (ProcessFrame, on a worker thread), or by the registry once it
+// is detached. Info(), last_frame_index() and the like are thread-safe.
 //
-//   MOANA_ASSIGN_OR_RETURN(SessionRegistry::Attached a, registry.OpenAndAttach(open, site));
-//   absl::Status frame_error = a.session->ProcessFrame(frame, &reply, &step);
-//   registry.Detach(a.session);
+//   StreamSession session(record, std::move(tracker), /*has_camera=*/false,
+//                         max_frame_bytes, max_detections);
+//   absl::Status frame_error = session.ProcessFrame(frame, &reply, &step);
 #ifndef MOANA_SERVER_STREAM_SESSION_H_
 #define MOANA_SERVER_STREAM_SESSION_H_
 
 #include <chrono>
-#include <condition_variable>
 #include <cstdint>
-#include <functional>
-#include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
-#include <set>
 #include <string>
-#include <vector>
 
 #include "absl/status/status.h"
-#include "absl/status/statusor.h"
-#include "absl/strings/string_view.h"
 #include "core/tracker/tracker.h"
 #include "moana/v1/tracker.pb.h"
-#include "server/metrics.h"
 #include "server/result_sink.h"
-#include "server/server_options.h"
-#include "storage/track_store.h"
 
 namespace moana::server {
 
@@ -117,6 +91,14 @@ class StreamSession {
   friend class SessionRegistry;
   using Clock = std::chrono::steady_clock;
 
+  // OK when `frame` may follow the last processed one (index, timestamp)
+  // and is within max_frame_bytes_ and max_detections_.
+  absl::Status CheckFrameOrder(const v1::Frame& frame) const;
+  // Counts a refused frame; returns `status`.
+  absl::Status Reject(absl::Status status);
+  // After a step of `frame`: the reply, and the counters and tracker state
+  // that Info() reports.
+  void RecordStep(const v1::Frame& frame, const core::StepResult& step, v1::FrameResult* reply);
   // The appearance input of `frame` into `in`: its detections' crops
   // (wrapping the request's bytes, which must outlive `in`), or its image
   // decoded into `image` (at reduced scale and made into crops where
@@ -160,141 +142,6 @@ class StreamSession {
   std::string close_reason_;
   Clock::time_point detached_at_;
 };
-
-class SessionRegistry {
- public:
-  // `run_async` runs blocking work (closing a session: Finish + the sink)
-  // off the caller's thread; the server passes its worker pool.
-  // `store` (may be null) is where streams unknown in memory are looked up
-  // for a restore.
-  SessionRegistry(const ServerOptions& options, std::shared_ptr<ResultSink> sink,
-                  Metrics* metrics, std::function<void(std::function<void()>)> run_async,
-                  std::shared_ptr<storage::TrackStore> store = nullptr);
-
-  struct Attached {
-    std::shared_ptr<StreamSession> session;
-    bool resumed = false;
-  };
-  // Creates (or resumes) the session of `open.stream_id` and attaches it to
-  // the calling Track call. `caller_site` is the token's site, empty when the
-  // server has no tokens. Errors, naming the field:
-  //   INVALID_ARGUMENT  open.stream_id, open.frame_rate_hz, open.image_*,
-  //                     open.calibration (unparsable), open.options.*;
-  //   PERMISSION_DENIED open.site is not the caller's, or the stream is
-  //                     another site's;
-  //   ABORTED           the stream is attached to another Track call;
-  //   RESOURCE_EXHAUSTED max_streams sessions are alive, or
-  //                     max_streams_per_site of the stream's site;
-  //   UNAVAILABLE       the server is shutting down, or the store cannot
-  //                     be read;
-  //   FAILED_PRECONDITION a stored stream to restore was opened with other
-  //                     open.options / open.calibration / open.image_* /
-  //                     open.site (the field is named);
-  //   DATA_LOSS         its stored snapshot cannot be restored.
-  // A restored session is answered like a resumed one (resumed = true).
-  // May parse a calibration and create a tracker: call it off reactor threads.
-  absl::StatusOr<Attached> OpenAndAttach(const v1::OpenStream& open,
-                                         const std::string& caller_site);
-  // Ends the attachment. When CloseStream was asked meanwhile, the session is
-  // closed (asynchronously). Non-blocking.
-  void Detach(const std::shared_ptr<StreamSession>& session);
-  // True when CloseStream has asked to close this attached session.
-  bool CloseRequested(const StreamSession& session) const;
-
-  // INVALID_ARGUMENT for a malformed id, NOT_FOUND for an unknown one,
-  // PERMISSION_DENIED for another site's.
-  absl::StatusOr<v1::StreamInfo> Describe(const std::string& stream_id,
-                                          const std::string& caller_site) const;
-  // Closes the stream now (detached) or when its call's current frame is done
-  // (attached). Returns its info as of now. Errors as Describe. A stream
-  // kept in the store for a resume (a graceful restart, a crash) and not
-  // re-opened since is closed in the store, so that it will not resume; its
-  // tracks keep their last stored state (the tracker is not restored to
-  // finish them).
-  absl::StatusOr<v1::StreamInfo> Close(const std::string& stream_id,
-                                       const std::string& caller_site);
-  // Streams of `caller_site` (all when empty), sorted by id.
-  std::vector<v1::StreamInfo> List(const std::string& caller_site) const;
-
-  // Closes sessions detached for longer than the idle timeout; returns how
-  // many. With a store, first releases those detached for longer than
-  // options.detached_release_s (Release), and closes in the store the
-  // released ones idle for longer than the idle timeout. Blocking (sink);
-  // call from a background thread.
-  int CloseIdle();
-  // Refuses new sessions from now on (UNAVAILABLE).
-  void SetShuttingDown();
-  // Closes every detached session (blocking); attached ones are closed when
-  // they detach. For shutdown, after the calls have ended.
-  void CloseAllDetached(const std::string& reason);
-  // For a graceful restart, after the calls have ended and the workers have
-  // stopped: drops every detached session from memory without closing it,
-  // first handing the sink (ResultSink::OnSnapshot) a snapshot at its last
-  // processed frame unless the newest stored one already is there. The
-  // streams stay open in the store and resume from it after the restart.
-  // A session still attached (its call outlived the deadline) is left
-  // alone, logged. Returns the number of snapshots written. Blocking.
-  int KeepAllForResume();
-
-  int open_count() const;
-  int attached_count() const;
-
- private:
-  using Clock = std::chrono::steady_clock;
-  // Finishes the tracker and reports the close to the sink. The session is
-  // already out of the map.
-  void CloseNow(const std::shared_ptr<StreamSession>& session, const std::string& reason);
-  // Drops a detached session (marked releasing_) from memory once a
-  // snapshot at its last frame is committed; it stays open in the store. A
-  // concurrent open of its id waits for this (released_cv_) and then
-  // restores it. Blocking (sink flush).
-  void Release(const std::shared_ptr<StreamSession>& session);
-  // Closes in the store the released streams detached since before `cutoff`.
-  int CloseReleasedIdle(Clock::time_point cutoff);
-  // RESOURCE_EXHAUSTED when a new session of `site` would pass max_streams or
-  // max_streams_per_site. Under mu_.
-  absl::Status CheckRoomLocked(const std::string& site) const;
-
-  // Close() of a stream not in memory: closes it in the store when it is
-  // stored open (NOT_FOUND when not; ABORTED when a session for it appeared
-  // meanwhile).
-  absl::StatusOr<v1::StreamInfo> CloseStored(const std::string& stream_id,
-                                             const std::string& caller_site);
-  // Looks `record.stream_id` up in the store: a restored tracker when the
-  // stream is stored, not closed and has a snapshot (`*last_frame_index` set,
-  // `record->opened_unix_us` the stored one); null when it starts fresh.
-  absl::StatusOr<std::unique_ptr<core::Tracker>> RestoreFromStore(
-      StreamRecord* record, const std::string& caller_site,
-      std::shared_ptr<const core::Camera> camera, int64_t* last_frame_index);
-
-  const ServerOptions options_;
-  std::shared_ptr<ResultSink> sink_;
-  Metrics* metrics_;
-  std::function<void(std::function<void()>)> run_async_;
-  std::shared_ptr<storage::TrackStore> store_;
-
-  mutable std::mutex mu_;
-  std::map<std::string, std::shared_ptr<StreamSession>> sessions_;
-  // Streams CloseStored closed in the store and no session has re-opened
-  // since: a restore treats them as closed whatever the store says yet.
-  std::set<std::string> closed_in_store_;
-  // Released streams (open in the store, not in memory): when they were
-  // detached, for the idle timeout.
-  std::map<std::string, Clock::time_point> released_;
-  std::condition_variable released_cv_;  // a release has finished
-  bool shutting_down_ = false;
-};
-
-// OK when `id` is a stream id, [A-Za-z0-9._:-]{1,128}; else INVALID_ARGUMENT
-// naming `field` and quoting the id (truncated, storage::QuoteInput).
-absl::Status CheckStreamId(const std::string& id, absl::string_view field);
-
-// Parses a calibration's text ("moana-camera v1", PETS Tsai XML or
-// TownCentre). INVALID_ARGUMENT "open.calibration: ..." when it cannot.
-absl::StatusOr<std::shared_ptr<const core::Camera>> ParseCalibrationText(const std::string& text);
-
-// Wall-clock microseconds since the Unix epoch.
-int64_t NowUnixMicros();
 
 }  // namespace moana::server
 

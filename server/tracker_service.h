@@ -30,7 +30,7 @@
 #include "server/result_sink.h"
 #include "server/server_options.h"
 #include "server/sqlite_result_sink.h"
-#include "server/stream_session.h"
+#include "server/session_registry.h"
 #include "server/worker_pool.h"
 #include "storage/track_store.h"
 
