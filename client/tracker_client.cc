@@ -2,11 +2,9 @@
 
 #include <algorithm>
 #include <chrono>
-#include <fstream>
 #include <functional>
 #include <optional>
 #include <random>
-#include <sstream>
 #include <thread>
 
 #include "absl/strings/cord.h"
@@ -16,6 +14,7 @@
 #include "google/protobuf/util/json_util.h"
 #include "core/appearance/crops.h"
 #include "core/cli/track_command.h"
+#include "core/common/file_io.h"
 #include "core/common/status_macros.h"
 #include "core/common/progress.h"
 #include "opencv2/imgcodecs.hpp"
@@ -25,14 +24,6 @@ namespace moana::client {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-
-absl::StatusOr<std::string> ReadFile(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return absl::NotFoundError(absl::StrCat(path, ": cannot open"));
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
 
 // Crops mode: decodes the frame at `path` as `moana track --crops` does and
 // puts each detection's patch into its crop.
@@ -141,13 +132,13 @@ absl::StatusOr<std::unique_ptr<TrackerClient>> TrackerClient::Connect(const Clie
   args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 1000);
   if (!options.tls_root_ca_file.empty()) {
     grpc::SslCredentialsOptions ssl;
-    absl::StatusOr<std::string> ca = ReadFile(options.tls_root_ca_file);
+    absl::StatusOr<std::string> ca = common::ReadFile(options.tls_root_ca_file);
     if (!ca.ok()) return ca.status();
     ssl.pem_root_certs = *ca;
     if (!options.tls_client_cert_file.empty()) {
-      absl::StatusOr<std::string> cert = ReadFile(options.tls_client_cert_file);
+      absl::StatusOr<std::string> cert = common::ReadFile(options.tls_client_cert_file);
       if (!cert.ok()) return cert.status();
-      absl::StatusOr<std::string> key = ReadFile(options.tls_client_key_file);
+      absl::StatusOr<std::string> key = common::ReadFile(options.tls_client_key_file);
       if (!key.ok()) return key.status();
       ssl.pem_cert_chain = *cert;
       ssl.pem_private_key = *key;
@@ -566,7 +557,7 @@ absl::StatusOr<ReplayResult> ReplaySequence(TrackerClient& client, const core::S
     } else if (crop_maker) {
       MOANA_RETURN_IF_ERROR(AddCrops(*crop_maker, core::FramePath(seq, f), &frame));
     } else if (use_images) {
-      absl::StatusOr<std::string> bytes = ReadFile(core::FramePath(seq, f));
+      absl::StatusOr<std::string> bytes = common::ReadFile(core::FramePath(seq, f));
       if (!bytes.ok()) {
         return absl::NotFoundError(absl::StrCat(core::FramePath(seq, f),
                                                 ": missing or unreadable frame ", f));

@@ -4,6 +4,7 @@
 #include <chrono>
 
 #include "absl/strings/str_cat.h"
+#include "core/common/file_io.h"
 #include "core/common/logging.h"
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
 #include "grpcpp/health_check_service_interface.h"
@@ -74,13 +75,13 @@ absl::StatusOr<std::unique_ptr<MoanaServer>> MoanaServer::StartImpl(
             : (options.tls_require_client_cert
                    ? GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY
                    : GRPC_SSL_REQUEST_CLIENT_CERTIFICATE_AND_VERIFY));
-    absl::StatusOr<std::string> cert = ReadFileToString(options.tls_cert_file);
+    absl::StatusOr<std::string> cert = common::ReadFile(options.tls_cert_file);
     if (!cert.ok()) return cert.status();
-    absl::StatusOr<std::string> key = ReadFileToString(options.tls_key_file);
+    absl::StatusOr<std::string> key = common::ReadFile(options.tls_key_file);
     if (!key.ok()) return key.status();
     ssl.pem_key_cert_pairs.push_back({*key, *cert});
     if (!options.tls_client_ca_file.empty()) {
-      absl::StatusOr<std::string> ca = ReadFileToString(options.tls_client_ca_file);
+      absl::StatusOr<std::string> ca = common::ReadFile(options.tls_client_ca_file);
       if (!ca.ok()) return ca.status();
       ssl.pem_root_certs = *ca;
     }

@@ -1,8 +1,6 @@
 #include "server/server_options.h"
 
 #include <algorithm>
-#include <fstream>
-#include <sstream>
 #include <thread>
 
 #include "absl/strings/ascii.h"
@@ -12,6 +10,7 @@
 #include "absl/strings/strip.h"
 #include "core/cli/track_command.h"
 #include "core/common/args.h"
+#include "core/common/file_io.h"
 
 namespace moana::server {
 namespace {
@@ -273,16 +272,8 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& source_
   return absl::OkStatus();
 }
 
-absl::StatusOr<std::string> ReadFileToString(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return absl::NotFoundError(absl::StrCat(path, ": cannot open"));
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 absl::Status ApplyConfigFile(const std::string& path, ServerOptions* options) {
-  absl::StatusOr<std::string> text = ReadFileToString(path);
+  absl::StatusOr<std::string> text = common::ReadFile(path);
   if (!text.ok()) return text.status();
   return ApplyConfigText(*text, path, options);
 }

@@ -190,9 +190,6 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& source_
 // Reads the file and applies it; NOT_FOUND when it cannot be read.
 absl::Status ApplyConfigFile(const std::string& path, ServerOptions* options);
 
-// Reads a whole file (TLS material, calibration). NOT_FOUND naming the path.
-absl::StatusOr<std::string> ReadFileToString(const std::string& path);
-
 }  // namespace moana::server
 
 #endif  // MOANA_SERVER_SERVER_OPTIONS_H_

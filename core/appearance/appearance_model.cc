@@ -10,6 +10,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "core/appearance/appearance_kernels.h"
+#include "core/common/byte_io.h"
+#include "core/common/fnv1a.h"
 #include "opencv2/imgproc.hpp"
 
 #if defined(__SSE2__)
@@ -268,26 +270,6 @@ bool SharedTau(const AppearanceOptions& o, float* tau) {
 constexpr char kMagic[4] = {'M', 'O', 'A', 'M'};
 constexpr uint16_t kVersion = 1;
 
-void PutU16(std::string& out, uint16_t v) {
-  out.push_back(static_cast<char>(v & 0xFF));
-  out.push_back(static_cast<char>(v >> 8));
-}
-void PutU32(std::string& out, uint32_t v) {
-  for (int i = 0; i < 4; ++i) out.push_back(static_cast<char>((v >> (8 * i)) & 0xFF));
-}
-void PutU64(std::string& out, uint64_t v) {
-  for (int i = 0; i < 8; ++i) out.push_back(static_cast<char>((v >> (8 * i)) & 0xFF));
-}
-uint64_t GetLE(const unsigned char* p, int bytes) {
-  uint64_t v = 0;
-  for (int i = 0; i < bytes; ++i) v |= static_cast<uint64_t>(p[i]) << (8 * i);
-  return v;
-}
-uint64_t Fnv1a(const unsigned char* p, size_t n) {
-  uint64_t h = 0xcbf29ce484222325ULL;
-  for (size_t i = 0; i < n; ++i) h = (h ^ p[i]) * 0x100000001b3ULL;
-  return h;
-}
 uint8_t GroupBits(const AppearanceOptions& o) {
   return static_cast<uint8_t>((o.use_rgb ? 1 : 0) | (o.use_lbp ? 2 : 0) | (o.use_gradient ? 4 : 0));
 }
@@ -894,25 +876,25 @@ void AppearanceModel::Update(const Observation& obs, common::Rng& rng) {
 size_t AppearanceModel::MemoryBytes() const { return samples_.capacity() + counts_.capacity(); }
 
 std::string AppearanceModel::Serialize() const {
-  std::string out(kMagic, 4);
-  PutU16(out, kVersion);
-  PutU16(out, static_cast<uint16_t>(options_.template_width));
-  PutU16(out, static_cast<uint16_t>(options_.template_height));
-  out.push_back(static_cast<char>(GroupBits(options_)));
-  out.push_back(static_cast<char>(options_.representation));
-  out.push_back(static_cast<char>(n_));
-  out.push_back(static_cast<char>(max_count_));
-  PutU32(out, static_cast<uint32_t>(units_));
-  PutU32(out, static_cast<uint32_t>(channels_));
-  out.append(reinterpret_cast<const char*>(counts_.data()), units_);
+  common::ByteWriter out;
+  out.Raw(kMagic, 4);
+  out.U16(kVersion);
+  out.U16(static_cast<uint16_t>(options_.template_width));
+  out.U16(static_cast<uint16_t>(options_.template_height));
+  out.U8(GroupBits(options_));
+  out.U8(static_cast<uint8_t>(options_.representation));
+  out.U8(static_cast<uint8_t>(n_));
+  out.U8(static_cast<uint8_t>(max_count_));
+  out.U32(static_cast<uint32_t>(units_));
+  out.U32(static_cast<uint32_t>(channels_));
+  out.Raw(counts_.data(), units_);
   for (int k = 0; k < max_count_; ++k) {
     for (int c = 0; c < channels_; ++c) {
-      out.append(reinterpret_cast<const char*>(&samples_[(static_cast<size_t>(k) * channels_ + c) * plane_stride_]),
-                 units_);
+      out.Raw(&samples_[(static_cast<size_t>(k) * channels_ + c) * plane_stride_], units_);
     }
   }
-  PutU64(out, Fnv1a(reinterpret_cast<const unsigned char*>(out.data()), out.size()));
-  return out;
+  out.U64(common::Fnv1a64(out.bytes()));
+  return std::move(out.bytes());
 }
 
 absl::StatusOr<AppearanceModel> AppearanceModel::Deserialize(absl::string_view bytes,
@@ -925,12 +907,12 @@ absl::StatusOr<AppearanceModel> AppearanceModel::Deserialize(absl::string_view b
   if (bytes.size() < kHeader + 8) return bad(absl::StrCat("too short (", bytes.size(), " bytes)"));
   const auto* p = reinterpret_cast<const unsigned char*>(bytes.data());
   if (std::memcmp(p, kMagic, 4) != 0) return bad("bad magic (want \"MOAM\")");
-  const uint64_t version = GetLE(p + 4, 2);
+  const uint64_t version = common::LoadLittleEndian(p + 4, 2);
   if (version != kVersion) return bad(absl::StrCat("unsupported version ", version, " (want ", kVersion, ")"));
   AppearanceModel model(options);
-  const uint64_t w = GetLE(p + 6, 2), h = GetLE(p + 8, 2);
+  const uint64_t w = common::LoadLittleEndian(p + 6, 2), h = common::LoadLittleEndian(p + 8, 2);
   const int groups = p[10], representation = p[11], n = p[12], max_count = p[13];
-  const uint64_t units = GetLE(p + 14, 4), channels = GetLE(p + 18, 4);
+  const uint64_t units = common::LoadLittleEndian(p + 14, 4), channels = common::LoadLittleEndian(p + 18, 4);
   if (w != static_cast<uint64_t>(options.template_width) || h != static_cast<uint64_t>(options.template_height) ||
       groups != GroupBits(options) || representation != static_cast<int>(options.representation) ||
       n != model.n_ || units != static_cast<uint64_t>(model.units_) ||
@@ -946,7 +928,7 @@ absl::StatusOr<AppearanceModel> AppearanceModel::Deserialize(absl::string_view b
   if (bytes.size() != kHeader + body + 8) {
     return bad(absl::StrCat("size ", bytes.size(), " does not match the header (want ", kHeader + body + 8, ")"));
   }
-  if (GetLE(p + kHeader + body, 8) != Fnv1a(p, kHeader + body)) return bad("checksum mismatch");
+  if (common::LoadLittleEndian(p + kHeader + body, 8) != common::Fnv1a64(p, kHeader + body)) return bad("checksum mismatch");
   int seen_max = 0;
   for (size_t u = 0; u < units; ++u) {
     const int c = p[kHeader + u];

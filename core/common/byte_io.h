@@ -1,7 +1,9 @@
 // Little-endian binary fields for versioned state blobs (snapshots of the
-// camera-motion estimator, the pole collector): a writer that appends and a
-// reader whose every read past the end fails (ok() turns false and stays
-// false) instead of reading garbage, so a caller checks once at the end.
+// camera-motion estimator, the pole collector, appearance models): a writer
+// that appends and a reader whose every read past the end fails (ok() turns
+// false and stays false) instead of reading garbage, so a caller checks once
+// at the end. LoadLittleEndian reads one field at a known offset of a blob
+// whose size was checked before.
 #ifndef MOANA_CORE_COMMON_BYTE_IO_H_
 #define MOANA_CORE_COMMON_BYTE_IO_H_
 
@@ -14,6 +16,13 @@
 
 namespace moana::common {
 
+// The unsigned little-endian integer of `bytes` (1 to 8) bytes at `p`.
+inline uint64_t LoadLittleEndian(const unsigned char* p, int bytes) {
+  uint64_t v = 0;
+  for (int i = 0; i < bytes; ++i) v |= static_cast<uint64_t>(p[i]) << (8 * i);
+  return v;
+}
+
 class ByteWriter {
  public:
   void Raw(const void* p, size_t n) { out_.append(static_cast<const char*>(p), n); }
@@ -21,6 +30,7 @@ class ByteWriter {
   void U16(uint16_t v) { Le(v, 2); }
   void U32(uint32_t v) { Le(v, 4); }
   void I64(int64_t v) { Le(static_cast<uint64_t>(v), 8); }
+  void U64(uint64_t v) { Le(v, 8); }
   void F64(double v) {
     uint64_t bits;
     std::memcpy(&bits, &v, 8);
@@ -75,8 +85,7 @@ class ByteReader {
   }
   uint64_t Le(int n) {
     if (!Need(n)) return 0;
-    uint64_t v = 0;
-    for (int i = 0; i < n; ++i) v |= static_cast<uint64_t>(static_cast<unsigned char>(in_[pos_ + i])) << (8 * i);
+    const uint64_t v = LoadLittleEndian(reinterpret_cast<const unsigned char*>(in_.data()) + pos_, n);
     pos_ += n;
     return v;
   }
