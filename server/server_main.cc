@@ -19,13 +19,11 @@
 #include <signal.h>
 #include <time.h>
 
-#include <algorithm>
 #include <cstdio>
 #include <string>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
-#include "absl/strings/str_split.h"
 #include "absl/time/time.h"
 #include "core/cli/track_command.h"
 #include "core/common/args.h"
@@ -85,67 +83,7 @@ absl::Status ApplyFlags(moana::common::Args& args, ServerOptions* o) {
   if (args.Has("config")) {
     MOANA_RETURN_IF_ERROR(moana::server::ApplyConfigFile(args.GetString("config", ""), o));
   }
-  o->listen_address = args.GetString("listen", o->listen_address);
-  o->site = args.GetString("site", o->site);
-  if (args.Has("token")) {
-    const std::string all = args.GetString("token", "");
-    size_t start = 0;
-    while (start <= all.size()) {
-      size_t comma = all.find(',', start);
-      if (comma == std::string::npos) comma = all.size();
-      const std::string t = all.substr(start, comma - start);
-      const size_t colon = t.find(':');
-      if (colon == std::string::npos) o->tokens[t] = o->site;
-      else o->tokens[t.substr(colon + 1)] = t.substr(0, colon);
-      start = comma + 1;
-    }
-  }
-  o->tls_cert_file = args.GetString("tls-cert", o->tls_cert_file);
-  o->tls_key_file = args.GetString("tls-key", o->tls_key_file);
-  o->tls_client_ca_file = args.GetString("tls-client-ca", o->tls_client_ca_file);
-  if (args.GetBool("require-client-cert")) o->tls_require_client_cert = true;
-  MOANA_ASSIGN_OR_RETURN(int64_t v, args.GetInt("max-streams", o->max_streams));
-  o->max_streams = static_cast<int>(v);
-  MOANA_ASSIGN_OR_RETURN(o->max_frame_bytes, args.GetInt("max-frame-bytes", o->max_frame_bytes));
-  MOANA_ASSIGN_OR_RETURN(o->max_frame_pixels,
-                         args.GetInt("max-frame-pixels", o->max_frame_pixels));
-  MOANA_ASSIGN_OR_RETURN(v, args.GetInt("reduced-decode", o->reduced_decode));
-  o->reduced_decode = static_cast<int>(std::clamp<int64_t>(v, INT32_MIN, INT32_MAX));
-  MOANA_ASSIGN_OR_RETURN(o->reduced_decode_min_ratio,
-                         args.GetDouble("reduced-decode-min-ratio", o->reduced_decode_min_ratio));
-  MOANA_ASSIGN_OR_RETURN(v, args.GetInt("max-detections", o->max_detections));
-  o->max_detections = static_cast<int>(v);
-  MOANA_ASSIGN_OR_RETURN(o->idle_timeout_s, args.GetDouble("idle-timeout", o->idle_timeout_s));
-  MOANA_ASSIGN_OR_RETURN(v, args.GetInt("max-streams-per-site", o->max_streams_per_site));
-  o->max_streams_per_site = static_cast<int>(std::clamp<int64_t>(v, INT32_MIN, INT32_MAX));
-  MOANA_ASSIGN_OR_RETURN(o->detached_release_s,
-                         args.GetDouble("detached-release-s", o->detached_release_s));
-  MOANA_ASSIGN_OR_RETURN(o->write_timeout_s, args.GetDouble("write-timeout-s", o->write_timeout_s));
-  MOANA_ASSIGN_OR_RETURN(v, args.GetInt("workers", o->worker_threads));
-  o->worker_threads = static_cast<int>(v);
-  MOANA_ASSIGN_OR_RETURN(o->shutdown_deadline_s,
-                         args.GetDouble("shutdown-deadline", o->shutdown_deadline_s));
-  MOANA_ASSIGN_OR_RETURN(v, args.GetInt("stream-window-bytes", o->stream_window_bytes));
-  o->stream_window_bytes = static_cast<int>(std::clamp<int64_t>(v, INT32_MIN, INT32_MAX));
-  MOANA_ASSIGN_OR_RETURN(v, args.GetInt("metrics-port", o->metrics_port));
-  o->metrics_port = static_cast<int>(v);
-  o->metrics_address = args.GetString("metrics-address", o->metrics_address);
-  o->db_path = args.GetString("db", o->db_path);
-  MOANA_ASSIGN_OR_RETURN(o->db_query_time_limit_s,
-                         args.GetDouble("db-query-time-limit", o->db_query_time_limit_s));
-  MOANA_ASSIGN_OR_RETURN(o->db_max_queue_mb, args.GetInt("db-max-queue-mb", o->db_max_queue_mb));
-  MOANA_ASSIGN_OR_RETURN(v, args.GetInt("snapshot-every", o->snapshot_interval_frames));
-  o->snapshot_interval_frames = static_cast<int>(v);
-  if (args.GetBool("close-streams-on-shutdown")) o->close_streams_on_shutdown = true;
-  o->http_listen_address = args.GetString("http-listen", o->http_listen_address);
-  o->web_root = args.GetString("web-root", o->web_root);
-  MOANA_ASSIGN_OR_RETURN(v, args.GetInt("http-threads", o->http_threads));
-  o->http_threads = static_cast<int>(v);
-  if (args.Has("cors-origin")) {
-    for (absl::string_view origin : absl::StrSplit(args.GetString("cors-origin", ""), ',')) {
-      if (!origin.empty()) o->http_cors_origins.emplace_back(origin);
-    }
-  }
+  MOANA_RETURN_IF_ERROR(moana::server::ApplyServerFlags(args, o));
   MOANA_RETURN_IF_ERROR(moana::cli::ApplyTrackerFlags(args, o->tracker_defaults));
   MOANA_RETURN_IF_ERROR(args.CheckAllUsed());
   if (!args.positionals().empty()) {

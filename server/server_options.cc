@@ -1,7 +1,12 @@
+// Server options: their validation, and the one table of their config
+// file keys and moana-server flags (see server_options.h).
 #include "server/server_options.h"
 
 #include <algorithm>
+#include <cstdint>
 #include <thread>
+#include <variant>
+#include <vector>
 
 #include "absl/strings/ascii.h"
 #include "absl/strings/numbers.h"
@@ -11,6 +16,7 @@
 #include "core/cli/track_command.h"
 #include "core/common/args.h"
 #include "core/common/file_io.h"
+#include "core/common/status_macros.h"
 
 namespace moana::server {
 namespace {
@@ -128,6 +134,168 @@ int ServerOptions::ResolvedWorkerThreads() const {
   return std::max(1u, std::thread::hardware_concurrency());
 }
 
+namespace {
+
+// Tokens and CORS origins: a config line gives one item; the flag gives a
+// comma-separated list.
+void AddToken(absl::string_view item, ServerOptions* o) {
+  const std::string t(item);
+  const size_t colon = t.find(':');
+  if (colon == std::string::npos) {
+    o->tokens[t] = o->site;
+  } else {
+    o->tokens[t.substr(colon + 1)] = t.substr(0, colon);
+  }
+}
+
+void AddCorsOrigin(absl::string_view item, ServerOptions* o) {
+  o->http_cors_origins.emplace_back(item);
+}
+
+// Where an option's value goes: a field of ServerOptions, or (tokens,
+// origins) a function that adds one item.
+using ItemAdder = void (*)(absl::string_view item, ServerOptions* o);
+using OptionField =
+    std::variant<std::string ServerOptions::*, int ServerOptions::*, int64_t ServerOptions::*,
+                 double ServerOptions::*, bool ServerOptions::*, ItemAdder>;
+
+// One server option, as a config file key and as a moana-server flag.
+struct OptionKey {
+  const char* key;    // config file key
+  const char* alias;  // another config key for it (nullptr: none)
+  const char* flag;   // command-line flag without "--" (nullptr: config file only)
+  OptionField field;
+  // int fields: values beyond int32 are clamped (else truncated, as they
+  // always were); lists: the flag's empty items are skipped.
+  bool clamp_or_skip_empty = false;
+};
+
+// The one table of server options (tracker.* keys and tracker flags are the
+// options table's, cli::ApplyTrackerFlags). In the order flags are applied.
+const OptionKey kOptionKeys[] = {
+    {"listen_address", "listen", "listen", &ServerOptions::listen_address},
+    {"site", nullptr, "site", &ServerOptions::site},
+    {"token", nullptr, "token", ItemAdder{&AddToken}},
+    {"tls_cert", nullptr, "tls-cert", &ServerOptions::tls_cert_file},
+    {"tls_key", nullptr, "tls-key", &ServerOptions::tls_key_file},
+    {"tls_client_ca", nullptr, "tls-client-ca", &ServerOptions::tls_client_ca_file},
+    {"tls_require_client_cert", nullptr, "require-client-cert",
+     &ServerOptions::tls_require_client_cert},
+    {"max_streams", nullptr, "max-streams", &ServerOptions::max_streams},
+    {"max_frame_bytes", nullptr, "max-frame-bytes", &ServerOptions::max_frame_bytes},
+    {"max_frame_pixels", nullptr, "max-frame-pixels", &ServerOptions::max_frame_pixels},
+    {"reduced_decode", nullptr, "reduced-decode", &ServerOptions::reduced_decode, true},
+    {"reduced_decode_min_ratio", nullptr, "reduced-decode-min-ratio",
+     &ServerOptions::reduced_decode_min_ratio},
+    {"max_detections", nullptr, "max-detections", &ServerOptions::max_detections},
+    {"idle_timeout_s", nullptr, "idle-timeout", &ServerOptions::idle_timeout_s},
+    {"max_streams_per_site", nullptr, "max-streams-per-site",
+     &ServerOptions::max_streams_per_site, true},
+    {"detached_release_s", nullptr, "detached-release-s", &ServerOptions::detached_release_s},
+    {"write_timeout_s", nullptr, "write-timeout-s", &ServerOptions::write_timeout_s},
+    {"worker_threads", nullptr, "workers", &ServerOptions::worker_threads},
+    {"shutdown_deadline_s", nullptr, "shutdown-deadline", &ServerOptions::shutdown_deadline_s},
+    {"stream_window_bytes", nullptr, "stream-window-bytes", &ServerOptions::stream_window_bytes,
+     true},
+    {"metrics_port", nullptr, "metrics-port", &ServerOptions::metrics_port},
+    {"metrics_address", nullptr, "metrics-address", &ServerOptions::metrics_address},
+    {"db_path", nullptr, "db", &ServerOptions::db_path},
+    {"db_query_time_limit_s", nullptr, "db-query-time-limit",
+     &ServerOptions::db_query_time_limit_s},
+    {"db_max_queue_mb", nullptr, "db-max-queue-mb", &ServerOptions::db_max_queue_mb},
+    {"snapshot_interval_frames", nullptr, "snapshot-every",
+     &ServerOptions::snapshot_interval_frames},
+    {"close_streams_on_shutdown", nullptr, "close-streams-on-shutdown",
+     &ServerOptions::close_streams_on_shutdown},
+    {"http_listen", nullptr, "http-listen", &ServerOptions::http_listen_address},
+    {"web_root", nullptr, "web-root", &ServerOptions::web_root},
+    {"http_threads", nullptr, "http-threads", &ServerOptions::http_threads},
+    {"http_cors_origin", nullptr, "cors-origin", ItemAdder{&AddCorsOrigin}, true},
+    {"http_max_live_clients", nullptr, nullptr, &ServerOptions::http_max_live_clients},
+    {"live_buffer_updates", nullptr, nullptr, &ServerOptions::live_buffer_updates},
+};
+
+int NarrowInt(int64_t v, bool clamp) {
+  return static_cast<int>(clamp ? std::clamp<int64_t>(v, INT32_MIN, INT32_MAX) : v);
+}
+
+const OptionKey* FindConfigKey(const std::string& key) {
+  for (const OptionKey& k : kOptionKeys) {
+    if (key == k.key || (k.alias != nullptr && key == k.alias)) return &k;
+  }
+  return nullptr;
+}
+
+// Sets `k`'s field from a config line's `value`; false when the value is
+// not of the field's type, with `*what` the type ("an integer").
+bool SetFromConfig(const OptionKey& k, const std::string& value, ServerOptions* o,
+                   const char** what) {
+  int64_t i = 0;
+  double d = 0;
+  if (auto* f = std::get_if<std::string ServerOptions::*>(&k.field)) {
+    o->**f = value;
+  } else if (auto* f = std::get_if<int ServerOptions::*>(&k.field)) {
+    *what = "an integer";
+    if (!absl::SimpleAtoi(value, &i)) return false;
+    o->**f = NarrowInt(i, k.clamp_or_skip_empty);
+  } else if (auto* f = std::get_if<int64_t ServerOptions::*>(&k.field)) {
+    *what = "an integer";
+    if (!absl::SimpleAtoi(value, &i)) return false;
+    o->**f = i;
+  } else if (auto* f = std::get_if<double ServerOptions::*>(&k.field)) {
+    *what = "a number";
+    if (!absl::SimpleAtod(value, &d)) return false;
+    o->**f = d;
+  } else if (auto* f = std::get_if<bool ServerOptions::*>(&k.field)) {
+    *what = "a boolean";
+    if (value == "true" || value == "1" || value == "yes") o->**f = true;
+    else if (value == "false" || value == "0" || value == "no") o->**f = false;
+    else return false;
+  } else {
+    std::get<ItemAdder>(k.field)(value, o);
+  }
+  return true;
+}
+
+// Sets `k`'s field from its flag in `args`, when given.
+absl::Status SetFromFlag(const OptionKey& k, common::Args& args, ServerOptions* o) {
+  if (auto* f = std::get_if<std::string ServerOptions::*>(&k.field)) {
+    o->**f = args.GetString(k.flag, o->**f);
+  } else if (auto* f = std::get_if<int ServerOptions::*>(&k.field)) {
+    MOANA_ASSIGN_OR_RETURN(const int64_t v, args.GetInt(k.flag, o->**f));
+    o->**f = NarrowInt(v, k.clamp_or_skip_empty);
+  } else if (auto* f = std::get_if<int64_t ServerOptions::*>(&k.field)) {
+    MOANA_ASSIGN_OR_RETURN(o->**f, args.GetInt(k.flag, o->**f));
+  } else if (auto* f = std::get_if<double ServerOptions::*>(&k.field)) {
+    MOANA_ASSIGN_OR_RETURN(o->**f, args.GetDouble(k.flag, o->**f));
+  } else if (auto* f = std::get_if<bool ServerOptions::*>(&k.field)) {
+    if (args.GetBool(k.flag)) o->**f = true;
+  } else if (args.Has(k.flag)) {
+    for (absl::string_view item : absl::StrSplit(args.GetString(k.flag, ""), ',')) {
+      if (!item.empty() || !k.clamp_or_skip_empty) std::get<ItemAdder>(k.field)(item, o);
+    }
+  }
+  return absl::OkStatus();
+}
+
+// The tracker.* keys of a config file, as tracker flags.
+absl::Status ApplyTrackerKeys(const std::vector<std::string>& tracker_argv,
+                              const std::string& source_name, ServerOptions* o) {
+  std::vector<const char*> argv;
+  for (const std::string& s : tracker_argv) argv.push_back(s.c_str());
+  common::Args args;
+  absl::Status st = args.Parse(static_cast<int>(argv.size()), argv.data(), {"hist"});
+  if (st.ok()) st = cli::ApplyTrackerFlags(args, o->tracker_defaults);
+  if (st.ok()) st = args.CheckAllUsed();
+  if (!st.ok()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(source_name, ": tracker.* keys: ", st.message()));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
 absl::Status ApplyConfigText(const std::string& text, const std::string& source_name,
                              ServerOptions* o) {
   int line_no = 0;
@@ -146,128 +314,28 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& source_
     }
     const std::string key(absl::StripAsciiWhitespace(line.substr(0, eq)));
     const std::string value(absl::StripAsciiWhitespace(line.substr(eq + 1)));
-    auto bad = [&](const char* what) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(where, "key '", key, "': '", value, "' is not ", what));
-    };
-    auto get_int = [&](int64_t* out) { return absl::SimpleAtoi(value, out); };
-    auto get_bool = [&](bool* out) {
-      if (value == "true" || value == "1" || value == "yes") *out = true;
-      else if (value == "false" || value == "0" || value == "no") *out = false;
-      else return false;
-      return true;
-    };
-    int64_t i = 0;
-    double d = 0;
-    if (key == "site") {
-      o->site = value;
-    } else if (key == "listen" || key == "listen_address") {
-      o->listen_address = value;
-    } else if (key == "token") {
-      const size_t colon = value.find(':');
-      if (colon == std::string::npos) {
-        o->tokens[value] = o->site;
-      } else {
-        o->tokens[value.substr(colon + 1)] = value.substr(0, colon);
-      }
-    } else if (key == "tls_cert") {
-      o->tls_cert_file = value;
-    } else if (key == "tls_key") {
-      o->tls_key_file = value;
-    } else if (key == "tls_client_ca") {
-      o->tls_client_ca_file = value;
-    } else if (key == "tls_require_client_cert") {
-      if (!get_bool(&o->tls_require_client_cert)) return bad("a boolean");
-    } else if (key == "max_streams") {
-      if (!get_int(&i)) return bad("an integer");
-      o->max_streams = static_cast<int>(i);
-    } else if (key == "max_streams_per_site") {
-      if (!get_int(&i)) return bad("an integer");
-      o->max_streams_per_site = static_cast<int>(std::clamp<int64_t>(i, INT32_MIN, INT32_MAX));
-    } else if (key == "detached_release_s") {
-      if (!absl::SimpleAtod(value, &d)) return bad("a number");
-      o->detached_release_s = d;
-    } else if (key == "write_timeout_s") {
-      if (!absl::SimpleAtod(value, &d)) return bad("a number");
-      o->write_timeout_s = d;
-    } else if (key == "max_frame_bytes") {
-      if (!get_int(&i)) return bad("an integer");
-      o->max_frame_bytes = i;
-    } else if (key == "max_frame_pixels") {
-      if (!get_int(&i)) return bad("an integer");
-      o->max_frame_pixels = i;
-    } else if (key == "reduced_decode") {
-      if (!get_int(&i)) return bad("an integer");
-      o->reduced_decode = static_cast<int>(std::clamp<int64_t>(i, INT32_MIN, INT32_MAX));
-    } else if (key == "reduced_decode_min_ratio") {
-      if (!absl::SimpleAtod(value, &d)) return bad("a number");
-      o->reduced_decode_min_ratio = d;
-    } else if (key == "max_detections") {
-      if (!get_int(&i)) return bad("an integer");
-      o->max_detections = static_cast<int>(i);
-    } else if (key == "idle_timeout_s") {
-      if (!absl::SimpleAtod(value, &d)) return bad("a number");
-      o->idle_timeout_s = d;
-    } else if (key == "worker_threads") {
-      if (!get_int(&i)) return bad("an integer");
-      o->worker_threads = static_cast<int>(i);
-    } else if (key == "shutdown_deadline_s") {
-      if (!absl::SimpleAtod(value, &d)) return bad("a number");
-      o->shutdown_deadline_s = d;
-    } else if (key == "stream_window_bytes") {
-      if (!get_int(&i)) return bad("an integer");
-      o->stream_window_bytes = static_cast<int>(std::clamp<int64_t>(i, INT32_MIN, INT32_MAX));
-    } else if (key == "metrics_address") {
-      o->metrics_address = value;
-    } else if (key == "metrics_port") {
-      if (!get_int(&i)) return bad("an integer");
-      o->metrics_port = static_cast<int>(i);
-    } else if (key == "db_path") {
-      o->db_path = value;
-    } else if (key == "db_query_time_limit_s") {
-      if (!absl::SimpleAtod(value, &d)) return bad("a number");
-      o->db_query_time_limit_s = d;
-    } else if (key == "db_max_queue_mb") {
-      if (!get_int(&i)) return bad("an integer");
-      o->db_max_queue_mb = i;
-    } else if (key == "snapshot_interval_frames") {
-      if (!get_int(&i)) return bad("an integer");
-      o->snapshot_interval_frames = static_cast<int>(i);
-    } else if (key == "close_streams_on_shutdown") {
-      if (!get_bool(&o->close_streams_on_shutdown)) return bad("a boolean");
-    } else if (key == "http_listen") {
-      o->http_listen_address = value;
-    } else if (key == "http_threads") {
-      if (!get_int(&i)) return bad("an integer");
-      o->http_threads = static_cast<int>(i);
-    } else if (key == "http_max_live_clients") {
-      if (!get_int(&i)) return bad("an integer");
-      o->http_max_live_clients = static_cast<int>(i);
-    } else if (key == "live_buffer_updates") {
-      if (!get_int(&i)) return bad("an integer");
-      o->live_buffer_updates = static_cast<int>(i);
-    } else if (key == "web_root") {
-      o->web_root = value;
-    } else if (key == "http_cors_origin") {
-      o->http_cors_origins.push_back(value);
-    } else if (absl::StartsWith(key, "tracker.")) {
+    if (absl::StartsWith(key, "tracker.")) {
       tracker_argv.push_back(absl::StrCat("--", key.substr(8)));
       if (!value.empty() && value != "true") tracker_argv.push_back(value);
-    } else {
+      continue;
+    }
+    const OptionKey* k = FindConfigKey(key);
+    if (k == nullptr) {
       return absl::InvalidArgumentError(absl::StrCat(where, "unknown key '", key, "'"));
     }
-  }
-  if (!tracker_argv.empty()) {
-    std::vector<const char*> argv;
-    for (const std::string& s : tracker_argv) argv.push_back(s.c_str());
-    common::Args args;
-    absl::Status st = args.Parse(static_cast<int>(argv.size()), argv.data(), {"hist"});
-    if (st.ok()) st = cli::ApplyTrackerFlags(args, o->tracker_defaults);
-    if (st.ok()) st = args.CheckAllUsed();
-    if (!st.ok()) {
+    const char* what = "";
+    if (!SetFromConfig(*k, value, o, &what)) {
       return absl::InvalidArgumentError(
-          absl::StrCat(source_name, ": tracker.* keys: ", st.message()));
+          absl::StrCat(where, "key '", key, "': '", value, "' is not ", what));
     }
+  }
+  if (!tracker_argv.empty()) return ApplyTrackerKeys(tracker_argv, source_name, o);
+  return absl::OkStatus();
+}
+
+absl::Status ApplyServerFlags(common::Args& args, ServerOptions* o) {
+  for (const OptionKey& k : kOptionKeys) {
+    if (k.flag != nullptr) MOANA_RETURN_IF_ERROR(SetFromFlag(k, args, o));
   }
   return absl::OkStatus();
 }

@@ -41,6 +41,7 @@
 #include <vector>
 
 #include "absl/status/status.h"
+#include "core/common/args.h"
 #include "core/tracker/tracker.h"
 
 namespace moana::server {
@@ -189,6 +190,12 @@ absl::Status ApplyConfigText(const std::string& text, const std::string& source_
                              ServerOptions* options);
 // Reads the file and applies it; NOT_FOUND when it cannot be read.
 absl::Status ApplyConfigFile(const std::string& path, ServerOptions* options);
+
+// Applies moana-server's option flags in `args` (--listen, --max-streams,
+// ...: the same table as the config keys) over `options`; flags not given
+// leave their field as it is. Neither --config nor the tracker flags.
+// INVALID_ARGUMENT naming the flag for a bad value.
+absl::Status ApplyServerFlags(common::Args& args, ServerOptions* options);
 
 }  // namespace moana::server
 

@@ -1,10 +1,13 @@
 // Server options, the config file (including deploy/site.example.conf),
 // the proto -> core option conversion and the Prometheus page.
+#include <climits>
 #include <filesystem>
+#include <iterator>
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "client/tracker_client.h"
+#include "core/common/args.h"
 #include "server/convert.h"
 #include "server/metrics.h"
 #include "server/server_options.h"
@@ -141,6 +144,35 @@ TEST(ServerOptionsTest, ConfigErrorsNameFileLineAndKey) {
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("x.conf:1")));
   EXPECT_THAT(ApplyConfigFile("/nonexistent/site.conf", &o),
               StatusIs(absl::StatusCode::kNotFound, HasSubstr("/nonexistent/site.conf")));
+}
+
+TEST(ServerOptionsTest, FlagsSetTheSameFieldsAsConfigKeys) {
+  const char* argv[] = {"--site", "gate", "--listen", "0.0.0.0:6000", "--token", "s3cret,lobby:other",
+                        "--max-streams-per-site", "99999999999", "--idle-timeout", "1.5",
+                        "--workers", "3", "--db", "/tmp/x.db", "--snapshot-every", "10",
+                        "--close-streams-on-shutdown", "--cors-origin", "https://a.example,,b"};
+  common::Args args;
+  ASSERT_OK(args.Parse(static_cast<int>(std::size(argv)), argv, {"close-streams-on-shutdown"}));
+  ServerOptions o;
+  ASSERT_OK(ApplyServerFlags(args, &o));
+  EXPECT_OK(args.CheckAllUsed());
+  EXPECT_EQ(o.site, "gate");
+  EXPECT_EQ(o.listen_address, "0.0.0.0:6000");
+  EXPECT_EQ(o.tokens.at("s3cret"), "gate") << "a token without a site is the --site's";
+  EXPECT_EQ(o.tokens.at("other"), "lobby");
+  EXPECT_EQ(o.max_streams_per_site, INT32_MAX) << "clamped, not truncated";
+  EXPECT_DOUBLE_EQ(o.idle_timeout_s, 1.5);
+  EXPECT_EQ(o.worker_threads, 3);
+  EXPECT_EQ(o.db_path, "/tmp/x.db");
+  EXPECT_EQ(o.snapshot_interval_frames, 10);
+  EXPECT_TRUE(o.close_streams_on_shutdown);
+  EXPECT_THAT(o.http_cors_origins, ::testing::ElementsAre("https://a.example", "b"));
+
+  const char* bad[] = {"--max-streams", "many"};
+  common::Args bad_args;
+  ASSERT_OK(bad_args.Parse(2, bad));
+  EXPECT_THAT(ApplyServerFlags(bad_args, &o),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("max-streams")));
 }
 
 TEST(ServerOptionsTest, TheExampleSiteConfigIsValid) {
