@@ -18,17 +18,24 @@ function(moana_add_test file)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endfunction()
 
+# Each core test links what its area needs: the tracker core always, the
+# instruments (moana::eval, moana::synth) and the offline tool's library
+# (moana::cli: the track and calibrate commands) only where the test is
+# about them, named here.
+set(_core_tests_of_eval eval_test mot_io_test calibration_metrics_test)
+set(_core_tests_of_synth synth_test)
+set(_core_tests_of_the_tool golden_test golden_digest_test track_command_test
+    calibrate_command_test)
 file(GLOB _core_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/core/*_test.cc)
 foreach(_file ${_core_tests})
   get_filename_component(_name ${_file} NAME_WE)
-  # Each test links what its area needs: the tracker core always, the
-  # instruments and the offline tool only where the test is about them.
   set(_libs moana::core opencv::imgcodecs)
-  if(_name MATCHES "^(eval|mot_io|golden|cli|track_command|calibrate_command|calibration_metrics)")
+  if(_name IN_LIST _core_tests_of_eval)
     list(APPEND _libs moana::eval moana::cli)
-  endif()
-  if(_name MATCHES "^(synth|golden|cli|track_command|calibrate_command)")
+  elseif(_name IN_LIST _core_tests_of_synth)
     list(APPEND _libs moana::synth)
+  elseif(_name IN_LIST _core_tests_of_the_tool)
+    list(APPEND _libs moana::eval moana::cli moana::synth)
   endif()
   moana_add_test(${_file} ${_libs})
 endforeach()
