@@ -25,103 +25,131 @@ absl::Status FieldError(const std::string& field, const std::string& why) {
   return absl::InvalidArgumentError(absl::StrCat("server option ", field, ": ", why));
 }
 
-}  // namespace
-
-absl::Status ServerOptions::Validate() const {
-  if (listen_address.empty() || listen_address.find(':') == std::string::npos) {
-    return FieldError("listen_address", absl::StrCat("'", listen_address, "' is not host:port"));
+// Where the server listens and who may call it.
+absl::Status CheckAccess(const ServerOptions& o) {
+  if (o.listen_address.empty() || o.listen_address.find(':') == std::string::npos) {
+    return FieldError("listen_address", absl::StrCat("'", o.listen_address, "' is not host:port"));
   }
-  if (site.empty()) return FieldError("site", "must not be empty");
-  for (const auto& [token, token_site] : tokens) {
+  if (o.site.empty()) return FieldError("site", "must not be empty");
+  for (const auto& [token, token_site] : o.tokens) {
     if (token.empty()) return FieldError("tokens", "a token is empty");
     if (token_site.empty()) return FieldError("tokens", "a token has an empty site");
   }
-  if (tls_cert_file.empty() != tls_key_file.empty()) {
+  if (o.tls_cert_file.empty() != o.tls_key_file.empty()) {
     return FieldError("tls_cert_file/tls_key_file", "give both or neither");
   }
-  if (!tls_client_ca_file.empty() && tls_cert_file.empty()) {
+  if (!o.tls_client_ca_file.empty() && o.tls_cert_file.empty()) {
     return FieldError("tls_client_ca_file", "needs tls_cert_file and tls_key_file");
   }
-  if (tls_require_client_cert && tls_client_ca_file.empty()) {
+  if (o.tls_require_client_cert && o.tls_client_ca_file.empty()) {
     return FieldError("tls_require_client_cert", "needs tls_client_ca_file");
   }
-  if (max_streams < 1) return FieldError("max_streams", absl::StrCat(max_streams, ": must be >= 1"));
-  if (max_frame_bytes < 1 || max_frame_bytes > (int64_t{1} << 30)) {
-    return FieldError("max_frame_bytes", absl::StrCat(max_frame_bytes, ": must be in [1, 2^30]"));
+  return absl::OkStatus();
+}
+
+// The limits of streams, frames and threads.
+absl::Status CheckLimits(const ServerOptions& o) {
+  if (o.max_streams < 1)
+    return FieldError("max_streams", absl::StrCat(o.max_streams, ": must be >= 1"));
+  if (o.max_frame_bytes < 1 || o.max_frame_bytes > (int64_t{1} << 30)) {
+    return FieldError("max_frame_bytes", absl::StrCat(o.max_frame_bytes, ": must be in [1, 2^30]"));
   }
-  if (max_frame_pixels < 1 || max_frame_pixels > (int64_t{1} << 32)) {
+  if (o.max_frame_pixels < 1 || o.max_frame_pixels > (int64_t{1} << 32)) {
     return FieldError("max_frame_pixels",
-                      absl::StrCat(max_frame_pixels, ": must be in [1, 2^32]"));
+                      absl::StrCat(o.max_frame_pixels, ": must be in [1, 2^32]"));
   }
-  if (reduced_decode != 1 && reduced_decode != 2 && reduced_decode != 4 && reduced_decode != 8) {
-    return FieldError("reduced_decode", absl::StrCat(reduced_decode, ": must be 1, 2, 4 or 8"));
+  if (o.reduced_decode != 1 && o.reduced_decode != 2 && o.reduced_decode != 4 &&
+      o.reduced_decode != 8) {
+    return FieldError("reduced_decode", absl::StrCat(o.reduced_decode, ": must be 1, 2, 4 or 8"));
   }
-  if (!(reduced_decode_min_ratio > 0 && reduced_decode_min_ratio <= 16)) {
+  if (!(o.reduced_decode_min_ratio > 0 && o.reduced_decode_min_ratio <= 16)) {
     return FieldError("reduced_decode_min_ratio",
-                      absl::StrCat(reduced_decode_min_ratio, ": must be in (0, 16]"));
+                      absl::StrCat(o.reduced_decode_min_ratio, ": must be in (0, 16]"));
   }
-  if (max_detections < 1) {
-    return FieldError("max_detections", absl::StrCat(max_detections, ": must be >= 1"));
+  if (o.max_detections < 1) {
+    return FieldError("max_detections", absl::StrCat(o.max_detections, ": must be >= 1"));
   }
-  if (max_streams_per_site < 0) {
+  if (o.max_streams_per_site < 0) {
     return FieldError("max_streams_per_site",
-                      absl::StrCat(max_streams_per_site, ": must be >= 0 (0: no limit)"));
+                      absl::StrCat(o.max_streams_per_site, ": must be >= 0 (0: no limit)"));
   }
-  if (!(detached_release_s >= 0)) {
+  if (!(o.detached_release_s >= 0)) {
     return FieldError("detached_release_s",
-                      absl::StrCat(detached_release_s, ": must be >= 0 (0: never)"));
+                      absl::StrCat(o.detached_release_s, ": must be >= 0 (0: never)"));
   }
-  if (!(write_timeout_s >= 0)) {
-    return FieldError("write_timeout_s", absl::StrCat(write_timeout_s, ": must be >= 0 (0: never)"));
+  if (!(o.write_timeout_s >= 0)) {
+    return FieldError("write_timeout_s",
+                      absl::StrCat(o.write_timeout_s, ": must be >= 0 (0: never)"));
   }
-  if (!(idle_timeout_s > 0)) {
-    return FieldError("idle_timeout_s", absl::StrCat(idle_timeout_s, ": must be > 0"));
+  if (!(o.idle_timeout_s > 0)) {
+    return FieldError("idle_timeout_s", absl::StrCat(o.idle_timeout_s, ": must be > 0"));
   }
-  if (worker_threads < 0 || worker_threads > 1024) {
-    return FieldError("worker_threads", absl::StrCat(worker_threads, ": must be in [0, 1024]"));
+  if (o.worker_threads < 0 || o.worker_threads > 1024) {
+    return FieldError("worker_threads", absl::StrCat(o.worker_threads, ": must be in [0, 1024]"));
   }
-  if (!(db_query_time_limit_s >= 0 && db_query_time_limit_s <= 86400)) {
-    return FieldError("db_query_time_limit_s",
-                      absl::StrCat(db_query_time_limit_s, ": must be in [0, 86400] (0: no limit)"));
+  return absl::OkStatus();
+}
+
+// The database, shutdown, flow control, snapshots and metrics.
+absl::Status CheckStoreAndStreams(const ServerOptions& o) {
+  if (!(o.db_query_time_limit_s >= 0 && o.db_query_time_limit_s <= 86400)) {
+    return FieldError(
+        "db_query_time_limit_s",
+        absl::StrCat(o.db_query_time_limit_s, ": must be in [0, 86400] (0: no limit)"));
   }
-  if (db_max_queue_mb < 1 || db_max_queue_mb > (int64_t{1} << 20)) {
+  if (o.db_max_queue_mb < 1 || o.db_max_queue_mb > (int64_t{1} << 20)) {
     return FieldError("db_max_queue_mb",
-                      absl::StrCat(db_max_queue_mb, ": must be in [1, 1048576]"));
+                      absl::StrCat(o.db_max_queue_mb, ": must be in [1, 1048576]"));
   }
-  if (!(shutdown_deadline_s >= 0)) {
-    return FieldError("shutdown_deadline_s", absl::StrCat(shutdown_deadline_s, ": must be >= 0"));
+  if (!(o.shutdown_deadline_s >= 0)) {
+    return FieldError("shutdown_deadline_s", absl::StrCat(o.shutdown_deadline_s, ": must be >= 0"));
   }
-  if (stream_window_bytes < 65535 || stream_window_bytes > (1 << 30)) {
+  if (o.stream_window_bytes < 65535 || o.stream_window_bytes > (1 << 30)) {
     return FieldError("stream_window_bytes",
-                      absl::StrCat(stream_window_bytes, ": must be in [65535, 2^30]"));
+                      absl::StrCat(o.stream_window_bytes, ": must be in [65535, 2^30]"));
   }
-  if (snapshot_interval_frames < 0) {
+  if (o.snapshot_interval_frames < 0) {
     return FieldError("snapshot_interval_frames",
-                      absl::StrCat(snapshot_interval_frames, ": must be >= 0 (0: off)"));
+                      absl::StrCat(o.snapshot_interval_frames, ": must be >= 0 (0: off)"));
   }
-  if (metrics_port < -1 || metrics_port > 65535) {
-    return FieldError("metrics_port", absl::StrCat(metrics_port, ": must be -1 (off) or 0..65535"));
+  if (o.metrics_port < -1 || o.metrics_port > 65535) {
+    return FieldError("metrics_port",
+                      absl::StrCat(o.metrics_port, ": must be -1 (off) or 0..65535"));
   }
-  if (HttpEnabled()) {
-    const size_t colon = http_listen_address.rfind(':');
-    int port = -1;
-    if (colon == std::string::npos || colon == 0 ||
-        !absl::SimpleAtoi(http_listen_address.substr(colon + 1), &port) || port < 0 ||
-        port > 65535) {
-      return FieldError("http_listen_address",
-                        absl::StrCat("'", http_listen_address, "' is not host:port or off"));
-    }
-    if (http_threads < 2 || http_threads > 1024) {
-      return FieldError("http_threads", absl::StrCat(http_threads, ": must be in [2, 1024]"));
-    }
-    if (http_max_live_clients < 0 || http_max_live_clients >= http_threads) {
-      return FieldError("http_max_live_clients",
-                        absl::StrCat(http_max_live_clients, ": must be in [0, http_threads - 1]"));
-    }
-    if (live_buffer_updates < 1) {
-      return FieldError("live_buffer_updates", absl::StrCat(live_buffer_updates, ": must be >= 1"));
-    }
+  return absl::OkStatus();
+}
+
+// The web server's options, when it is enabled.
+absl::Status CheckHttp(const ServerOptions& o) {
+  if (!o.HttpEnabled()) return absl::OkStatus();
+  const size_t colon = o.http_listen_address.rfind(':');
+  int port = -1;
+  if (colon == std::string::npos || colon == 0 ||
+      !absl::SimpleAtoi(o.http_listen_address.substr(colon + 1), &port) || port < 0 ||
+      port > 65535) {
+    return FieldError("http_listen_address",
+                      absl::StrCat("'", o.http_listen_address, "' is not host:port or off"));
   }
+  if (o.http_threads < 2 || o.http_threads > 1024) {
+    return FieldError("http_threads", absl::StrCat(o.http_threads, ": must be in [2, 1024]"));
+  }
+  if (o.http_max_live_clients < 0 || o.http_max_live_clients >= o.http_threads) {
+    return FieldError("http_max_live_clients",
+                      absl::StrCat(o.http_max_live_clients, ": must be in [0, http_threads - 1]"));
+  }
+  if (o.live_buffer_updates < 1) {
+    return FieldError("live_buffer_updates", absl::StrCat(o.live_buffer_updates, ": must be >= 1"));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status ServerOptions::Validate() const {
+  MOANA_RETURN_IF_ERROR(CheckAccess(*this));
+  MOANA_RETURN_IF_ERROR(CheckLimits(*this));
+  MOANA_RETURN_IF_ERROR(CheckStoreAndStreams(*this));
+  MOANA_RETURN_IF_ERROR(CheckHttp(*this));
   core::TrackerOptions t = tracker_defaults;
   if (t.frame_rate_hz <= 0) t.frame_rate_hz = 25;  // the stream gives its own rate
   absl::Status st = t.Validate();
