@@ -17,6 +17,11 @@
 // camera; --align RESULT.txt moves the world columns of a result tracked
 // with it into the true ground frame (the rigid fit of the ground error) and
 // writes RESULT.txt.aligned (or --aligned OUT), for `moana eval --ground`.
+// --oracle reports, in place of the self-calibrated camera, the camera of
+// the same model (square pixels, principal point at the image centre, no
+// distortion) fitted to the true ground positions of the gt foot points: the
+// best a self-calibration of this model can reach (on PETS09-S2L1, whose
+// principal point is 60 px off centre, it is not the Tsai camera).
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -70,7 +75,7 @@ absl::StatusOr<std::unique_ptr<core::Camera>> Truth(const core::Sequence& seq,
 
 int Run(int argc, char** argv) {
   common::Args args;
-  absl::Status st = args.Parse(argc - 1, argv + 1, {"no-frames", "tsv"});
+  absl::Status st = args.Parse(argc - 1, argv + 1, {"no-frames", "tsv", "oracle"});
   if (!st.ok()) return Fail(st);
   std::string data = args.GetString("data", "");
   const std::string synth = args.GetString("synth", "");
@@ -82,6 +87,7 @@ int Run(int argc, char** argv) {
   const std::string aligned = args.GetString("aligned", "");
   const bool no_frames = args.GetBool("no-frames");
   const bool tsv = args.GetBool("tsv");
+  const bool oracle = args.GetBool("oracle");
   auto seconds = args.GetDouble("seconds", 30);
   auto focal = args.GetDouble("focal-px", 0);
   auto seed = args.GetInt("seed", 1);
@@ -96,7 +102,8 @@ int Run(int argc, char** argv) {
     std::fprintf(stderr,
                  "usage: calib_bench (--data SEQ_DIR[:DET_FILE] | --synth PRESET [--work DIR] "
                  "[--seed N]) [--seconds S] [--no-frames] [--focal-px F] [--depth-m D] [--truth CAMERA] "
-                 "[--write CAMERA.txt] [--dump POLES.csv] [--align RESULT.txt [--aligned OUT.txt]] [--tsv]\n");
+                 "[--write CAMERA.txt] [--dump POLES.csv] [--align RESULT.txt [--aligned OUT.txt]] [--oracle] "
+                 "[--tsv]\n");
     return 2;
   }
   if (!synth.empty()) {
@@ -176,6 +183,23 @@ int Run(int argc, char** argv) {
     std::fputs(cal->camera->Serialize().c_str(), f);
     std::fclose(f);
   }
+  if (oracle) {
+    // The reference: the camera of our model (square pixels, principal point
+    // at the image centre, no distortion) fitted to the true ground positions
+    // of the gt foot points; what a perfect self-calibration could reach.
+    std::vector<Eigen::Vector2d> px, world;
+    for (const core::MotRow& r : *gt) {
+      if (r.conf == 0) continue;
+      const Eigen::Vector2d foot(r.box.foot_x(), r.box.foot_y());
+      if (auto g = (*truth)->BackProjectToPlane(foot, 0)) {
+        px.push_back(foot);
+        world.emplace_back(g->x(), g->y());
+      }
+    }
+    auto fitted = core::FitCameraFromGroundPoints(px, world, w, h);
+    if (!fitted.ok()) return Fail(fitted.status());
+    cal->camera = std::move(*fitted);
+  }
   auto pt = core::eval::ApproximatePinhole(**truth);
   auto pe = core::eval::ApproximatePinhole(*cal->camera);
   if (!pt.ok()) return Fail(pt.status());
@@ -212,7 +236,7 @@ int Run(int argc, char** argv) {
       "  focal %.0f px (true %.0f, %+.1f %%, sd %.0f)  tilt %.2f deg (true %.2f, %+.2f, sd %.2f)\n"
       "  roll %.2f deg (true %.2f, sd %.2f)  height %.2f m (true %.2f, %+.1f %%, sd %.2f)\n"
       "  same-frame distance error median %.3f m (%.1f %%), %d pairs\n"
-      "  aligned ground error median %.3f m, p90 %.3f m, beyond 1 m %.1f %% of %d points, lost %d\n",
+      "  aligned ground error median %.3f m, p90 %.3f m, beyond 1 m %.2f %% of %d points, lost %d\n",
       name.c_str(), last_frame, collector.samples().size(), foreground, cal->num_lean_poles,
       cal->focal_from_prior ? 1 : 0, pe->focal_px, pt->focal_px, focal_err, cal->focal_sd_px,
       pe->tilt_rad * kDeg, pt->tilt_rad * kDeg, (pe->tilt_rad - pt->tilt_rad) * kDeg,
