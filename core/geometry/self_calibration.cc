@@ -143,6 +143,10 @@ absl::Status SelfCalibrationOptions::Validate() const {
   }
   if (min_lean_poles < 8) return absl::InvalidArgumentError("min_lean_poles must be >= 8");
   if (!(max_vp_distance > 1)) return absl::InvalidArgumentError("max_vp_distance must be > 1");
+  if (!(vp_inlier_deg > 0 && vp_inlier_deg < 45)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("vp_inlier_deg must be in (0, 45), got ", vp_inlier_deg));
+  }
   if (bootstrap_runs < 0) return absl::InvalidArgumentError("bootstrap_runs must be >= 0");
   if (!(min_depth_spread >= 0 && min_depth_spread < 1)) {
     return absl::InvalidArgumentError("min_depth_spread must be in [0, 1)");
@@ -396,6 +400,12 @@ std::optional<Params> GridStart(const std::vector<Pole>& poles, const Horizon& h
 // scale per kind, gross outliers (beyond mad_factor) dropped. With
 // `use_prior` the log-normal focal prior joins the residuals. `rounds`
 // re-selections of the inliers.
+//
+// With `vp_distance_px` > 0 the camera is tied to a vertical vanishing point
+// that far from the principal point (the roll is the start's, fixed): the
+// tilt is atan(f / vp_distance_px), and f and the height are fitted. The
+// head rows then fix the horizon (f tan(tilt)) with the body's depth
+// modelled, and f^2 = horizon distance x vanishing point distance follows.
 struct Refined {
   Params x;
   std::vector<bool> inlier_row;
@@ -405,16 +415,17 @@ struct Refined {
 
 Refined Refine(const std::vector<Pole>& poles, const Params& start, int image_width,
                int image_height, const SelfCalibrationOptions& options, bool use_prior,
-               int rounds) {
+               int rounds, double vp_distance_px = 0) {
   const double cx = 0.5 * image_width, cy = 0.5 * image_height;
   const size_t n = poles.size();
   const double f_min = 0.5 * image_width / std::tan(0.5 * options.max_fov_deg * kPi / 180);
   const double f_max = 0.5 * image_width / std::tan(0.5 * options.min_fov_deg * kPi / 180);
+  const bool tied = vp_distance_px > 0;
   std::vector<int> active;
-  if (!(options.focal_px > 0)) active.push_back(0);
-  active.push_back(1);
+  if (!(options.focal_px > 0) || tied) active.push_back(0);
+  if (!tied) active.push_back(1);
   active.push_back(2);
-  if (options.estimate_roll) active.push_back(3);
+  if (options.estimate_roll && !tied) active.push_back(3);
   const int num_params = static_cast<int>(active.size());
   auto as_array = [](const Params& x) { return Eigen::Vector4d(x.log_f, x.tilt, x.log_h, x.roll); };
   auto to_vec = [&](const Params& x) {
@@ -426,6 +437,7 @@ Refined Refine(const std::vector<Pole>& poles, const Params& start, int image_wi
   auto from_vec = [&](const Eigen::VectorXd& v) {
     Eigen::Vector4d a = as_array(start);
     for (int k = 0; k < num_params; ++k) a(active[k]) = v(k);
+    if (tied) a(1) = std::atan(std::exp(a(0)) / vp_distance_px);
     return Params{a(0), a(1), a(3), a(2)};
   };
   std::vector<bool> in_row(n, true), in_col(n, false);
@@ -449,7 +461,7 @@ Refined Refine(const std::vector<Pole>& poles, const Params& start, int image_wi
     out.push_back(10.0 * std::sqrt(static_cast<double>(out.size())) * wall);
     // Prior on log f (see SelfCalibrationOptions): worth the whole data
     // term's residual energy at one sigma.
-    if (prior_sigma > 0 && !(options.focal_px > 0)) {
+    if (prior_sigma > 0 && !(options.focal_px > 0) && !tied) {
       out.push_back(std::sqrt(static_cast<double>(out.size())) * data_scale *
                     (x.log_f - std::log(f_prior)) / prior_sigma);
     }
@@ -554,16 +566,18 @@ double SampleSd(const std::vector<double>& v) {
 // determine it (too few poles, lines that do not meet, a vanishing point
 // above the centre or so far that the lines are parallel within their noise).
 struct LeanFocal {
-  double focal_px = 0;
+  double focal_px = 0;  // closed form with the pole-pair horizon (a start)
   double roll_rad = 0;
   int num_inliers = 0;
+  double vp_distance_px = 0;  // from the principal point
 };
 std::optional<LeanFocal> FocalFromLean(const std::vector<PoleSample>& leaning, const Horizon& horizon,
                                        int image_width, int image_height,
                                        const SelfCalibrationOptions& options, uint64_t seed) {
   if (static_cast<int>(leaning.size()) < options.min_lean_poles) return std::nullopt;
   const double cx = 0.5 * image_width, cy = 0.5 * image_height;
-  const absl::StatusOr<VanishingPoint> v = VerticalVanishingPoint(leaning, seed);
+  const absl::StatusOr<VanishingPoint> v =
+      VerticalVanishingPoint(leaning, seed, options.vp_inlier_deg);
   if (!v.ok() || !(v->point.z() > 0) || v->num_inliers < options.min_lean_poles) return std::nullopt;
   const Eigen::Vector2d p = v->point.head<2>() / v->point.z();
   if (!(p.y() > cy) || (p - Eigen::Vector2d(cx, cy)).norm() > options.max_vp_distance * image_height) {
@@ -573,7 +587,8 @@ std::optional<LeanFocal> FocalFromLean(const std::vector<PoleSample>& leaning, c
   const absl::StatusOr<VanishingPointCamera> cam =
       CameraFromVanishingPoint(p, line, Eigen::Vector2d(cx, cy));
   if (!cam.ok()) return std::nullopt;
-  return LeanFocal{cam->focal_px, cam->roll_rad, v->num_inliers};
+  return LeanFocal{cam->focal_px, cam->roll_rad, v->num_inliers,
+                   (p - Eigen::Vector2d(cx, cy)).norm()};
 }
 
 // `poles`: every pole as its box's centre line (for the horizon and the head
@@ -618,15 +633,14 @@ absl::StatusOr<SelfCalibrationResult> Calibrate(const std::vector<Pole>& poles,
   std::optional<LeanFocal> lean;
   if (!(options.focal_px > 0)) {
     lean = FocalFromLean(leaning, horizon, image_width, image_height, options, options.seed);
-    // The focal length and the roll from the lean are kept from here on: the
-    // vanishing point's direction fixes the roll far better than the slope
-    // of a horizon fitted to pole pairs, and the head rows constrain f only
-    // through perspective curvature, so biased boxes move it freely (on
-    // PETS09-S2L1 they pull it 20-30 % long). The cost: the closed form uses
-    // the pole-pair horizon, which ignores the body's depth (+1.2 % on f on
-    // exact synthetic data, SelfCalibrationTest.LeaningPoles...). Refining f
-    // with the tilt tied to the vanishing point removes that bias on exact
-    // data but was worse on the real sequences (BENCHMARKS.md section 9).
+    // The roll from the lean is kept from here on: the vanishing point's
+    // direction fixes it far better than the slope of a horizon fitted to
+    // pole pairs. The closed-form f (pole-pair horizon) is only the start:
+    // that horizon ignores the body's depth and, with people of different
+    // heights, is biased (on the generated `pets` sequence it lies 145 px
+    // too high and f came out 18 % long). The refinement below ties the
+    // tilt to the vanishing point and fits f to the head rows instead
+    // (BENCHMARKS.md section 9.1).
     if (lean) {
       fit_options.focal_px = lean->focal_px;
       fit_options.estimate_roll = false;
@@ -635,9 +649,14 @@ absl::StatusOr<SelfCalibrationResult> Calibrate(const std::vector<Pole>& poles,
   std::optional<Params> start = GridStart(poles, horizon, image_width, image_height, fit_options);
   if (!start) return absl::FailedPreconditionError("self-calibration: no camera explains the boxes");
   if (lean) start->roll = lean->roll_rad;
-  // 4. Refinement.
+  // 4. Refinement: with the lean, first at the closed-form f (a start near
+  // the head rows), then f with the tilt tied to the vanishing point.
   const bool use_prior = !(fit_options.focal_px > 0);
-  const Refined fit = Refine(poles, *start, image_width, image_height, fit_options, use_prior, 8);
+  Refined fit = Refine(poles, *start, image_width, image_height, fit_options, use_prior, 8);
+  if (lean) {
+    fit = Refine(poles, fit.x, image_width, image_height, fit_options, false, 8,
+                 lean->vp_distance_px);
+  }
   const Params x = fit.x;
 
   SelfCalibrationResult out;
@@ -669,16 +688,19 @@ absl::StatusOr<SelfCalibrationResult> Calibrate(const std::vector<Pole>& poles,
       for (PoleSample& p : lean_b) p = leaning[rng.Next() % leaning.size()];
       SelfCalibrationOptions o = fit_options;
       Params from = x;
+      double fb_distance = 0;
       if (lean) {
         const absl::StatusOr<Horizon> hb = FitHorizon(resampled, image_width, image_height, options, rng);
         std::optional<LeanFocal> fb;
         if (hb.ok()) fb = FocalFromLean(lean_b, *hb, image_width, image_height, options, rng.Next());
         if (!fb) continue;
+        fb_distance = fb->vp_distance_px;
         o.focal_px = fb->focal_px;
         from.log_f = std::log(fb->focal_px);
         from.roll = fb->roll_rad;
       }
-      const Refined rb = Refine(resampled, from, image_width, image_height, o, use_prior, 2);
+      const Refined rb = Refine(resampled, from, image_width, image_height, o, use_prior, 2,
+                                lean ? fb_distance : 0.0);
       fs.push_back(std::exp(rb.x.log_f));
       tilts.push_back(rb.x.tilt);
       rolls.push_back(rb.x.roll);

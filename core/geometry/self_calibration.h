@@ -90,13 +90,21 @@ struct SelfCalibrationOptions {
   double mad_factor = 3.0;
   double min_inlier_residual = 0.02;
   uint64_t seed = 1;
-  // A person is modelled as a body this deep (metres): the box bottom is its
-  // near edge on the ground, the box top the far edge of the head, which
-  // removes the bias of treating the box as a pole. 0: a thin pole.
-  double person_depth_m = 0.3;
+  // A box's top lies this far (metres, on the ground, away from the camera)
+  // beyond its bottom: the bottom is the near edge of the feet (about 0.1 m
+  // before the body's centre for a walking person), the top the top of the
+  // head's outline (about 0.05 m behind it, for a camera looking down), so
+  // about half of a body's 0.3 m depth. Treating the box as a thin pole (0)
+  // biases the head rows. BENCHMARKS.md section 9.1 measured 0, 0.15 and 0.3.
+  double person_depth_m = 0.15;
   // Foreground poles with a measured lean needed for the vertical vanishing
   // point (below that, the focal length comes from the prior).
   int min_lean_poles = 30;
+  // A lean line is an inlier of the vanishing point within this angle. The
+  // lean of a real blob is noisy (about 3 deg per pole on PETS09-S2L1): a
+  // tolerance under that noise lets the consensus prefer nearly parallel
+  // lines, i.e. a vanishing point too far away (a focal length too long).
+  double vp_inlier_deg = 4;
   // A vanishing point farther from the image centre than this many image
   // heights means lean lines parallel within their noise (a level camera):
   // the focal length is not observable from them.
@@ -183,9 +191,11 @@ absl::StatusOr<SelfCalibrationResult> SelfCalibrateDetailed(const std::vector<Bo
                                                             const SelfCalibrationOptions& options);
 
 // The same from pole samples (pole_collector.h): the boxes of the confident
-// half of the samples by score give the horizon and the head rows; every
-// foreground axis (a measured lean) counts towards the vertical vanishing
-// point, which fixes the focal length and the roll.
+// half of the samples by score give the head rows (and a first horizon);
+// every foreground axis (a measured lean) counts towards the vertical
+// vanishing point, which fixes the roll; the tilt is tied to it
+// (tan(tilt) = f / its distance from the principal point) and f and the
+// camera height are fitted to the head rows.
 absl::StatusOr<SelfCalibrationResult> SelfCalibrateFromPoles(const std::vector<PoleSample>& poles,
                                                              int image_width, int image_height,
                                                              const SelfCalibrationOptions& options);

@@ -38,12 +38,13 @@ double Gaussian(common::Rng& rng) {
 }
 
 // Axis-aligned boxes of people standing on the ground, seen by `camera`,
-// like a detector's output: a person is a body 0.3 m deep (the model of
-// SelfCalibrationOptions::person_depth_m), so the box runs from the image of
-// its near edge on the ground to the far edge at the top of the head (plus a
-// half width of 0.25 m).
+// like a detector's output: the box runs from the image of its near edge on
+// the ground to the top of the head `depth_m` farther away (the model of
+// SelfCalibrationOptions::person_depth_m, its default unless given), plus a
+// half width of 0.25 m.
 std::vector<Box> SyntheticBoxes(const Camera& camera, int n, double height_sigma,
-                                double outlier_fraction, uint64_t seed) {
+                                double outlier_fraction, uint64_t seed,
+                                double depth_m = SelfCalibrationOptions{}.person_depth_m) {
   common::Rng rng(seed);
   std::vector<Box> boxes;
   const int w = camera.image_width(), h = camera.image_height();
@@ -54,7 +55,7 @@ std::vector<Box> SyntheticBoxes(const Camera& camera, int n, double height_sigma
     if (!near) continue;
     const Eigen::Vector3d away = Eigen::Vector3d(near->x() - c.x(), near->y() - c.y(), 0).normalized();
     const double height = 1.7 + height_sigma * Gaussian(rng);
-    const auto head = camera.Project(*near + 0.3 * away + Eigen::Vector3d(0, 0, height));
+    const auto head = camera.Project(*near + depth_m * away + Eigen::Vector3d(0, 0, height));
     const auto side = camera.Project(*near + Eigen::Vector3d(0.25, 0, 0));
     if (!head || !side || head->y() < 0) continue;
     const double half_w = std::max(2.0, 0.5 * (*side - px).norm() * 2);
@@ -118,6 +119,10 @@ TEST(SelfCalibrationTest, TooFewBoxesOrBadOptions) {
   bad.person_height_m = 0;
   EXPECT_THAT(SelfCalibrate(same, 640, 480, bad),
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("person_height_m")));
+  SelfCalibrationOptions bad_vp;
+  bad_vp.vp_inlier_deg = 0;
+  EXPECT_THAT(SelfCalibrate(same, 640, 480, bad_vp),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("vp_inlier_deg")));
 }
 
 // Thin vertical poles seen exactly by `camera` (head and foot projected), as
@@ -194,18 +199,40 @@ TEST(SelfCalibrationTest, LeaningPolesDetermineTheFocalLengthWithoutThePrior) {
   ASSERT_OK_AND_ASSIGN(SelfCalibrationResult r,
                        SelfCalibrateFromPoles(samples, 768, 576, SelfCalibrationOptions{}));
   EXPECT_FALSE(r.focal_from_prior);
-  // The closed form takes the horizon from box pairs, which ignores the
-  // body's 0.3 m depth: a known bias of +1.2 % on f here (see Calibrate).
-  EXPECT_NEAR(r.focal_px / f, 1.012, 2e-3);
-  EXPECT_NEAR(r.tilt_rad, 15 * kDeg, 0.25 * kDeg);
-  EXPECT_NEAR(r.roll_rad, -2 * kDeg, 0.05 * kDeg);
-  EXPECT_NEAR(r.camera_height_m / 6.5, 1, 0.02);
+  // Exact: f is fitted to the head rows (with the body's depth) with the
+  // tilt tied to the vanishing point. (The closed form with the pole-pair
+  // horizon, which ignores the depth, is only its start: 1.2 % long here.)
+  EXPECT_NEAR(r.focal_px / f, 1, 1e-6);
+  EXPECT_NEAR(r.tilt_rad, 15 * kDeg, 1e-6);
+  EXPECT_NEAR(r.roll_rad, -2 * kDeg, 1e-6);
+  EXPECT_NEAR(r.camera_height_m / 6.5, 1, 1e-6);
   // Exact data: the bootstrap spread is (numerically) nil.
   EXPECT_LT(r.focal_sd_px, 1.0);
   // The same boxes without the lean: the prior decides, and says so.
   ASSERT_OK_AND_ASSIGN(SelfCalibrationResult b,
                        SelfCalibrateDetailed(boxes, 768, 576, SelfCalibrationOptions{}));
   EXPECT_TRUE(b.focal_from_prior);
+}
+
+// People of different heights (SD 0.12 m) under a camera like the generated
+// `pets` sequence's: the horizon of pole pairs (the line through two heads
+// meets the line through their feet on it only for equal heights) lies far
+// off, and so did the closed-form f; the tied refinement keeps f and the
+// height right, because it fits the median person, not pairs.
+TEST(SelfCalibrationTest, FocalLengthStaysRightWhenPeopleDifferInHeight) {
+  const double f = 639;
+  const auto p = SelfCalibrationProjection(f, 33 * kDeg, 0, 8.5, 384, 288);
+  ASSERT_OK_AND_ASSIGN(auto cam, MakeProjectionCamera(p, 768, 576));
+  const std::vector<Box> boxes = SyntheticBoxes(*cam, 400, 0.12, 0.0, 21);
+  std::vector<PoleSample> samples = LeaningPoles(*cam, 400, 0.0, 22);
+  for (size_t i = 0; i < samples.size(); ++i) samples[i].box = boxes[i];
+  ASSERT_OK_AND_ASSIGN(SelfCalibrationResult r,
+                       SelfCalibrateFromPoles(samples, 768, 576, SelfCalibrationOptions{}));
+  std::printf("heights SD 0.12 m: f %.1f (true %.0f), tilt %.3f deg, height %.3f m\n", r.focal_px,
+              f, r.tilt_rad / kDeg, r.camera_height_m);
+  EXPECT_NEAR(r.focal_px / f, 1, 0.01);
+  EXPECT_NEAR(r.tilt_rad, 33 * kDeg, 0.3 * kDeg);
+  EXPECT_NEAR(r.camera_height_m / 8.5, 1, 0.02);
 }
 
 TEST(SelfCalibrationTest, UncertaintyGrowsWithNoiseAndIsReported) {
