@@ -187,15 +187,23 @@ TEST(SelfCalibrationTest, ClosedFormFromVanishingPointAndHorizonIsExact) {
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("between")));
 }
 
-// Boxes for the head rows, leaning foreground axes for the vanishing point:
-// the focal length is measured, not the prior's.
+// Exact leaning poles (seed + 1) carrying the boxes of SyntheticBoxes
+// (seed, no outliers): boxes for the head rows, leaning foreground axes for
+// the vanishing point.
+std::vector<PoleSample> PolesWithBoxes(const Camera& camera, int n, double height_sigma,
+                                       uint64_t seed) {
+  const std::vector<Box> boxes = SyntheticBoxes(camera, n, height_sigma, 0.0, seed);
+  std::vector<PoleSample> samples = LeaningPoles(camera, n, 0.0, seed + 1);
+  for (size_t i = 0; i < samples.size(); ++i) samples[i].box = boxes[i];
+  return samples;
+}
+
+// The focal length is measured, not the prior's.
 TEST(SelfCalibrationTest, LeaningPolesDetermineTheFocalLengthWithoutThePrior) {
   const double f = 1400;  // a 31 deg field of view, far from the 45 deg prior
   const auto p = SelfCalibrationProjection(f, 15 * kDeg, -2 * kDeg, 6.5, 384, 288);
   ASSERT_OK_AND_ASSIGN(auto cam, MakeProjectionCamera(p, 768, 576));
-  const std::vector<Box> boxes = SyntheticBoxes(*cam, 400, 0.0, 0.0, 5);
-  std::vector<PoleSample> samples = LeaningPoles(*cam, 400, 0.0, 6);
-  for (size_t i = 0; i < samples.size(); ++i) samples[i].box = boxes[i];
+  const std::vector<PoleSample> samples = PolesWithBoxes(*cam, 400, 0.0, 5);
   ASSERT_OK_AND_ASSIGN(SelfCalibrationResult r,
                        SelfCalibrateFromPoles(samples, 768, 576, SelfCalibrationOptions{}));
   EXPECT_FALSE(r.focal_from_prior);
@@ -209,6 +217,8 @@ TEST(SelfCalibrationTest, LeaningPolesDetermineTheFocalLengthWithoutThePrior) {
   // Exact data: the bootstrap spread is (numerically) nil.
   EXPECT_LT(r.focal_sd_px, 1.0);
   // The same boxes without the lean: the prior decides, and says so.
+  std::vector<Box> boxes;
+  for (const PoleSample& s : samples) boxes.push_back(s.box);
   ASSERT_OK_AND_ASSIGN(SelfCalibrationResult b,
                        SelfCalibrateDetailed(boxes, 768, 576, SelfCalibrationOptions{}));
   EXPECT_TRUE(b.focal_from_prior);
@@ -223,9 +233,7 @@ TEST(SelfCalibrationTest, FocalLengthStaysRightWhenPeopleDifferInHeight) {
   const double f = 639;
   const auto p = SelfCalibrationProjection(f, 33 * kDeg, 0, 8.5, 384, 288);
   ASSERT_OK_AND_ASSIGN(auto cam, MakeProjectionCamera(p, 768, 576));
-  const std::vector<Box> boxes = SyntheticBoxes(*cam, 400, 0.12, 0.0, 21);
-  std::vector<PoleSample> samples = LeaningPoles(*cam, 400, 0.0, 22);
-  for (size_t i = 0; i < samples.size(); ++i) samples[i].box = boxes[i];
+  const std::vector<PoleSample> samples = PolesWithBoxes(*cam, 400, 0.12, 21);
   ASSERT_OK_AND_ASSIGN(SelfCalibrationResult r,
                        SelfCalibrateFromPoles(samples, 768, 576, SelfCalibrationOptions{}));
   std::printf("heights SD 0.12 m: f %.1f (true %.0f), tilt %.3f deg, height %.3f m\n", r.focal_px,
