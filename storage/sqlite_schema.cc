@@ -102,7 +102,28 @@ CREATE TABLE track_extents(
   PRIMARY KEY(stream, track_id, plane)) WITHOUT ROWID;
 )sql";
 
-constexpr const char* const kAll[] = {kV1, kV2, kV3};
+// Version 4: an R*Tree index of where the points are, for region queries
+// (QueryPoints with a rect or polygon). One row per (stream, track, 10 s
+// bucket of ts_us) with points: the box of their ground columns, their time
+// span in seconds, and the stream key as a fourth dimension (min_s = max_s),
+// so that a query of one stream does not visit the others' boxes. The
+// R*Tree keeps 32-bit floats, rounded outwards, so a box always holds its
+// points; first_us and last_us keep the span exactly. A row only says where to look: a query still tests each point.
+// Kept by the writer in each batch (a bucket may have more than one row:
+// each is a valid cover); retention deletes a row once last_us is older
+// than the cutoff. The migration fills it from the stored points.
+constexpr const char kV4[] = R"sql(
+CREATE VIRTUAL TABLE point_regions USING rtree(
+  id, min_x, max_x, min_y, max_y, min_t, max_t, min_s, max_s,
+  +track_id INTEGER, +first_us INTEGER, +last_us INTEGER);
+INSERT INTO point_regions(min_x, max_x, min_y, max_y, min_t, max_t, min_s, max_s, track_id,
+                          first_us, last_us)
+  SELECT min(ground_x), max(ground_x), min(ground_y), max(ground_y), min(ts_us) / 1e6,
+         max(ts_us) / 1e6, stream, stream, track_id, min(ts_us), max(ts_us)
+  FROM points GROUP BY stream, track_id, ts_us / 10000000;
+)sql";
+
+constexpr const char* const kAll[] = {kV1, kV2, kV3, kV4};
 
 }  // namespace
 

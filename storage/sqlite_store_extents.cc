@@ -217,6 +217,8 @@ absl::Status SqliteTrackStore::Impl::WriteTrackSummaries(TrackAggMap* agg) {
       // always read again: the count stays that of the stored points.
       std::stable_sort(a.points.begin(), a.points.end(),
                        [](const ExtentPoint& x, const ExtentPoint& y) { return x.t_us < y.t_us; });
+      status = WriteRegions(key, track, a.points);
+      if (!status.ok()) continue;
       bool recompute = false;
       Extents e;
       if (auto cached = extents_cache_.find(it->first); cached != extents_cache_.end()) {

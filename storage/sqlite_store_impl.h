@@ -23,8 +23,10 @@
 #include <limits>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
+#include <tuple>
 #include <utility>
 #include <vector>
 
@@ -103,6 +105,52 @@ absl::Status RecomputeExtents(Connection& db, int64_t key, int64_t track);
 // Fills track_extents from every stored point (the migration to version 3),
 // in one pass in the table's order, inside the caller's transaction.
 absl::Status FillTrackExtents(Connection& db);
+
+// ---------------------------------------------------------------------------
+// The region index (table point_regions, schema version 4).
+
+// The time buckets of point_regions rows: floor(ts_us / kRegionBucketUs).
+inline constexpr int64_t kRegionBucketUs = 10'000'000;
+
+inline int64_t RegionBucket(int64_t ts_us) {
+  return ts_us / kRegionBucketUs - (ts_us % kRegionBucketUs < 0 ? 1 : 0);
+}
+
+// One point_regions row's exact content: the ground box of its points and
+// their time span.
+struct RegionBox {
+  double min_x = 0, max_x = 0, min_y = 0, max_y = 0;
+  int64_t first_us = 0, last_us = 0;
+  bool empty = true;
+  void Add(int64_t t_us, double x, double y);
+  // Grows this box to hold `o`; returns whether it changed.
+  bool Merge(const RegionBox& o);
+};
+
+// The time spans [first_us, last_us] of the stream's point_regions rows
+// (of `track` only, when set) whose box meets the ground box
+// [min_x, max_x] x [min_y, max_y] and whose span meets [lo_us, end_us),
+// clipped to it, in time order, overlapping spans merged. Every stored
+// point of the stream in the box and window lies in one of them.
+struct TimeSpan {
+  int64_t first_us = 0, last_us = 0;
+};
+absl::StatusOr<std::vector<TimeSpan>> RegionSpans(Connection& db, int64_t key,
+                                                  std::optional<int64_t> track, double min_x,
+                                                  double max_x, double min_y, double max_y,
+                                                  int64_t lo_us, int64_t end_us);
+
+// Deletes up to `limit` point_regions rows of the stream whose last point is
+// older than cutoff_us, inside the caller's transaction; returns how many.
+absl::StatusOr<int64_t> DeleteOldRegionRows(Connection& db, int64_t key, int64_t cutoff_us,
+                                            int64_t limit);
+
+// (stream key, track id, bucket) of a point_regions row the writer knows.
+using RegionKey = std::tuple<int64_t, int64_t, int64_t>;
+struct RegionRow {
+  int64_t id = 0;  // point_regions.id
+  RegionBox box;
+};
 
 // ---------------------------------------------------------------------------
 // The write queue.
@@ -255,6 +303,9 @@ class SqliteTrackStore::Impl {
                              std::vector<std::pair<Ticket, absl::Status>>* op_errors);
   // Writes the batch's track rows and extents gathered in *agg; clears it.
   absl::Status WriteTrackSummaries(internal::TrackAggMap* agg);
+  // Adds the track's points (in time order) to its point_regions rows.
+  absl::Status WriteRegions(int64_t key, int64_t track,
+                            const std::vector<internal::ExtentPoint>& points);
   absl::Status LoadStreamKeys();
   void RetentionStep();
   absl::StatusOr<int64_t> DeleteOldRows(int table, int64_t stream_key, int64_t cutoff_us);
@@ -264,7 +315,7 @@ class SqliteTrackStore::Impl {
   // deleted); advances *after_track; returns how many.
   absl::StatusOr<int64_t> ResummarizeCutTracks(int64_t stream_key, int64_t cutoff_us,
                                                int64_t* after_track);
-  static constexpr int kResummarize = 4;
+  static constexpr int kResummarize = 5;
   bool RetentionDueLocked() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void RecordErrorLocked(const absl::Status& s) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   absl::Status FailureSinceLocked(Ticket after, Ticket through) const
@@ -297,13 +348,20 @@ class SqliteTrackStore::Impl {
   // the table, and when it reaches kMaxCachedExtents tracks.
   absl::flat_hash_map<std::pair<int64_t, int64_t>, internal::Extents> extents_cache_;
   static constexpr size_t kMaxCachedExtents = 100'000;
+  // Writer thread only. The point_regions rows the writer wrote (or
+  // extended) recently, so that points of the same bucket extend a row
+  // instead of adding one; cleared like extents_cache_ (a row it no longer
+  // knows gets a second row, which is as valid a cover).
+  absl::flat_hash_map<internal::RegionKey, internal::RegionRow> region_cache_;
+  static constexpr size_t kMaxCachedRegions = 100'000;
   // Writer thread only. Not OK once the file at options_.path is no longer
   // the database the writer has open (CheckFileInPlace): every later batch
   // fails with it.
   absl::Status file_moved_;
   struct RetentionWork {
-    // 0 points, 1 galleries, 2 tracks, 3 track_extents, kResummarize: the
-    // summaries of tracks whose older points were deleted, made again.
+    // 0 points, 1 galleries, 2 tracks, 3 track_extents, 4 point_regions,
+    // kResummarize: the summaries of tracks whose older points were
+    // deleted, made again.
     int table = 0;
     int64_t stream_key = 0;
     int64_t after_track = 0;  // kResummarize: the last track done

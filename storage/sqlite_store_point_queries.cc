@@ -22,8 +22,10 @@ namespace moana::storage {
 using internal::CheckStreamId;
 using internal::Connection;
 using internal::Finite;
+using internal::RegionSpans;
 using internal::Statement;
 using internal::StatementResetter;
+using internal::TimeSpan;
 using internal::kFlagInterpolated;
 using internal::kFlagMetric;
 using internal::kMaxI64;
@@ -185,7 +187,9 @@ absl::StatusOr<Region> QueryRegion(const PointQuery& q) {
 
 // The SQL of one stream's points in (ts_us, track_id) order from a cursor:
 // ?1 stream key, ?2 ?3 the first (ts, track) excluded below, ?4 end_us,
-// ?5..?8 the region (min_x, max_x, min_y, max_y), ?9 the track.
+// ?5..?8 the region (min_x, max_x, min_y, max_y), ?9 the track. With the
+// region index ?4 ends the time span being read instead: one upper bound, so
+// that SQLite's range scan of the primary key stops there.
 std::string PointQuerySql(bool region, bool track) {
   std::string sql = absl::StrCat("SELECT ", kPointColumns,
                                  " FROM points WHERE stream = ?1 AND ts_us >= ?2 AND "
@@ -207,14 +211,42 @@ struct Source {
   const std::string* id = nullptr;
   bool has_row = false;
   PointRecord row;
+  // With the region index: the time spans of the stream still to read
+  // after the one the statement reads.
+  std::vector<TimeSpan> spans;
+  size_t next_span = 0;
 };
 
-// Advances a source to its next row that passes the polygon.
-absl::Status Advance(const PointQuery& q, Source& src) {
+// Binds the source's statement for its rows after (lo_ts, lo_track) up to
+// hi_ts (inclusive) and before the window's end.
+void BindSource(const PointQuery& q, const Region& region, int64_t lo_ts, int64_t lo_track,
+                int64_t hi_ts, Source& src) {
+  src.stmt->Reset();
+  src.stmt->BindInt64(1, src.key);
+  src.stmt->BindInt64(2, lo_ts);
+  src.stmt->BindInt64(3, lo_track);
+  src.stmt->BindInt64(4, hi_ts < q.end_us ? hi_ts + 1 : q.end_us);
+  if (region.any) {
+    src.stmt->BindDouble(5, region.min_x);
+    src.stmt->BindDouble(6, region.max_x);
+    src.stmt->BindDouble(7, region.min_y);
+    src.stmt->BindDouble(8, region.max_y);
+  }
+  if (q.track_id) src.stmt->BindInt64(9, *q.track_id);
+}
+
+// Advances a source to its next row that passes the polygon, going on to
+// its next time span when one ends.
+absl::Status Advance(const PointQuery& q, const Region& region, Source& src) {
   for (;;) {
     MOANA_ASSIGN_OR_RETURN(bool row, src.stmt->Step());
     src.has_row = row;
-    if (!row) return absl::OkStatus();
+    if (!row) {
+      if (src.next_span >= src.spans.size()) return absl::OkStatus();
+      const TimeSpan& span = src.spans[src.next_span++];
+      BindSource(q, region, span.first_us, kMinI64, span.last_us, src);
+      continue;
+    }
     ReadPoint(*src.stmt, &src.row);
     if (q.polygon.empty() || InsidePolygon(q.polygon, src.row.ground_x_m, src.row.ground_y_m)) {
       return absl::OkStatus();
@@ -224,9 +256,10 @@ absl::Status Advance(const PointQuery& q, Source& src) {
 
 // Binds a source's statement for the rows after `cursor` (none: from the
 // window's start) and reads its first row. A stream with nothing after the
-// cursor is left without a row (and its statement unbound).
-absl::Status StartSource(const PointQuery& q, const Region& region,
-                                 const std::optional<Cursor>& cursor, Source& src) {
+// cursor is left without a row. With `use_index` (and a region), only the
+// time spans the region index gives are read.
+absl::Status StartSource(Connection& conn, const PointQuery& q, const Region& region,
+                         bool use_index, const std::optional<Cursor>& cursor, Source& src) {
   int64_t lo_ts = q.start_us, lo_track = kMinI64;
   if (cursor) {
     if (src.key < cursor->stream_key) {
@@ -240,23 +273,25 @@ absl::Status StartSource(const PointQuery& q, const Region& region,
     }
     lo_ts = std::max(lo_ts, q.start_us);
   }
-  src.stmt->BindInt64(1, src.key);
-  src.stmt->BindInt64(2, lo_ts);
-  src.stmt->BindInt64(3, lo_track);
-  src.stmt->BindInt64(4, q.end_us);
-  if (region.any) {
-    src.stmt->BindDouble(5, region.min_x);
-    src.stmt->BindDouble(6, region.max_x);
-    src.stmt->BindDouble(7, region.min_y);
-    src.stmt->BindDouble(8, region.max_y);
+  if (!region.any || !use_index) {
+    BindSource(q, region, lo_ts, lo_track, kMaxI64, src);
+    return Advance(q, region, src);
   }
-  if (q.track_id) src.stmt->BindInt64(9, *q.track_id);
-  return Advance(q, src);
+  MOANA_ASSIGN_OR_RETURN(src.spans, RegionSpans(conn, src.key, q.track_id, region.min_x,
+                                                region.max_x, region.min_y, region.max_y,
+                                                lo_ts, q.end_us));
+  if (src.spans.empty()) return absl::OkStatus();
+  // The first span starts at the cursor only when it was clipped to it.
+  const TimeSpan& first = src.spans[0];
+  BindSource(q, region, first.first_us, first.first_us == lo_ts ? lo_track : kMinI64,
+             first.last_us, src);
+  src.next_span = 1;
+  return Advance(q, region, src);
 }
 
 // Merges the sources into `page` in (ts, stream key, track) order up to
 // q.page_size points; sets the next page's token when more are left.
-absl::Status MergeSources(const PointQuery& q, uint64_t fingerprint,
+absl::Status MergeSources(const PointQuery& q, const Region& region, uint64_t fingerprint,
                           const std::vector<std::pair<int64_t, std::string>>& streams,
                           std::vector<Source>& sources, PointPage* page) {
   page->points.reserve(q.page_size);
@@ -279,7 +314,7 @@ absl::Status MergeSources(const PointQuery& q, uint64_t fingerprint,
       return absl::OkStatus();
     }
     page->points.push_back(StoredPoint{*best->id, best->row});
-    MOANA_RETURN_IF_ERROR(Advance(q, *best));
+    MOANA_RETURN_IF_ERROR(Advance(q, region, *best));
   }
 }
 
@@ -334,9 +369,10 @@ absl::StatusOr<PointPage> SqliteTrackStore::Impl::QueryPoints(const PointQuery& 
     src.id = &streams[i].second;
     MOANA_ASSIGN_OR_RETURN(src.stmt, conn->Cached(sql, static_cast<int>(i)));
     resetters.push_back(std::make_unique<StatementResetter>(src.stmt));
-    MOANA_RETURN_IF_ERROR(StartSource(q, region, cursor, src));
+    MOANA_RETURN_IF_ERROR(
+        StartSource(*conn.get(), q, region, options_.use_region_index, cursor, src));
   }
-  MOANA_RETURN_IF_ERROR(MergeSources(q, fingerprint, streams, sources, &page));
+  MOANA_RETURN_IF_ERROR(MergeSources(q, region, fingerprint, streams, sources, &page));
   return page;
 }
 

@@ -15,6 +15,7 @@
 namespace moana::storage {
 
 using internal::Connection;
+using internal::DeleteOldRegionRows;
 using internal::RecomputeExtents;
 using internal::Statement;
 using internal::StatementResetter;
@@ -153,14 +154,21 @@ absl::StatusOr<int64_t> SqliteTrackStore::Impl::DeleteOldRows(int table, int64_t
       // A track's summary rows go when its last point is older than the cutoff.
       "DELETE FROM track_extents WHERE stream = ?1 AND track_id IN (SELECT track_id FROM "
       "track_extents WHERE stream = ?1 AND plane = 0 AND last_us < ?2 LIMIT ?3)",
+      nullptr,  // point_regions: DeleteOldRegionRows
   };
   auto lock = LockWriterDb();
   Connection& db = *writer_;
   MOANA_RETURN_IF_ERROR(db.Execute("BEGIN IMMEDIATE"));
-  absl::StatusOr<Statement*> s = db.Cached(kSql[table]);
+  absl::StatusOr<Statement*> s =
+      kSql[table] != nullptr ? db.Cached(kSql[table]) : absl::StatusOr<Statement*>(nullptr);
   absl::Status status = s.status();
   int64_t deleted = 0;
-  if (status.ok()) {
+  if (status.ok() && *s == nullptr) {
+    absl::StatusOr<int64_t> n =
+        DeleteOldRegionRows(db, stream_key, cutoff_us, options_.retention_batch_rows);
+    status = n.status();
+    if (n.ok()) deleted = *n;
+  } else if (status.ok()) {
     (*s)->BindInt64(1, stream_key);
     (*s)->BindInt64(2, cutoff_us);
     (*s)->BindInt64(3, options_.retention_batch_rows);
@@ -173,6 +181,7 @@ absl::StatusOr<int64_t> SqliteTrackStore::Impl::DeleteOldRows(int table, int64_t
     return status;
   }
   if (table == 3 && deleted > 0) extents_cache_.clear();
+  if (table == 4 && deleted > 0) region_cache_.clear();
   return deleted;
 }
 

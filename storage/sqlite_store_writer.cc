@@ -167,6 +167,7 @@ absl::Status SqliteTrackStore::Impl::ApplyBatch(
     (void)db.Execute("ROLLBACK");
     // What the cache took from the rolled-back transaction is gone again.
     extents_cache_.clear();
+    region_cache_.clear();
     // Keys handed out inside the rolled-back transaction are gone again.
     absl::Status reload = LoadStreamKeys();
     if (!reload.ok()) MOANA_LOG(ERROR) << reload.ToString();

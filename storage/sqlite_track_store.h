@@ -57,7 +57,7 @@
 namespace moana::storage {
 
 // The schema version this build writes (PRAGMA user_version).
-inline constexpr int kSchemaVersion = 3;
+inline constexpr int kSchemaVersion = 4;
 // PRAGMA application_id of our files ("MOAN").
 inline constexpr int32_t kApplicationId = 0x4D4F414E;
 
@@ -115,6 +115,12 @@ struct SqliteTrackStoreOptions {
   std::string query_time_limit_name = "SqliteTrackStoreOptions::query_time_limit";
   // The clock of the time limit; null: absl::Now. For tests.
   std::function<absl::Time()> query_clock;
+  // Region queries (QueryPoints with a rect or polygon) first ask the R*Tree
+  // index point_regions which time spans of each stream have points near
+  // the region, and read only those. false: they read the whole window, as
+  // before the index (for comparisons; the index is kept up to date either
+  // way).
+  bool use_region_index = true;
   // SQLite page cache per connection (KiB).
   int32_t cache_size_kib = 16 * 1024;
 

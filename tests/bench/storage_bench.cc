@@ -8,7 +8,8 @@
 //     apart), and those queries' first-page latency;
 //   - after the load: first-page latency (p50/p99) of a one-hour window
 //     query on one stream (page 1000), the throughput of streaming that whole
-//     window page by page, the latency of a region (rectangle) query, and
+//     window page by page, the latency of region (rectangle) queries
+//     through the region index and by reading the whole window, and
 //     database bytes per point;
 //   - with --web=1 (default), the web API's `tracks` (every track summary of
 //     the site, and of one stream) answered from the store's per-track
@@ -16,9 +17,9 @@
 //     of --web_reps requests, 3 for the points), and whether both answers
 //     are the same bytes;
 //   - with --migrate=1 (default), the time to open the database as a
-//     version-2 file (track_extents dropped, user_version 2): the migration
-//     fills the summaries from every point; and whether they equal the
-//     writer's.
+//     version-2 file (track_extents and point_regions dropped, user_version
+//     2): the migrations fill the summaries and the region index from every
+//     point; and whether the summaries equal the writer's.
 //
 // Synthetic data: each stream has --tracks people (default 10) seen at 10 Hz,
 // walking in a 50 m x 50 m area; timestamps start 2023-11-14.
@@ -290,33 +291,65 @@ int Run(const Flags& f) {
               "points/s\n",
               streamed, pages, stream_s, streamed / stream_s);
 
-  // Region: a 10 m x 10 m square, one-hour window, one stream; whole answer.
-  std::vector<double> region_first_ms, region_all_ms;
-  int64_t region_points = 0;
-  for (int i = 0; i < 20; ++i) {
-    PointQuery q;
-    q.stream_ids = {StreamName(static_cast<int>(rng() % f.streams))};
-    q.start_us = kT0 + static_cast<int64_t>(rng() % max_start);
-    q.end_us = q.start_us + kHourUs;
-    q.rect = GroundRect{20, 20, 30, 30};
-    const auto t0 = std::chrono::steady_clock::now();
-    bool first = true;
-    do {
-      absl::StatusOr<PointPage> page = store->QueryPoints(q);
-      if (!page.ok()) break;
-      if (first) {
-        region_first_ms.push_back(Seconds(std::chrono::steady_clock::now() - t0) * 1e3);
-        first = false;
-      }
-      region_points += static_cast<int64_t>(page->points.size());
-      q.page_token = page->next_page_token;
-    } while (!q.page_token.empty());
-    region_all_ms.push_back(Seconds(std::chrono::steady_clock::now() - t0) * 1e3);
+  // Regions: a 10 m x 10 m and a 2 m x 2 m square, one-hour window, one
+  // stream; whole answer. Through the region index (point_regions) and, on a
+  // second store of the same file with use_region_index = false, by reading
+  // the whole window; the same queries both ways, answers compared.
+  SqliteTrackStoreOptions scan_options = options;
+  scan_options.use_region_index = false;
+  auto scan_store = SqliteTrackStore::Open(scan_options);
+  if (!scan_store.ok()) {
+    std::fprintf(stderr, "open without the region index: %s\n",
+                 scan_store.status().ToString().c_str());
+    return 1;
   }
-  std::printf("region 10 m x 10 m, one-hour window: first page p50 %.2f ms p99 %.2f ms; whole "
-              "answer p50 %.1f ms (%.0f points per query)\n",
-              Percentile(region_first_ms, 0.5), Percentile(region_first_ms, 0.99),
-              Percentile(region_all_ms, 0.5), region_points / 20.0);
+  for (const double side_m : {10.0, 2.0}) {
+    const uint64_t seed = rng();
+    int64_t answers[2] = {0, 0};
+    uint64_t digests[2] = {0, 0};
+    for (int way = 0; way < 2; ++way) {
+      SqliteTrackStore& s = way == 0 ? *store : **scan_store;
+      std::mt19937_64 region_rng(seed);
+      std::vector<double> region_first_ms, region_all_ms;
+      for (int i = 0; i < 20; ++i) {
+        PointQuery q;
+        q.stream_ids = {StreamName(static_cast<int>(region_rng() % f.streams))};
+        q.start_us = kT0 + static_cast<int64_t>(region_rng() % max_start);
+        q.end_us = q.start_us + kHourUs;
+        q.rect = GroundRect{20, 20, 20 + side_m, 20 + side_m};
+        const auto t0 = std::chrono::steady_clock::now();
+        bool first = true;
+        do {
+          absl::StatusOr<PointPage> page = s.QueryPoints(q);
+          if (!page.ok()) {
+            std::fprintf(stderr, "region: %s\n", page.status().ToString().c_str());
+            break;
+          }
+          if (first) {
+            region_first_ms.push_back(Seconds(std::chrono::steady_clock::now() - t0) * 1e3);
+            first = false;
+          }
+          answers[way] += static_cast<int64_t>(page->points.size());
+          for (const StoredPoint& p : page->points) {
+            digests[way] = digests[way] * 1000003 + static_cast<uint64_t>(p.point.timestamp_us) +
+                           static_cast<uint64_t>(p.point.track_id);
+          }
+          q.page_token = page->next_page_token;
+        } while (!q.page_token.empty());
+        region_all_ms.push_back(Seconds(std::chrono::steady_clock::now() - t0) * 1e3);
+      }
+      std::printf("region %.0f m x %.0f m, one-hour window, %s: first page p50 %.2f ms p99 "
+                  "%.2f ms; whole answer p50 %.1f ms p99 %.1f ms (%.0f points per query)\n",
+                  side_m, side_m, way == 0 ? "region index" : "whole window read",
+                  Percentile(region_first_ms, 0.5), Percentile(region_first_ms, 0.99),
+                  Percentile(region_all_ms, 0.5), Percentile(region_all_ms, 0.99),
+                  answers[way] / 20.0);
+    }
+    std::printf("  the same answers both ways: %s\n",
+                answers[0] == answers[1] && digests[0] == digests[1] ? "yes" : "NO");
+  }
+  (void)(*scan_store)->Close(absl::Now() + absl::Minutes(1));
+  scan_store->reset();
 
   if (f.web) {
     http::ApiOptions from_summaries;
@@ -362,8 +395,10 @@ int Run(const Flags& f) {
     sqlite3* raw = nullptr;
     char* err = nullptr;
     if (sqlite3_open(path.c_str(), &raw) != SQLITE_OK ||
-        sqlite3_exec(raw, "DROP TABLE track_extents; PRAGMA user_version = 2;", nullptr, nullptr,
-                     &err) != SQLITE_OK) {
+        sqlite3_exec(raw,
+                     "DROP TABLE track_extents; DROP TABLE point_regions; "
+                     "PRAGMA user_version = 2;",
+                     nullptr, nullptr, &err) != SQLITE_OK) {
       std::fprintf(stderr, "making a version-2 file: %s\n", err != nullptr ? err : "open failed");
     }
     sqlite3_free(err);
@@ -385,8 +420,9 @@ int Run(const Flags& f) {
              SameExtent(a.image, b.image) && a.metric.has_value() == b.metric.has_value() &&
              (!a.metric.has_value() || SameExtent(*a.metric, *b.metric));
     }
-    std::printf("\nopened as a version-2 file (migration filling %zu track summaries from %" PRId64
-                " points): %.1f s; the same summaries as the writer's: %s\n",
+    std::printf("\nopened as a version-2 file (migrations filling %zu track summaries and the "
+                "region index from %" PRId64 " points): %.1f s; the same summaries as the "
+                "writer's: %s\n",
                 migrated.size(), total, open_s, same ? "yes" : "NO");
   }
 

@@ -3,10 +3,12 @@
 #include <sqlite3.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <random>
 #include <set>
 #include <thread>
 #include <tuple>
@@ -397,8 +399,9 @@ TEST_P(SqliteTrackStoreTest, RetentionDeletesOldRowsOnly) {
   ASSERT_OK(store->Flush(Deadline()));
 
   ASSERT_OK_AND_ASSIGN(int64_t deleted, store->RunRetention(Deadline()));
-  // Points, gallery entry, track summaries, and their extents (two planes each).
-  EXPECT_EQ(deleted, 50 + 1 + 50 + 2 * 50);
+  // Points, gallery entry, track summaries, their extents (two planes each)
+  // and their region index rows (one bucket each).
+  EXPECT_EQ(deleted, 50 + 1 + 50 + 2 * 50 + 50);
   PointQuery q;
   q.stream_ids = {"s"};
   std::vector<StoredPoint> left = QueryAll(*store, q);
@@ -410,7 +413,7 @@ TEST_P(SqliteTrackStoreTest, RetentionDeletesOldRowsOnly) {
   EXPECT_THAT(g101, SizeIs(1));
   EXPECT_THAT(store->GetTrack("s", 1), StatusIs(absl::StatusCode::kNotFound, HasSubstr("1")));
   EXPECT_OK(store->GetTrack("s", 101).status());
-  EXPECT_EQ(store->health().retention_deleted_rows, 201);
+  EXPECT_EQ(store->health().retention_deleted_rows, 251);
   ASSERT_OK_AND_ASSIGN(std::vector<TrackSummaryRecord> summaries, store->TrackSummaries("s"));
   ASSERT_THAT(summaries, SizeIs(50));
   EXPECT_EQ(summaries.front().track_id, 101);
@@ -793,6 +796,121 @@ TEST_P(SqliteTrackStoreTest, QueryPastTheTimeLimitIsStoppedAndTheNextOneRuns) {
   EXPECT_OK(store->GetTrack("s", 9).status());
 }
 
+// Random walks of six tracks on two streams over 20 minutes, one point per
+// 2 s, written 30 frames per call; then track 3 of "a" has frames 100..119
+// written again 100 m away (a resume that tracked differently), so that the
+// region index's boxes of those buckets must grow.
+void WriteWalks(TrackStore& store) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> step(-1.5, 1.5);
+  for (const char* id : {"a", "b"}) {
+    ASSERT_OK(store.OpenStream(Stream(id)).status());
+    double x[6], y[6];
+    for (int t = 0; t < 6; ++t) x[t] = y[t] = 5 * t;
+    std::vector<PointRecord> pts;
+    for (int f = 0; f < 600; ++f) {
+      for (int t = 0; t < 6; ++t) {
+        x[t] = std::clamp(x[t] + step(rng), -5.0, 45.0);
+        y[t] = std::clamp(y[t] + step(rng), -5.0, 45.0);
+        pts.push_back(Point(t + 1, kT0 + f * 2'000'000, x[t], y[t]));
+      }
+      if (pts.size() == 6 * 30) {
+        ASSERT_OK(store.AppendPoints(id, pts).status());
+        pts.clear();
+      }
+    }
+  }
+  // In a batch of their own, so that the writer extends the stored rows.
+  ASSERT_OK(store.Flush(Deadline()));
+  std::vector<PointRecord> again;
+  for (int f = 100; f < 120; ++f) again.push_back(Point(3, kT0 + f * 2'000'000, 120 + f, 130));
+  ASSERT_OK(store.AppendPoints("a", again).status());
+  ASSERT_OK(store.Flush(Deadline()));
+}
+
+// The points of `all` (in store order) inside q's rect and triangle.
+std::vector<StoredPoint> Inside(const std::vector<StoredPoint>& all, const PointQuery& q,
+                                double tri_x, double tri_y, double tri_size) {
+  std::vector<StoredPoint> out;
+  for (const StoredPoint& p : all) {
+    const double x = p.point.ground_x_m, y = p.point.ground_y_m;
+    if (q.rect && (x < q.rect->min_x_m || x > q.rect->max_x_m || y < q.rect->min_y_m ||
+                   y > q.rect->max_y_m)) {
+      continue;
+    }
+    if (!q.polygon.empty() && !(x > tri_x && y > tri_y && (x - tri_x) + (y - tri_y) < tri_size)) {
+      continue;
+    }
+    out.push_back(p);
+  }
+  return out;
+}
+
+std::vector<std::tuple<std::string, int64_t, int64_t, double, double>> Keys(
+    const std::vector<StoredPoint>& points) {
+  std::vector<std::tuple<std::string, int64_t, int64_t, double, double>> keys;
+  for (const StoredPoint& p : points) {
+    keys.emplace_back(p.stream_id, p.point.timestamp_us, p.point.track_id, p.point.ground_x_m,
+                      p.point.ground_y_m);
+  }
+  return keys;
+}
+
+// Region queries read only the time spans the R*Tree index gives: their
+// answers equal a brute-force filter of the whole window, in the same order,
+// for random regions, windows, tracks, page sizes and stream sets.
+void ExpectRegionQueriesMatchBruteForce(TrackStore& store, uint32_t seed, int queries) {
+  std::mt19937 rng(seed);
+  auto uniform = [&](double lo, double hi) {
+    return std::uniform_real_distribution<double>(lo, hi)(rng);
+  };
+  int nonempty = 0;
+  for (int i = 0; i < queries; ++i) {
+    PointQuery q;
+    if (i % 3 == 0) {
+      q.stream_ids = {"a"};
+    } else if (i % 3 == 1) {
+      q.stream_ids = {"b", "a"};
+    } else {
+      q.site = "site-a";
+    }
+    q.start_us = kT0 + static_cast<int64_t>(uniform(-60, 1100)) * 1'000'000;
+    q.end_us = q.start_us + static_cast<int64_t>(uniform(1, 700) * 1e6);
+    if (i % 4 == 1) q.track_id = 1 + static_cast<int64_t>(rng() % 6);
+    q.page_size = std::vector<int32_t>{7, 100, 1000}[rng() % 3];
+    const double x0 = uniform(-8, 45), y0 = uniform(-8, 45), size = uniform(0.5, 20);
+    if (i % 5 == 2) {
+      q.polygon = {{x0, y0}, {x0 + size, y0}, {x0, y0 + size}};
+    } else {
+      q.rect = GroundRect{x0, y0, x0 + size, y0 + uniform(0.5, 20)};
+    }
+    if (i == 0) {  // the points written again
+      q.rect = GroundRect{200, 120, 260, 140};
+      q.start_us = kT0;
+      q.end_us = kT0 + 1'300'000'000;
+    }
+    PointQuery whole = q;
+    whole.rect.reset();
+    whole.polygon.clear();
+    whole.page_size = 100000;
+    const std::vector<StoredPoint> expected = Inside(QueryAll(store, whole), q, x0, y0, size);
+    const std::vector<StoredPoint> got = QueryAll(store, q);
+    EXPECT_EQ(Keys(got), Keys(expected)) << "query " << i;
+    if (!expected.empty()) ++nonempty;
+    if (i == 0) {
+      EXPECT_THAT(got, SizeIs(20));
+    }
+  }
+  EXPECT_GT(nonempty, queries / 3);  // the queries do find points
+}
+
+TEST_P(SqliteTrackStoreTest, RegionQueriesThroughTheIndexMatchABruteForceFilter) {
+  auto store = OpenOrDie(Options());
+  ASSERT_NE(store, nullptr);
+  WriteWalks(*store);
+  ExpectRegionQueriesMatchBruteForce(*store, 5, 60);
+}
+
 INSTANTIATE_TEST_SUITE_P(FileAndMemory, SqliteTrackStoreTest, ::testing::Bool(),
                          [](const ::testing::TestParamInfo<bool>& info) {
                            return info.param ? "File" : "Memory";
@@ -924,7 +1042,7 @@ TEST_F(SqliteTrackStoreFileTest, MigratesAVersionTwoDatabaseAndFillsTheTrackSumm
     ASSERT_OK(store->Close(Deadline()));
   }
   // What the version-2 build left: the same tables without track_extents.
-  RawExec(o.path, "DROP TABLE track_extents; PRAGMA user_version = 2;");
+  RawExec(o.path, "DROP TABLE track_extents; DROP TABLE point_regions; PRAGMA user_version = 2;");
   auto store = OpenOrDie(o);
   ASSERT_NE(store, nullptr);
   ASSERT_OK_AND_ASSIGN(std::vector<TrackSummaryRecord> migrated, store->TrackSummaries("s"));
@@ -937,6 +1055,76 @@ TEST_F(SqliteTrackStoreFileTest, MigratesAVersionTwoDatabaseAndFillsTheTrackSumm
   ASSERT_OK_AND_ASSIGN(migrated, store->TrackSummaries("s"));
   ExpectSameSummary(migrated[3], ExpectedSummary(4, points));
   EXPECT_EQ(migrated[3].ground.path_length, 5);  // (9, 9) to (12, 13)
+}
+
+int64_t RawCount(const std::string& path, const std::string& sql) {
+  sqlite3* db = nullptr;
+  int64_t n = -1;
+  sqlite3_stmt* s = nullptr;
+  if (sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr) == SQLITE_OK &&
+      sqlite3_prepare_v2(db, sql.c_str(), -1, &s, nullptr) == SQLITE_OK &&
+      sqlite3_step(s) == SQLITE_ROW) {
+    n = sqlite3_column_int64(s, 0);
+  }
+  EXPECT_GE(n, 0) << sql << ": " << sqlite3_errmsg(db);
+  sqlite3_finalize(s);
+  sqlite3_close(db);
+  return n;
+}
+
+// A version-3 database (no region index) is migrated: point_regions is
+// filled with a row per (stream, track, 10 s bucket) of its points, region
+// queries answer as a brute-force filter, the writer goes on adding to the
+// index, and retention deletes from it.
+TEST_F(SqliteTrackStoreFileTest, MigratesAVersionThreeDatabaseAndFillsTheRegionIndex) {
+  SqliteTrackStoreOptions o;
+  o.path = dir_ + "/v3.db";
+  o.batch_max_delay = absl::Milliseconds(5);
+  {
+    auto store = OpenOrDie(o);
+    ASSERT_NE(store, nullptr);
+    WriteWalks(*store);
+    ASSERT_OK(store->Close(Deadline()));
+  }
+  // What the version-3 build left: the same tables without point_regions.
+  RawExec(o.path, "DROP TABLE point_regions; PRAGMA user_version = 3;");
+  ASSERT_EQ(RawCount(o.path, "SELECT count(*) FROM sqlite_master WHERE name = 'point_regions'"), 0);
+  o.retention = absl::Hours(1);
+  const absl::Time now = absl::FromUnixMicros(kT0) + absl::Hours(1) + absl::Minutes(10);
+  o.clock = [now] { return now; };
+  auto store = OpenOrDie(o);
+  ASSERT_NE(store, nullptr);
+  EXPECT_EQ(RawCount(o.path, "PRAGMA user_version"), kSchemaVersion);
+  const int64_t buckets = RawCount(
+      o.path, "SELECT count(*) FROM (SELECT DISTINCT stream, track_id, ts_us / 10000000 FROM points)");
+  EXPECT_GT(buckets, 2 * 6 * 100);  // 2 streams x 6 tracks x 120 buckets
+  EXPECT_EQ(RawCount(o.path, "SELECT count(*) FROM point_regions"), buckets);
+  ExpectRegionQueriesMatchBruteForce(*store, 6, 40);
+
+  // New points far from the others are found through the index.
+  std::vector<PointRecord> far;
+  for (int f = 0; f < 20; ++f) far.push_back(Point(9, kT0 + 3'600'000'000 + f * 1'000'000, 500, 500));
+  ASSERT_OK(store->AppendPoints("b", far).status());
+  ASSERT_OK(store->Flush(Deadline()));
+  PointQuery q;
+  q.stream_ids = {"a", "b"};
+  q.rect = GroundRect{499, 499, 501, 501};
+  EXPECT_THAT(QueryAll(*store, q), SizeIs(20));
+
+  // Retention (cutoff 10 min after kT0) deletes the rows whose last point
+  // is older, and only those.
+  const int64_t cutoff_us = kT0 + 10 * 60'000'000;
+  const int64_t older = RawCount(
+      o.path, absl::StrCat("SELECT count(*) FROM point_regions WHERE last_us < ", cutoff_us));
+  EXPECT_GT(older, 0);
+  const int64_t before = RawCount(o.path, "SELECT count(*) FROM point_regions");
+  ASSERT_OK(store->RunRetention(Deadline()).status());
+  EXPECT_EQ(RawCount(o.path, absl::StrCat("SELECT count(*) FROM point_regions WHERE last_us < ",
+                                          cutoff_us)),
+            0);
+  EXPECT_EQ(RawCount(o.path, "SELECT count(*) FROM point_regions"), before - older);
+  EXPECT_THAT(QueryAll(*store, q), SizeIs(20));
+  ASSERT_OK(store->Close(Deadline()));
 }
 
 TEST_F(SqliteTrackStoreFileTest, RefusesForeignDatabases) {
