@@ -56,6 +56,36 @@ if [[ " ${server_args[*]} " == *" --http-listen "* ]] && command -v curl > /dev/
   echo "== The web-facing store (http://$http_addr/ : viewer; /api/v1/...: JSON) =="
   curl -fsS "http://$http_addr/api/v1/tracks?stream=demo-pets&_size=3" | head -c 600
   echo
+  echo
+  echo "== A screenshot of the viewer =="
+  # With playwright-core (found by node, or in PLAYWRIGHT_NODE_PATH),
+  # tests/web/viewer_drive.mjs loads the viewer, hovers, clicks, zooms and
+  # scrubs, with a screenshot of each; else Chromium's own --screenshot.
+  # Neither is needed for the demo to pass.
+  rm -f "$out"/viewer*.png
+  if command -v chromium > /dev/null && command -v node > /dev/null; then
+    if NODE_PATH=${PLAYWRIGHT_NODE_PATH:-} node -e "require.resolve('playwright-core')" \
+        > /dev/null 2>&1; then
+      NODE_PATH=${PLAYWRIGHT_NODE_PATH:-} timeout 120 node "$root/tests/web/viewer_drive.mjs" \
+        "http://$http_addr/" "$out" > "$out/viewer-drive.log" 2>&1 ||
+        echo "WARNING: the viewer drive reported errors (see $out/viewer-drive.log)" >&2
+    else
+      profile=$(mktemp -d)
+      timeout 60 chromium --headless --no-sandbox --disable-gpu --no-first-run \
+        --disable-background-networking --user-data-dir="$profile" --hide-scrollbars \
+        --window-size=1280,800 --virtual-time-budget=8000 --screenshot="$out/viewer.png" \
+        "http://$http_addr/" > "$out/chromium.log" 2>&1 || true
+      rm -rf "$profile"
+    fi
+    if [[ -s $out/viewer.png ]]; then
+      echo "Saved $out/viewer.png"
+    else
+      echo "WARNING: no screenshot was made (see $out/chromium.log or $out/viewer-drive.log)" >&2
+    fi
+  else
+    echo "Skipped the screenshot: it needs chromium and node" \
+      "(apt-get install --no-install-recommends chromium nodejs)."
+  fi
 fi
 echo
 echo "== Accuracy of the returned track IDs (2D, IoU 0.5) =="

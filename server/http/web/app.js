@@ -34,7 +34,12 @@ function schedule() {
 }
 
 function status(text) { $('status').textContent = text; }
-const fmtTime = (ms) => new Date(ms).toISOString().replace('T', ' ').replace('Z', ' UTC');
+// Wall-clock times as UTC; times before 2000 are a sequence's own clock (a
+// synthetic or replayed sequence that starts at 0), shown as seconds.
+const kYear2000Ms = 946684800000;
+const fmtTime = (ms) => Math.abs(ms) < kYear2000Ms
+  ? `t = ${(ms / 1000).toFixed(3)} s`
+  : new Date(ms).toISOString().replace('T', ' ').replace('Z', ' UTC');
 const fmt = (v, d = 2) => (v === undefined || v === null) ? '–' : Number(v).toFixed(d);
 
 // ---------------------------------------------------------------- loading

@@ -10,10 +10,24 @@ function niceStep(raw) {
   return 10 * p;
 }
 
+// Okabe & Ito's colour-blind-safe qualitative colours (black replaced by a
+// light grey, for the dark background).
+const PALETTE = ['#e69f00', '#56b4e9', '#009e73', '#f0e442', '#0072b2', '#d55e00', '#cc79a7',
+                 '#d9d9d9'];
+
+// A track's colour: consecutive track ids of a stream get different
+// colours (a stream's ids start at a colour of its own); the same id always
+// gets the same one.
 export function colorOf(key) {
+  const s = String(key);
+  const colon = s.lastIndexOf(':');
+  const track = Number(s.slice(colon + 1));
   let h = 0;
-  for (const c of String(key)) h = (h * 31 + c.charCodeAt(0)) >>> 0;
-  return `hsl(${(h * 137.508) % 360}, 75%, 60%)`;
+  for (const c of colon >= 0 && Number.isInteger(track) ? s.slice(0, colon) : s) {
+    h = (h * 31 + c.charCodeAt(0)) >>> 0;
+  }
+  const index = colon >= 0 && Number.isInteger(track) ? h + track : h;
+  return PALETTE[index % PALETTE.length];
 }
 
 export class View {
