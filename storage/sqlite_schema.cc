@@ -111,16 +111,13 @@ CREATE TABLE track_extents(
 // points; first_us and last_us keep the span exactly. A row only says where to look: a query still tests each point.
 // Kept by the writer in each batch (a bucket may have more than one row:
 // each is a valid cover); retention deletes a row once last_us is older
-// than the cutoff. The migration fills it from the stored points.
+// than the cutoff. The migration fills it from the stored points
+// (SqliteTrackStore, after this SQL, in the same transaction:
+// FillPointRegions, one pass in table order instead of a GROUP BY's sort).
 constexpr const char kV4[] = R"sql(
 CREATE VIRTUAL TABLE point_regions USING rtree(
   id, min_x, max_x, min_y, max_y, min_t, max_t, min_s, max_s,
   +track_id INTEGER, +first_us INTEGER, +last_us INTEGER);
-INSERT INTO point_regions(min_x, max_x, min_y, max_y, min_t, max_t, min_s, max_s, track_id,
-                          first_us, last_us)
-  SELECT min(ground_x), max(ground_x), min(ground_y), max(ground_y), min(ts_us) / 1e6,
-         max(ts_us) / 1e6, stream, stream, track_id, min(ts_us), max(ts_us)
-  FROM points GROUP BY stream, track_id, ts_us / 10000000;
 )sql";
 
 constexpr const char* const kAll[] = {kV1, kV2, kV3, kV4};

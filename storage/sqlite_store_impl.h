@@ -140,6 +140,11 @@ absl::StatusOr<std::vector<TimeSpan>> RegionSpans(Connection& db, int64_t key,
                                                   double max_x, double min_y, double max_y,
                                                   int64_t lo_us, int64_t end_us);
 
+// Fills point_regions from every stored point (the migration to version 4),
+// one row per (stream, track, bucket), in one pass in the table's order,
+// inside the caller's transaction.
+absl::Status FillPointRegions(Connection& db);
+
 // Deletes up to `limit` point_regions rows of the stream whose last point is
 // older than cutoff_us, inside the caller's transaction; returns how many.
 absl::StatusOr<int64_t> DeleteOldRegionRows(Connection& db, int64_t key, int64_t cutoff_us,

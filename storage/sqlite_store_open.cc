@@ -17,6 +17,7 @@
 namespace moana::storage {
 
 using internal::Connection;
+using internal::FillPointRegions;
 using internal::FillTrackExtents;
 using internal::Statement;
 using internal::StatementResetter;
@@ -123,6 +124,7 @@ absl::Status SqliteTrackStore::Impl::CheckAndMigrate() {
     // Version 3's table is filled from the stored points, which SQL alone
     // cannot do in the writer's exact arithmetic.
     if (s.ok() && v == 3) s = FillTrackExtents(db);
+    if (s.ok() && v == 4) s = FillPointRegions(db);
     if (s.ok()) {
       s = db.Execute(absl::StrCat("PRAGMA application_id = ", kApplicationId,
                                   "; PRAGMA user_version = ", v, ";"));

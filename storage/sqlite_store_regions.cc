@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <vector>
 
+#include "absl/container/flat_hash_map.h"
 #include "core/common/status_macros.h"
 
 namespace moana::storage {
@@ -141,16 +142,62 @@ void BindRegionBox(Statement* s, const RegionBox& b) {
   s->BindDouble(6, static_cast<double>(b.last_us) / 1e6);
 }
 
-}  // namespace
-
-absl::Status SqliteTrackStore::Impl::WriteRegions(int64_t key, int64_t track,
-                                                  const std::vector<ExtentPoint>& points) {
-  Connection& db = *writer_;
+// Inserts a point_regions row for the track's points in `box`; returns its id.
+absl::StatusOr<int64_t> InsertRegionRow(Connection& db, int64_t key, int64_t track,
+                                        const RegionBox& box) {
   MOANA_ASSIGN_OR_RETURN(
       Statement * insert,
       db.Cached("INSERT INTO point_regions(min_x, max_x, min_y, max_y, min_t, max_t, min_s, "
                 "max_s, track_id, first_us, last_us) VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?7, ?8, "
                 "?9, ?10)"));
+  BindRegionBox(insert, box);
+  insert->BindInt64(7, key);
+  insert->BindInt64(8, track);
+  insert->BindInt64(9, box.first_us);
+  insert->BindInt64(10, box.last_us);
+  MOANA_RETURN_IF_ERROR(insert->Run());
+  return db.QueryInt64("SELECT last_insert_rowid()");
+}
+
+}  // namespace
+
+namespace internal {
+
+absl::Status FillPointRegions(Connection& db) {
+  // Table order is (stream, ts_us, track_id): a stream's buckets come in
+  // time order, so the boxes of a bucket are complete when the next starts.
+  MOANA_ASSIGN_OR_RETURN(
+      Statement * s, db.Cached("SELECT stream, ts_us, track_id, ground_x, ground_y FROM points "
+                               "ORDER BY stream, ts_us, track_id"));
+  absl::flat_hash_map<int64_t, RegionBox> boxes;  // by track, of the current bucket
+  int64_t stream = 0, bucket = 0;
+  auto flush = [&]() -> absl::Status {
+    for (const auto& [track, box] : boxes) {
+      MOANA_RETURN_IF_ERROR(InsertRegionRow(db, stream, track, box).status());
+    }
+    boxes.clear();
+    return absl::OkStatus();
+  };
+  StatementResetter reset(s);
+  for (;;) {
+    MOANA_ASSIGN_OR_RETURN(bool row, s->Step());
+    if (!row) break;
+    const int64_t ts_us = s->ColumnInt64(1);
+    if (s->ColumnInt64(0) != stream || RegionBucket(ts_us) != bucket) {
+      MOANA_RETURN_IF_ERROR(flush());
+      stream = s->ColumnInt64(0);
+      bucket = RegionBucket(ts_us);
+    }
+    boxes[s->ColumnInt64(2)].Add(ts_us, s->ColumnDouble(3), s->ColumnDouble(4));
+  }
+  return flush();
+}
+
+}  // namespace internal
+
+absl::Status SqliteTrackStore::Impl::WriteRegions(int64_t key, int64_t track,
+                                                  const std::vector<ExtentPoint>& points) {
+  Connection& db = *writer_;
   MOANA_ASSIGN_OR_RETURN(
       Statement * update,
       db.Cached("UPDATE point_regions SET min_x = ?1, max_x = ?2, min_y = ?3, max_y = ?4, "
@@ -177,13 +224,7 @@ absl::Status SqliteTrackStore::Impl::WriteRegions(int64_t key, int64_t track,
       box = cached->second.box;
       region_cache_.erase(cached);
     }
-    BindRegionBox(insert, box);
-    insert->BindInt64(7, key);
-    insert->BindInt64(8, track);
-    insert->BindInt64(9, box.first_us);
-    insert->BindInt64(10, box.last_us);
-    MOANA_RETURN_IF_ERROR(insert->Run());
-    MOANA_ASSIGN_OR_RETURN(int64_t id, db.QueryInt64("SELECT last_insert_rowid()"));
+    MOANA_ASSIGN_OR_RETURN(int64_t id, InsertRegionRow(db, key, track, box));
     if (region_cache_.size() >= kMaxCachedRegions) region_cache_.clear();
     region_cache_[rk] = RegionRow{id, box};
   }
