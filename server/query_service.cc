@@ -114,6 +114,7 @@ void TrackerServiceImpl::FillStoreStatus(v1::StoreStatus* out) const {
   out->set_queued_items(h.queued_items);
   out->set_queued_points(h.queued_points);
   out->set_queued_bytes(h.queued_bytes);
+  out->set_max_queued_bytes(h.max_queued_bytes);
   out->set_committed_batches(h.committed_batches);
   out->set_committed_points(h.committed_points);
   out->set_failed_items(h.failed_items);

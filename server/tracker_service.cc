@@ -479,6 +479,9 @@ std::string TrackerServiceImpl::RenderMetrics() const {
     add("queued_bytes", "gauge",
         "Approximate bytes of the writes waiting in the database writer's queue.",
         st.queued_bytes());
+    add("queued_bytes_limit", "gauge",
+        "The limit on those bytes (--db-max-queue-mb); writes beyond it are refused.",
+        st.max_queued_bytes());
     add("committed_points_total", "counter", "Points committed to the database.",
         st.committed_points());
     add("failed_points_total", "counter", "Queued points whose batch could not be committed.",

@@ -167,6 +167,7 @@ StoreHealth SqliteTrackStore::Impl::health() const {
   h.queued_items = static_cast<int64_t>(queue_.size());
   h.queued_points = queued_points_;
   h.queued_bytes = queued_bytes_;
+  h.max_queued_bytes = options_.max_queue_bytes;
   h.durable_through = durable_through_;
   return h;
 }

@@ -208,6 +208,7 @@ struct StoreHealth {
   int64_t queued_items = 0;      // write calls waiting in the queue
   int64_t queued_points = 0;     // points waiting in the queue
   int64_t queued_bytes = 0;      // approximate memory of the queued writes
+  int64_t max_queued_bytes = 0;  // the limit on queued_bytes (max_queue_bytes)
   int64_t committed_batches = 0;
   int64_t committed_points = 0;
   int64_t failed_items = 0;      // write calls whose data could not be stored

@@ -10,6 +10,8 @@
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "core/common/args.h"
+#include "server/server_options.h"
 #include "server/sqlite_result_sink.h"
 #include "storage/sqlite_track_store.h"
 #include "tests/server/server_test_util.h"
@@ -316,6 +318,29 @@ TEST_F(StorageIntegrationTest, BadDatabasePathFailsTheStart) {
   absl::StatusOr<std::unique_ptr<server::MoanaServer>> s = server::MoanaServer::Start(options);
   ASSERT_FALSE(s.ok());
   EXPECT_THAT(std::string(s.status().message()), HasSubstr("no/such/folder"));
+}
+
+// --db-max-queue-mb, as the server's own flags parse it, is the store's
+// write-queue limit (status and metrics show it).
+TEST_F(StorageIntegrationTest, TheQueueLimitFlagReachesTheStore) {
+  const char* argv[] = {"--db-max-queue-mb", "3"};
+  common::Args args;
+  ASSERT_OK(args.Parse(static_cast<int>(std::size(argv)), argv, {}));
+  server::ServerOptions options = TestOptions();
+  ASSERT_OK(server::ApplyServerFlags(args, &options));
+  ASSERT_OK_AND_ASSIGN(auto s, StartWithDb(options));
+  ASSERT_OK_AND_ASSIGN(auto c, Connect(*s));
+  ASSERT_OK_AND_ASSIGN(v1::ServerStatus status, c->GetServerStatus());
+  ASSERT_TRUE(status.has_store());
+  EXPECT_EQ(status.store().max_queued_bytes(), int64_t{3} << 20);
+  ASSERT_OK_AND_ASSIGN(std::string metrics, c->GetMetrics());
+  EXPECT_THAT(metrics, HasSubstr("moana_store_queued_bytes_limit 3145728\n"));
+  s->Shutdown();
+  // And the default when the flag is not given.
+  ASSERT_OK_AND_ASSIGN(s, StartWithDb());
+  ASSERT_OK_AND_ASSIGN(c, Connect(*s));
+  ASSERT_OK_AND_ASSIGN(status, c->GetServerStatus());
+  EXPECT_EQ(status.store().max_queued_bytes(), int64_t{256} << 20);
 }
 
 TEST_F(StorageIntegrationTest, ConfigFileSetsTheDatabase) {
