@@ -2,13 +2,13 @@
 
 #include <array>
 #include <cmath>
-#include <fstream>
 #include <sstream>
 #include <utility>
 
 #include "Eigen/Dense"
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
+#include "core/common/file_io.h"
 #include "core/common/status_macros.h"
 #include "core/geometry/camera_internal.h"
 #include "core/geometry/towncentre_camera.h"
@@ -59,13 +59,12 @@ class ProjectionCamera : public Camera {
   Eigen::Vector3d centre_;
 };
 
-absl::StatusOr<std::string> ReadFile(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return absl::NotFoundError(absl::StrCat(path, ": cannot open camera file"));
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  if (in.bad()) return absl::DataLossError(absl::StrCat(path, ": read error"));
-  return ss.str();
+// common::ReadFile, with the camera-file wording of its "cannot open".
+absl::StatusOr<std::string> ReadCameraFile(const std::string& path) {
+  absl::StatusOr<std::string> text = common::ReadFile(path);
+  if (absl::IsNotFound(text.status()))
+    return absl::NotFoundError(absl::StrCat(path, ": cannot open camera file"));
+  return text;
 }
 
 Matrix34d ToMatrix34(const std::vector<double>& v) {
@@ -168,7 +167,7 @@ absl::StatusOr<std::unique_ptr<Camera>> ParseCamera(const std::string& text,
 }
 
 absl::StatusOr<std::unique_ptr<Camera>> LoadCamera(const std::string& path) {
-  MOANA_ASSIGN_OR_RETURN(std::string text, ReadFile(path));
+  MOANA_ASSIGN_OR_RETURN(std::string text, ReadCameraFile(path));
   const std::string base = path.substr(path.find_last_of('/') == std::string::npos
                                            ? 0
                                            : path.find_last_of('/') + 1);
