@@ -43,6 +43,9 @@ bool InsidePolygon(const std::vector<GroundVertex>& poly, double x, double y) {
   return inside;
 }
 
+// FNV-1a's step, but not common::Fnv1a64: this offset basis is FNV's
+// (14695981039346656037) short of its last digit. Page tokens that clients
+// hold carry the value, so it stays as it is.
 uint64_t Fnv1a(absl::string_view s) {
   uint64_t h = 1469598103934665603ull;
   for (unsigned char c : s) {

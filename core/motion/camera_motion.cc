@@ -8,6 +8,7 @@
 #include "Eigen/LU"
 #include "absl/strings/str_cat.h"
 #include "core/common/byte_io.h"
+#include "core/common/fnv1a.h"
 #include "opencv2/calib3d.hpp"
 #include "opencv2/imgproc.hpp"
 #include "opencv2/video/tracking.hpp"
@@ -48,12 +49,6 @@ constexpr double kGreyContrast = 40;
 
 constexpr char kMagic[4] = {'M', 'O', 'C', 'M'};
 constexpr uint16_t kVersion = 1;
-
-uint64_t Fnv1a(absl::string_view bytes) {
-  uint64_t h = 0xcbf29ce484222325ULL;
-  for (const char c : bytes) h = (h ^ static_cast<unsigned char>(c)) * 0x100000001b3ULL;
-  return h;
-}
 
 bool Finite(const Box& b) {
   return std::isfinite(b.left) && std::isfinite(b.top) && std::isfinite(b.width) && std::isfinite(b.height);
@@ -404,7 +399,7 @@ std::string CameraMotionEstimator::Serialize() const {
     w.F32(p.x);
     w.F32(p.y);
   }
-  const uint64_t checksum = Fnv1a(w.bytes());
+  const uint64_t checksum = common::Fnv1a64(w.bytes());
   for (int i = 0; i < 8; ++i) w.U8(static_cast<uint8_t>((checksum >> (8 * i)) & 0xFF));
   return std::move(w.bytes());
 }
@@ -424,7 +419,7 @@ absl::StatusOr<CameraMotionEstimator> CameraMotionEstimator::Deserialize(absl::s
   r.Raw(4);
   const uint16_t version = r.U16();
   if (version != kVersion) return bad(absl::StrCat("unsupported version ", version, " (want ", kVersion, ")"));
-  if (stored_checksum != Fnv1a(body)) return bad("checksum mismatch (truncated or corrupted)");
+  if (stored_checksum != common::Fnv1a64(body)) return bad("checksum mismatch (truncated or corrupted)");
 
   CameraMotionEstimator e(options);
   const uint8_t state = r.U8();
