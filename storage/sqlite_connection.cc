@@ -61,7 +61,6 @@ void Statement::BindBlob(int index, absl::string_view value) {
   sqlite3_bind_blob64(stmt_, index, value.empty() ? &kEmpty : value.data(), value.size(),
                       SQLITE_TRANSIENT);
 }
-void Statement::BindNull(int index) { sqlite3_bind_null(stmt_, index); }
 
 absl::StatusOr<bool> Statement::Step() {
   const int rc = sqlite3_step(stmt_);

@@ -49,7 +49,6 @@ class Statement {
   void BindDouble(int index, double value);
   void BindText(int index, absl::string_view value);
   void BindBlob(int index, absl::string_view value);
-  void BindNull(int index);
 
   // true: a row is available; false: done. An error names the path and SQL.
   absl::StatusOr<bool> Step();

@@ -215,10 +215,6 @@ class SqliteTrackStore::Impl {
   }
   absl::StatusOr<int64_t> DurableFrameIndex(absl::string_view stream_id) const;
   StoreHealth health() const;
-  bool IsKnownStream(absl::string_view id) const {
-    absl::MutexLock l(&mu_);
-    return known_streams_.contains(id);
-  }
   absl::StatusOr<int64_t> RunRetention(absl::Time deadline);
 
   // Queries.
