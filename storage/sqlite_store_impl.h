@@ -56,7 +56,9 @@ inline constexpr size_t kMaxFailuresKept = 1024;
 inline bool Finite(double v) { return std::isfinite(v); }
 
 // INVALID_ARGUMENT naming `field` when `id` is empty or longer than
-// kMaxStreamIdBytes.
+// kMaxStreamIdBytes; any bytes otherwise. Wider than the server's syntax
+// (server::CheckStreamId, [A-Za-z0-9._:-]{1,128}) and worded otherwise, so
+// the two are not one function.
 absl::Status CheckStreamId(absl::string_view id, absl::string_view field);
 
 // ---------------------------------------------------------------------------
