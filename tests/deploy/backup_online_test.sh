@@ -20,6 +20,9 @@ command -v sqlite3 > /dev/null || fail "sqlite3 (the CLI) is not installed"
 
 # Starts moana-server with the database $1, log $2; sets $port.
 start_server() {
+  # The log exists before the server starts: the shell opens the redirection
+  # in the background child, and a sed on a missing file would end the test.
+  : > "$2"
   "$server" --listen 127.0.0.1:0 --http-listen off --site backup --workers 2 \
     --db "$1" > "$2" 2>&1 &
   pids+=($!)

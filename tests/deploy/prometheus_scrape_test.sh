@@ -33,6 +33,7 @@ frames=60
 token=scrape-test-token
 
 "$moana" synth "$work/seq" --preset ci --frames $frames --quiet > /dev/null
+: > "$work/server.log"  # exists before the server's child shell opens it (the sed below)
 "$server" --listen 127.0.0.1:0 --http-listen 127.0.0.1:0 --site lab --token "lab:$token" \
   --metrics-port 0 --workers 2 --db "$work/site.db" > "$work/server.log" 2>&1 &
 pids+=($!)
