@@ -1090,6 +1090,12 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
   if (options_.reidentification && !lost.empty() && !entering.empty()) {
     Eigen::MatrixXd cost = Eigen::MatrixXd::Constant(lost.size(), entering.size(), kForbidden);
     bool any = false;
+    // The image edges each entering observation reaches: the ways back into view.
+    std::vector<int> entries(entering.size(), 0);
+    for (size_t e = 0; e < entering.size(); ++e) {
+      const Box& b = frame.detections[entering[e]].box;
+      entries[e] = EdgesReached(b, image, options_.edge_entry_margin * b.height);
+    }
     for (size_t l = 0; l < lost.size(); ++l) {
       Target& t = targets_[lost[l]];
       const Eigen::Vector2d pred = t.kf.state().head<2>();
@@ -1103,11 +1109,7 @@ absl::StatusOr<StepResult> MoanaTracker::Step(const FrameInput& frame) {
         // The time floor must not let a target lost a frame ago jump metres.
         if (!WithinReach(t, frame, d, obs[j])) continue;
         // Out of view: back only through the edge it left by.
-        const Box& b = frame.detections[j].box;
-        if (exits[l] != 0 &&
-            (EdgesReached(b, image, options_.edge_entry_margin * b.height) & exits[l]) == 0) {
-          continue;
-        }
+        if (exits[l] != 0 && (entries[e] & exits[l]) == 0) continue;
         const double s = options_.use_appearance ? Similarity(t, frame, j, obs) : 1.0;
         const double sr = s * gap * obs[j].wd / d;
         MOANA_LOG(DEBUG) << "reid frame " << frame.frame_index << " track " << t.id << " det " << j
